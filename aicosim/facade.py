@@ -1,0 +1,469 @@
+"""The one FMU facade base that every aicosim FMU derives from.
+
+A facade is a thin :class:`AicoSlave` subclass that maps FMI variables onto an
+algorithm core (a plain Python class in ``controllers/`` or ``plants/``).  The
+base takes care of everything pythonfmu leaves out or gets wrong, so that
+every FMU passes ``fmpy.validation.validate_fmu`` with no messages:
+
+* **Variables with units and descriptions.**  ``parameter``, ``input``,
+  ``output`` (and their ``*_vector`` forms for arrays, named ``w[1]``,
+  ``w[2]``, ...) register FMI scalar variables; the modelDescription gets a
+  ``UnitDefinitions`` section for every unit used.
+* **Truthful model structure.**  Every output states what it depends on:
+  ``depends=()`` for an output that is a function of the state only (a plant),
+  or the names of the inputs it is computed from in the same step (direct
+  feedthrough, e.g. a controller's ``u`` on ``r`` and ``y``).  The base writes
+  ``ModelStructure/Outputs`` with ``dependencies``/``dependenciesKind`` and the
+  ``InitialUnknowns`` list.  A master orders components and detects algebraic
+  loops from this, so it must be true.
+* **Variability.**  Parameters are ``fixed``; Real inputs/outputs are
+  ``continuous``; Integer/Boolean inputs/outputs are ``discrete`` (pythonfmu
+  omits it and fmpy then refuses the FMU).
+* **Parameter checks at initialisation.**  Each parameter carries its allowed
+  range or choices; ``exit_initialization_mode`` checks them all (plus the
+  facade's own cross-checks in :meth:`AicoSlave.validate`) and reports each
+  violation as an FMI error log message naming the instance, the parameter,
+  its value and the allowed range.  pythonfmu then returns fmi2Fatal for the
+  call (it turns any Python exception into fatal); the message is delivered
+  before.
+* **Initial outputs in initialisation mode.**  FMI 2 lets an importer read the
+  ``InitialUnknowns`` in initialisation mode, and importers such as libcosim
+  iterate set-input/get-output there to propagate initial values.  While in
+  initialisation mode, every ``fmi2GetReal`` re-runs :meth:`AicoSlave.setup`
+  on the current parameters and inputs so the outputs are the real initial
+  outputs, not placeholders.
+* **Exceptions become FMI errors with text.**  :meth:`do_step` catches every
+  exception from the facade or core, logs it (a :class:`~aicosim.core.ModelError`
+  as its message, anything else with the traceback) with status error, and
+  returns ``False`` (pythonfmu reports fmi2Discard; a master must treat that
+  as a failed step).
+* **Real FMU state.**  ``fmi2GetFMUstate``/``fmi2SetFMUstate`` and state
+  serialisation save the registered variables, a deep copy of the core
+  (numpy arrays and random generators included) and any facade attributes
+  named in ``state_attributes``, so a master can roll back and reproduce the
+  later trajectory exactly.
+
+A facade implements :meth:`define` (register variables), :meth:`setup` (build
+the core from the parameters and set the initial outputs) and :meth:`step`
+(advance one communication interval).  Timing convention (the same for every
+aicosim FMU): ``do_step(t, h)`` reads the inputs as values at ``t``.  An
+output with direct feedthrough is computed from them and held over
+``[t, t+h)``; a state-only output is the value at ``t+h``.
+"""
+from __future__ import annotations
+
+import copy
+import math
+import pickle
+import traceback
+from typing import Any, Callable, Iterable, Sequence
+from xml.etree.ElementTree import Element, SubElement
+
+import numpy as np
+from pythonfmu import Fmi2Slave
+from pythonfmu.default_experiment import DefaultExperiment
+from pythonfmu.enums import Fmi2Causality, Fmi2Initial, Fmi2Status, Fmi2Variability
+from pythonfmu.variables import Boolean, Integer, Real, String
+
+from aicosim.core import ModelError
+
+__all__ = ["AicoSlave", "ParameterSpec", "BASE_UNITS"]
+
+#: SI base-unit exponents for the units used in this project (FMI 2.0 section
+#: 2.2.2).  A unit not listed here is still declared, without a BaseUnit.
+BASE_UNITS: dict[str, dict[str, Any]] = {
+    "1": {},
+    "s": {"s": 1},
+    "1/s": {"s": -1},
+    "Hz": {"s": -1},
+    "rad": {"rad": 1},
+    "rad/s": {"rad": 1, "s": -1},
+    "rad/s2": {"rad": 1, "s": -2},
+    "deg": {"rad": 1, "factor": math.pi / 180.0},
+    "deg/s": {"rad": 1, "s": -1, "factor": math.pi / 180.0},
+    "rpm": {"rad": 1, "s": -1, "factor": 2.0 * math.pi / 60.0},
+    "m": {"m": 1},
+    "m/s": {"m": 1, "s": -1},
+    "kg": {"kg": 1},
+    "kg.m2": {"kg": 1, "m": 2},
+    "N.m": {"kg": 1, "m": 2, "s": -2},
+    "N.m.s/rad": {"kg": 1, "m": 2, "s": -1, "rad": -1},
+    "N.m/rad": {"kg": 1, "m": 2, "s": -2, "rad": -1},
+    "N.m.s2": {"kg": 1, "m": 2},
+    "N.m/A": {"kg": 1, "m": 2, "s": -2, "A": -1},
+    "V": {"kg": 1, "m": 2, "s": -3, "A": -1},
+    "V/V": {},
+    "V.s/rad": {"kg": 1, "m": 2, "s": -2, "A": -1, "rad": -1},
+    "A": {"A": 1},
+    "Ohm": {"kg": 1, "m": 2, "s": -3, "A": -2},
+    "H": {"kg": 1, "m": 2, "s": -2, "A": -2},
+    "W": {"kg": 1, "m": 2, "s": -3},
+    "K": {"K": 1},
+    "degC": {"K": 1, "offset": 273.15},
+    "L/min": {"m": 3, "s": -1, "factor": 1e-3 / 60.0},
+}
+
+
+class ParameterSpec:
+    """Allowed values of one parameter, checked when initialisation ends."""
+
+    def __init__(self, name: str, kind: str, low=None, high=None, low_open=False,
+                 high_open=False, choices: dict | None = None):
+        self.name = name
+        self.kind = kind
+        self.low, self.high = low, high
+        self.low_open, self.high_open = low_open, high_open
+        self.choices = choices
+
+    def allowed(self) -> str:
+        if self.choices is not None:
+            return "one of " + ", ".join(f"{k} ({v})" for k, v in self.choices.items())
+        if self.kind == "Boolean":
+            return "true or false"
+        lo = "-inf" if self.low is None else f"{self.low:g}"
+        hi = "inf" if self.high is None else f"{self.high:g}"
+        left = "(" if (self.low is None or self.low_open) else "["
+        right = ")" if (self.high is None or self.high_open) else "]"
+        return f"{left}{lo}, {hi}{right}"
+
+    def problem(self, value) -> str | None:
+        """Return a description of what is wrong with ``value``, or None."""
+        if self.kind == "Boolean" or self.kind == "String":
+            return None
+        if self.kind == "Real" and not math.isfinite(value):
+            return f"must be finite, allowed {self.allowed()}"
+        if self.choices is not None:
+            return None if value in self.choices else f"must be {self.allowed()}"
+        if self.low is not None and (value < self.low or (self.low_open and value == self.low)):
+            return f"must be in {self.allowed()}"
+        if self.high is not None and (value > self.high or (self.high_open and value == self.high)):
+            return f"must be in {self.allowed()}"
+        return None
+
+
+class AicoSlave(Fmi2Slave):
+    """Base class of every aicosim FMU facade (see the module docstring).
+
+    Class attributes a facade sets:
+
+    ``description``
+        One line: what the FMU is, with the paper and equation it implements.
+    ``default_step_size``, ``default_stop_time``
+        The DefaultExperiment of the FMU.
+    ``state_attributes``
+        Names of facade attributes (besides registered variables and
+        ``self.model``) that belong to the FMU state.
+    ``abstract``
+        True on intermediate base classes that are not FMUs themselves.
+    """
+
+    abstract = True
+    description = "aicosim FMU"
+    author = "aicosim"
+    license = "MIT"
+    version = "0.1.0"
+    default_step_size = 1e-3
+    default_stop_time = 1.0
+    state_attributes: tuple[str, ...] = ()
+
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)
+        self.model: Any = None
+        self._units: dict[str, str] = {}
+        self._specs: list[ParameterSpec] = []
+        self._depends: dict[str, tuple[str, ...]] = {}
+        self._inputs: list[str] = []
+        self._time = 0.0
+        self.default_experiment = DefaultExperiment(
+            start_time=0.0, stop_time=self.default_stop_time, step_size=self.default_step_size)
+        self.define()
+        # Until exitInitializationMode, reading outputs evaluates setup() on
+        # the current parameters and inputs (see module docstring).
+        self.get_real = self._get_real_initialising
+
+    # ------------------------------------------------------------------ hooks
+    def define(self) -> None:
+        """Register the FMU's variables (override)."""
+        raise NotImplementedError
+
+    def setup(self) -> None:
+        """Build ``self.model`` from the (valid) parameters; set initial outputs."""
+
+    def validate(self) -> list[str]:
+        """Cross-parameter checks; return a list of problems (override if needed)."""
+        return []
+
+    def step(self, t: float, h: float) -> None:
+        """Advance one communication interval [t, t+h) (override)."""
+        raise NotImplementedError
+
+    # ------------------------------------------------------ variable helpers
+    def _add(self, var, unit: str | None):
+        self.register_variable(var, nested=False)
+        if unit is not None:
+            self._units[var.name] = unit
+
+    def parameter(self, name: str, start, unit: str | None = "1", description: str = "", *,
+                  low=None, high=None, low_open: bool = False, high_open: bool = False,
+                  choices: dict | None = None, kind: str | None = None) -> None:
+        """Register a fixed parameter with its allowed range (or ``choices``).
+
+        ``kind`` is inferred from ``start`` (bool -> Boolean, int -> Integer,
+        str -> String, else Real) unless given.
+        """
+        if kind is None:
+            kind = ("Boolean" if isinstance(start, bool) else "Integer" if isinstance(start, int)
+                    else "String" if isinstance(start, str) else "Real")
+        if kind == "Real":
+            start = float(start)
+        setattr(self, name, start)
+        cls = {"Real": Real, "Integer": Integer, "Boolean": Boolean, "String": String}[kind]
+        self._add(cls(name, causality=Fmi2Causality.parameter, variability=Fmi2Variability.fixed,
+                      description=description, getter=lambda: getattr(self, name),
+                      setter=lambda v: setattr(self, name, v)),
+                  unit if kind == "Real" else None)
+        self._specs.append(ParameterSpec(name, kind, low, high, low_open, high_open, choices))
+
+    def input(self, name: str, start: float, unit: str = "1", description: str = "") -> None:
+        """Register a Real input (held constant over each communication interval)."""
+        setattr(self, name, float(start))
+        self._add(Real(name, causality=Fmi2Causality.input, variability=Fmi2Variability.continuous,
+                       description=description, getter=lambda: getattr(self, name),
+                       setter=lambda v: setattr(self, name, v)), unit)
+        self._inputs.append(name)
+
+    def output(self, name: str, unit: str = "1", description: str = "", *,
+               depends: Sequence[str], start: float = 0.0) -> None:
+        """Register a Real output; ``depends`` lists the inputs with direct feedthrough."""
+        setattr(self, name, float(start))
+        self._add(Real(name, causality=Fmi2Causality.output, variability=Fmi2Variability.continuous,
+                       initial=Fmi2Initial.calculated, description=description,
+                       getter=lambda: getattr(self, name),
+                       setter=lambda v: setattr(self, name, v)), unit)
+        self._depends[name] = tuple(depends)
+
+    def parameter_vector(self, name: str, values: Iterable[float], unit: str = "1",
+                         description: str = "", **limits) -> None:
+        """Register parameters ``name[1]..name[n]`` backed by the array ``self.<name>``."""
+        arr = np.array(list(values), dtype=float)
+        setattr(self, name, arr)
+        for i in range(arr.size):
+            vname = f"{name}[{i + 1}]"
+
+            def get(i=i):
+                return float(getattr(self, name)[i])
+
+            def put(v, i=i):
+                getattr(self, name)[i] = v
+
+            self._add(Real(vname, causality=Fmi2Causality.parameter, variability=Fmi2Variability.fixed,
+                           description=f"{description} (element {i + 1})", getter=get, setter=put), unit)
+            self._specs.append(_ArraySpec(vname, name, i, **limits))
+
+    def input_vector(self, name: str, n: int, unit: str = "1", description: str = "",
+                     start: float = 0.0) -> None:
+        """Register Real inputs ``name[1]..name[n]`` backed by the array ``self.<name>``."""
+        setattr(self, name, np.full(n, float(start)))
+        for i in range(n):
+            vname = f"{name}[{i + 1}]"
+
+            def get(i=i):
+                return float(getattr(self, name)[i])
+
+            def put(v, i=i):
+                getattr(self, name)[i] = v
+
+            self._add(Real(vname, causality=Fmi2Causality.input, variability=Fmi2Variability.continuous,
+                           description=f"{description} (channel {i + 1})", getter=get, setter=put), unit)
+            self._inputs.append(vname)
+
+    def output_vector(self, name: str, n: int, unit: str = "1", description: str = "", *,
+                      depends: Sequence[str], start: float = 0.0) -> None:
+        """Register Real outputs ``name[1]..name[n]`` backed by the array ``self.<name>``.
+
+        ``depends`` applies to every element (name inputs by their scalar names).
+        """
+        setattr(self, name, np.full(n, float(start)))
+        for i in range(n):
+            vname = f"{name}[{i + 1}]"
+
+            def get(i=i):
+                return float(getattr(self, name)[i])
+
+            def put(v, i=i):
+                getattr(self, name)[i] = v
+
+            self._add(Real(vname, causality=Fmi2Causality.output, variability=Fmi2Variability.continuous,
+                           initial=Fmi2Initial.calculated, description=f"{description} (element {i + 1})",
+                           getter=get, setter=put), unit)
+            self._depends[vname] = tuple(depends)
+
+    # --------------------------------------------------------------- logging
+    def warn(self, text: str) -> None:
+        self.log(f"[{self.instance_name}] t={self._time:.6g} s: {text}", Fmi2Status.warning)
+
+    def error(self, text: str) -> None:
+        self.log(f"[{self.instance_name}] t={self._time:.6g} s: {text}", Fmi2Status.error)
+
+    def _drain_warnings(self) -> None:
+        model = self.model
+        pending = getattr(model, "warnings", None)
+        if pending:
+            for text in pending:
+                self.warn(text)
+            pending.clear()
+
+    # ------------------------------------------------------- FMI life cycle
+    def _parameter_problems(self) -> list[str]:
+        problems = []
+        for spec in self._specs:
+            value = spec.value_of(self) if isinstance(spec, _ArraySpec) else getattr(self, spec.name)
+            why = spec.problem(value)
+            if why is not None:
+                problems.append(f"invalid parameter {spec.name} = {value!r}: {why}")
+        if not problems:
+            problems += self.validate()
+        return problems
+
+    def _get_real_initialising(self, vrs):
+        # In initialisation mode the outputs must reflect the current
+        # parameters and inputs: evaluate setup() provisionally.  Invalid
+        # parameters are reported at exitInitializationMode, not here.
+        try:
+            if not self._parameter_problems():
+                self.setup()
+        except Exception:  # noqa: BLE001 - provisional evaluation only
+            pass
+        return Fmi2Slave.get_real(self, vrs)
+
+    def setup_experiment(self, start_time: float, stop_time, tolerance):
+        self._time = float(start_time)
+
+    def exit_initialization_mode(self):
+        problems = self._parameter_problems()
+        if problems:
+            for p in problems:
+                self.log(f"[{self.instance_name}] {p}", Fmi2Status.error)
+            raise ValueError("; ".join(problems))
+        try:
+            self.setup()
+        except ModelError as e:
+            self.log(f"[{self.instance_name}] initialisation failed: {e}", Fmi2Status.error)
+            raise
+        except Exception:
+            self.log(f"[{self.instance_name}] initialisation failed:\n{traceback.format_exc()}",
+                     Fmi2Status.error)
+            raise
+        self._drain_warnings()
+        del self.get_real  # back to the plain class method: no per-call check afterwards
+
+    def do_step(self, current_time: float, step_size: float) -> bool:
+        self._time = current_time
+        try:
+            self.step(current_time, step_size)
+        except ModelError as e:
+            self.error(str(e))
+            return False
+        except Exception:  # noqa: BLE001 - the text must reach the importer
+            self.error("unexpected exception in do_step:\n" + traceback.format_exc())
+            return False
+        if self.model is not None and getattr(self.model, "warnings", None):
+            self._drain_warnings()
+        return True
+
+    def terminate(self):
+        counts = getattr(self.model, "counts", None)
+        if counts:
+            summary = ", ".join(f"{k}: {n}" for k, n in counts.items())
+            self.log(f"[{self.instance_name}] guarded conditions over the run: {summary}",
+                     Fmi2Status.warning)
+
+    # ------------------------------------------------------------ FMU state
+    def _get_fmu_state(self) -> dict:
+        values = {v.name: v.getter() for v in self.vars.values()}
+        extra = {a: copy.deepcopy(getattr(self, a)) for a in self.state_attributes}
+        return {"values": values, "model": copy.deepcopy(self.model), "extra": extra,
+                "time": self._time}
+
+    def _set_fmu_state(self, state: dict) -> None:
+        by_name = {v.name: v for v in self.vars.values()}
+        for name, value in state["values"].items():
+            by_name[name].setter(value)
+        for a, value in state["extra"].items():
+            setattr(self, a, copy.deepcopy(value))
+        # deep copy again: the same saved state may be restored several times
+        self.model = copy.deepcopy(state["model"])
+        self._time = state["time"]
+
+    @staticmethod
+    def _fmu_state_to_bytes(state: dict) -> bytes:
+        return pickle.dumps(state, protocol=pickle.HIGHEST_PROTOCOL)
+
+    @staticmethod
+    def _fmu_state_from_bytes(state: bytes) -> dict:
+        return pickle.loads(state)
+
+    # --------------------------------------------------- modelDescription
+    def to_xml(self, model_options: dict = dict()) -> Element:  # noqa: B006 - pythonfmu signature
+        root = super().to_xml(model_options)
+        cs = root.find("CoSimulation")
+        cs.set("canGetAndSetFMUstate", "true")
+        cs.set("canSerializeFMUstate", "true")
+
+        variables = list(self.vars.values())
+        index = {v.name: i + 1 for i, v in enumerate(variables)}
+
+        # units on the type elements, and their definitions
+        mv = root.find("ModelVariables")
+        used = []
+        for sv in mv.findall("ScalarVariable"):
+            unit = self._units.get(sv.get("name"))
+            real = sv.find("Real")
+            if unit is not None and real is not None:
+                real.set("unit", unit)
+                if unit not in used:
+                    used.append(unit)
+        if used:
+            ud = Element("UnitDefinitions")
+            for unit in used:
+                u = SubElement(ud, "Unit", {"name": unit})
+                base = BASE_UNITS.get(unit)
+                if base:
+                    SubElement(u, "BaseUnit", {k: (repr(float(v)) if k in ("factor", "offset") else str(v))
+                                               for k, v in base.items()})
+                elif base is not None:  # dimensionless
+                    SubElement(u, "BaseUnit", {})
+            root.insert(list(root).index(cs) + 1, ud)
+
+        # truthful model structure
+        ms = root.find("ModelStructure")
+        for child in list(ms):
+            ms.remove(child)
+        outputs = [v for v in variables if v.causality == Fmi2Causality.output]
+        if outputs:
+            out_el = SubElement(ms, "Outputs")
+            for v in outputs:
+                deps = self._depends[v.name]
+                unknown = [d for d in deps if d not in self._inputs]
+                if unknown:
+                    raise ValueError(f"{type(self).__name__}: output {v.name} depends on "
+                                     f"{unknown}, which are not inputs")
+                SubElement(out_el, "Unknown", {
+                    "index": str(index[v.name]),
+                    "dependencies": " ".join(str(index[d]) for d in deps),
+                    "dependenciesKind": " ".join("dependent" for _ in deps)})
+            init_el = SubElement(ms, "InitialUnknowns")
+            for v in outputs:
+                SubElement(init_el, "Unknown", {"index": str(index[v.name])})
+        return root
+
+
+class _ArraySpec(ParameterSpec):
+    """Range check of one element of a parameter vector."""
+
+    def __init__(self, vname: str, array: str, i: int, **limits):
+        super().__init__(vname, "Real", **limits)
+        self.array, self.i = array, i
+
+    def value_of(self, slave) -> float:
+        return float(getattr(slave, self.array)[self.i])

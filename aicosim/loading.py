@@ -1,0 +1,570 @@
+"""Loading: an SSP 1.0 loop (``.ssp`` archive or folder) into a checked :class:`SystemSpec`.
+
+The SSD is validated against the SSP 1.0 XML schemas that fmpy ships
+(``fmpy/ssp/schema``) and then read with lxml.  We read it ourselves rather
+than through ``fmpy.ssp.ssd.read_ssd`` because the master needs what that
+reader leaves out: the ``DefaultExperiment`` with the OSP base step, the OSP
+``StepSizeHint`` of each component, the ``ssc:LinearTransformation`` of a
+connection (fmpy looks for it in the wrong namespace), a folder as input, and
+source line numbers for error messages.  ``.ssv`` files are validated against
+the SSV schema the same way.
+
+After parsing, every reference is checked against the FMUs' model
+descriptions (these checks are also what ``aicosim validate`` reports):
+connections between existing variables of matching type, output to input,
+at most one connection per input, connector kinds matching causalities,
+parameter bindings to settable variables with values of the right type,
+unconnected inputs with a start value, step-size hints that are multiples of
+the base step.  Each problem is a :class:`~aicosim.errors.UserError` naming
+the file, line, component and variable.
+
+Supported subset (the one external importers accept, see ``fmi_notes.md``):
+one flat ``ssd:System`` of FMU components with FMU-to-FMU connections, Real
+connections, component-level parameter bindings (inline or ``.ssv``).
+Variants of a loop are ``.ssv`` files under ``variants/`` whose parameter
+names are ``component.variable``; they are applied on request (``--variant``).
+"""
+from __future__ import annotations
+
+import fnmatch
+import math
+import os
+import shutil
+import tempfile
+import zipfile
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from lxml import etree
+
+from aicosim.errors import UserError
+
+NS = {
+    "ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription",
+    "ssc": "http://ssp-standard.org/SSP1/SystemStructureCommon",
+    "ssv": "http://ssp-standard.org/SSP1/SystemStructureParameterValues",
+    "osp": "http://opensimulationplatform.com/SSP/OSPAnnotations",
+}
+OSP_TYPE = "com.opensimulationplatform"
+_KIND_OF_CAUSALITY = {"input": "input", "output": "output", "parameter": "parameter",
+                      "calculatedParameter": "calculatedParameter"}
+
+
+def _schema(name: str) -> etree.XMLSchema:
+    import fmpy.ssp.ssd
+
+    path = Path(fmpy.ssp.ssd.__file__).parent / "schema" / name
+    return etree.XMLSchema(file=str(path))
+
+
+_SCHEMAS: dict[str, etree.XMLSchema] = {}
+
+
+def _validate(tree, schema_name: str, where: str) -> None:
+    schema = _SCHEMAS.get(schema_name)
+    if schema is None:
+        schema = _SCHEMAS[schema_name] = _schema(schema_name)
+    if not schema.validate(tree):
+        lines = [f"  line {e.line}: {e.message}" for e in schema.error_log]
+        raise UserError(f"{where}: does not validate against the SSP 1.0 schema "
+                        f"({schema_name}):\n" + "\n".join(lines))
+
+
+def _parse(path: Path, where: str):
+    try:
+        return etree.parse(str(path))
+    except OSError as e:
+        raise UserError(f"{where}: cannot read: {e}") from e
+    except etree.XMLSyntaxError as e:
+        raise UserError(f"{where}: malformed XML: {e}") from e
+
+
+def validate_ssd_schema(ssd: Path, where: str | None = None):
+    """Parse and schema-validate an SSD file; return the lxml tree."""
+    where = where or str(ssd)
+    tree = _parse(ssd, where)
+    _validate(tree, "SystemStructureDescription.xsd", where)
+    return tree
+
+
+# ------------------------------------------------------------------ model
+@dataclass
+class ComponentSpec:
+    name: str
+    source: str
+    fmu: Path
+    md: object                      # fmpy ModelDescription
+    line: int
+    variables: dict = field(default_factory=dict)      # name -> fmpy ModelVariable
+    connectors: dict = field(default_factory=dict)     # name -> kind
+    values: dict = field(default_factory=dict)         # name -> (python value, origin)
+    step_hint: float | None = None
+    step_multiple: int = 1
+
+    @property
+    def model_name(self) -> str:
+        return self.md.coSimulation.modelIdentifier
+
+    def output_dependencies(self) -> dict[str, list[str] | None]:
+        """Output name -> names of the inputs it depends on (None: all, per FMI)."""
+        deps = {}
+        for u in self.md.outputs:
+            deps[u.variable.name] = (None if u.dependencies is None
+                                     else [v.name for v in u.dependencies])
+        return deps
+
+
+@dataclass
+class ConnectionSpec:
+    src: tuple[str, str]
+    dst: tuple[str, str]
+    factor: float = 1.0
+    offset: float = 0.0
+    line: int = 0
+
+    def __str__(self) -> str:
+        return f"{self.src[0]}.{self.src[1]} -> {self.dst[0]}.{self.dst[1]}"
+
+
+@dataclass
+class SystemSpec:
+    name: str
+    path: Path
+    ssd: str                       # display name of the SSD file
+    components: list[ComponentSpec]
+    connections: list[ConnectionSpec]
+    start_time: float = 0.0
+    stop_time: float | None = None
+    step_size: float | None = None
+    variants: dict[str, Path] = field(default_factory=dict)
+    description: str | None = None
+    ssd_file: Path | None = None   # the SSD on disk (inside the extracted archive for an .ssp)
+    _tmp: str | None = None
+
+    def component(self, name: str) -> ComponentSpec:
+        for c in self.components:
+            if c.name == name:
+                return c
+        raise UserError(f"{self.ssd}: no component named {name!r} "
+                        f"(components: {', '.join(c.name for c in self.components)})")
+
+    def close(self) -> None:
+        if self._tmp:
+            shutil.rmtree(self._tmp, ignore_errors=True)
+            self._tmp = None
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+    def __del__(self):
+        self.close()
+
+
+# -------------------------------------------------------------- values
+def parse_value(text: str, var, where: str):
+    """Convert a textual value to the Python type of an FMU variable."""
+    t = var.type
+    s = str(text).strip()
+    try:
+        if t == "Real":
+            v = float(s)
+            if not math.isfinite(v):
+                raise ValueError
+            return v
+        if t in ("Integer", "Enumeration"):
+            f = float(s)
+            if f != int(f):
+                raise ValueError
+            return int(f)
+        if t == "Boolean":
+            low = s.lower()
+            if low in ("true", "1"):
+                return True
+            if low in ("false", "0"):
+                return False
+            raise ValueError
+        return s
+    except (ValueError, OverflowError):
+        kind = {"Real": "a finite number", "Integer": "an integer", "Enumeration": "an integer",
+                "Boolean": "true or false"}.get(t, "a string")
+        raise UserError(f"{where}: value {text!r} for {var.name} is not {kind}") from None
+
+
+def _settable(var) -> bool:
+    return var.causality in ("parameter", "input") and var.variability != "constant"
+
+
+def _parameter_set(ps, where: str) -> list[tuple[str, str, str, int]]:
+    """(name, type, value, line) of an ssv:ParameterSet element."""
+    out = []
+    for p in ps.iterfind("ssv:Parameters/ssv:Parameter", NS):
+        for child in p:
+            if not isinstance(child.tag, str):
+                continue
+            typ = etree.QName(child).localname
+            if typ in ("Real", "Integer", "Boolean", "String", "Enumeration"):
+                out.append((p.get("name"), typ, child.get("value"), p.sourceline))
+                break
+        else:
+            raise UserError(f"{where} line {p.sourceline}: parameter {p.get('name')!r} has no "
+                            "supported value element (Real, Integer, Boolean, String, Enumeration)")
+    return out
+
+
+def read_ssv(path: Path, where: str) -> list[tuple[str, str, str, int]]:
+    tree = _parse(path, where)
+    _validate(tree, "SystemStructureParameterValues.xsd", where)
+    return _parameter_set(tree.getroot(), where)
+
+
+def apply_value(comp: ComponentSpec, name: str, text: str, origin: str) -> None:
+    var = comp.variables.get(name)
+    if var is None:
+        raise UserError(f"{origin}: component {comp.name!r} ({comp.model_name}) has no variable "
+                        f"{name!r}{_did_you_mean(name, comp.variables)}")
+    if not _settable(var):
+        raise UserError(f"{origin}: {comp.name}.{name} has causality {var.causality!r} and "
+                        f"variability {var.variability!r}; only parameters and inputs can be set")
+    comp.values[name] = (parse_value(text, var, origin), origin)
+
+
+def _did_you_mean(name: str, choices) -> str:
+    import difflib
+
+    close = difflib.get_close_matches(name, list(choices), n=3)
+    return f" (did you mean {', '.join(close)}?)" if close else ""
+
+
+# ------------------------------------------------------------- loading
+def find_loop(path: str | os.PathLike, loop_roots: list[Path] | None = None) -> Path:
+    """Resolve a loop argument: an .ssp file, a folder with SystemStructure.ssd, or a loop name."""
+    p = Path(path)
+    if p.is_file() or (p.is_dir() and (p / "SystemStructure.ssd").is_file()):
+        return p
+    for r in loop_roots or []:
+        if (r / str(path) / "SystemStructure.ssd").is_file():
+            return r / str(path)
+    if p.is_dir():
+        raise UserError(f"{p}: folder has no SystemStructure.ssd")
+    raise UserError(f"{path}: no such .ssp file, loop folder or loop name")
+
+
+def load_system(path: str | os.PathLike, *, fmu_dirs: list[Path] | None = None,
+                variant: str | None = None, overrides: list[str] | None = None) -> SystemSpec:
+    """Load and check a loop.
+
+    ``path`` is an ``.ssp`` archive or a folder holding ``SystemStructure.ssd``.
+    In a folder, a component source ``resources/X.fmu`` that is not present is
+    looked up as ``X.fmu`` in ``fmu_dirs`` (the built FMUs), so a source loop
+    folder runs without packing.  ``variant`` names a ``variants/<name>.ssv``
+    of the loop; ``overrides`` are ``component.variable=value`` strings
+    (applied last).
+    """
+    path = Path(path)
+    tmp = None
+    if path.is_file():
+        if not zipfile.is_zipfile(path):
+            raise UserError(f"{path}: not an SSP archive (not a zip file)")
+        tmp = tempfile.mkdtemp(prefix="aicosim_ssp_")
+        try:
+            with zipfile.ZipFile(path) as zf:
+                if "SystemStructure.ssd" not in zf.namelist():
+                    raise UserError(f"{path}: archive has no SystemStructure.ssd at its root")
+                zf.extractall(tmp)
+        except UserError:
+            shutil.rmtree(tmp, ignore_errors=True)
+            raise
+        folder = Path(tmp)
+        ssd_name = f"{path}!SystemStructure.ssd"
+    elif path.is_dir():
+        folder = path
+        ssd_name = str(path / "SystemStructure.ssd")
+        if not (folder / "SystemStructure.ssd").is_file():
+            raise UserError(f"{path}: folder has no SystemStructure.ssd")
+    else:
+        raise UserError(f"{path}: no such file or folder")
+    try:
+        system = _load_folder(folder, path, ssd_name, fmu_dirs or [])
+        system._tmp = tmp
+        tmp = None
+        if variant is not None:
+            apply_variant(system, variant)
+        for o in overrides or []:
+            apply_override(system, o)
+        check_inputs(system)
+        return system
+    finally:
+        if tmp is not None:
+            shutil.rmtree(tmp, ignore_errors=True)
+
+
+def _load_folder(folder: Path, path: Path, ssd_name: str, fmu_dirs: list[Path]) -> SystemSpec:
+    tree = validate_ssd_schema(folder / "SystemStructure.ssd", ssd_name)
+    root = tree.getroot()
+    systems = root.findall("ssd:System", NS)
+    system_el = systems[0]
+    if system_el.find("ssd:Elements/ssd:System", NS) is not None:
+        raise UserError(f"{ssd_name} line {system_el.sourceline}: nested systems are not supported "
+                        "(aicosim and the external importers it is checked against accept one flat system)")
+    if system_el.find("ssd:Connectors", NS) is not None:
+        raise UserError(f"{ssd_name} line {system_el.sourceline}: system-level connectors are not "
+                        "supported; connect FMU to FMU")
+
+    start, stop, step = 0.0, None, None
+    de = root.find("ssd:DefaultExperiment", NS)
+    if de is not None:
+        start = float(de.get("startTime", 0.0))
+        stop = float(de.get("stopTime")) if de.get("stopTime") is not None else None
+        for fsa in de.iterfind("ssd:Annotations/ssc:Annotation/osp:Algorithm/osp:FixedStepAlgorithm", NS):
+            step = float(fsa.get("baseStepSize"))
+
+    components: list[ComponentSpec] = []
+    seen: set[str] = set()
+    for el in system_el.iterfind("ssd:Elements/*", NS):
+        tag = etree.QName(el).localname
+        if tag != "Component":
+            raise UserError(f"{ssd_name} line {el.sourceline}: element ssd:{tag} is not supported "
+                            "(only FMU components)")
+        name, source = el.get("name"), el.get("source")
+        where = f"{ssd_name} line {el.sourceline}: component {name!r}"
+        if name in seen:
+            raise UserError(f"{where}: duplicate component name")
+        seen.add(name)
+        if el.get("type", "application/x-fmu-sharedlibrary") != "application/x-fmu-sharedlibrary":
+            raise UserError(f"{where}: type {el.get('type')!r} is not supported (FMUs only)")
+        fmu = _resolve_source(folder, source, fmu_dirs, where)
+        md = _read_md(fmu, f"{where}: FMU {source}")
+        if md.coSimulation is None:
+            raise UserError(f"{where}: FMU {source} does not support co-simulation")
+        if md.fmiVersion != "2.0":
+            raise UserError(f"{where}: FMU {source} is FMI {md.fmiVersion}; aicosim runs FMI 2.0 FMUs")
+        comp = ComponentSpec(name=name, source=source, fmu=fmu, md=md, line=el.sourceline,
+                             variables={v.name: v for v in md.modelVariables})
+        for c in el.iterfind("ssd:Connectors/ssd:Connector", NS):
+            _check_connector(comp, c, ssd_name)
+        for b in el.iterfind("ssd:ParameterBindings/ssd:ParameterBinding", NS):
+            _apply_binding(comp, b, folder, ssd_name)
+        for hint in el.iterfind("ssd:Annotations/ssc:Annotation/osp:StepSizeHint", NS):
+            comp.step_hint = float(hint.get("value"))
+        components.append(comp)
+
+    by_name = {c.name: c for c in components}
+    connections = []
+    fed: dict[tuple[str, str], ConnectionSpec] = {}
+    for el in system_el.iterfind("ssd:Connections/ssd:Connection", NS):
+        conn = _check_connection(el, by_name, ssd_name)
+        if conn.dst in fed:
+            raise UserError(f"{ssd_name} line {el.sourceline}: input {conn.dst[0]}.{conn.dst[1]} is "
+                            f"already connected (line {fed[conn.dst].line}); an input takes one connection")
+        fed[conn.dst] = conn
+        connections.append(conn)
+
+    variants = {}
+    vdir = folder / "variants"
+    if vdir.is_dir():
+        variants = {p.stem: p for p in sorted(vdir.glob("*.ssv"))}
+    system = SystemSpec(name=root.get("name") or path.stem, path=path, ssd=ssd_name,
+                        components=components, connections=connections, start_time=start,
+                        stop_time=stop, step_size=step, variants=variants,
+                        description=system_el.get("description") or root.get("description"),
+                        ssd_file=folder / "SystemStructure.ssd")
+    return system
+
+
+def _read_md(fmu: Path, where: str):
+    """Read and validate a modelDescription.
+
+    The one FMI violation tolerated is an input without a start value (common
+    in third-party FMUs): such an FMU is loaded, and :func:`check_inputs`
+    refuses it only if that input is left unconnected and unset.
+    """
+    from fmpy import read_model_description
+    from fmpy.model_description import ValidationError
+
+    try:
+        return read_model_description(str(fmu), validate=True)
+    except ValidationError as e:
+        problems = list(e.problems)
+        if problems and all(p.endswith("has no start value.") for p in problems):
+            md = read_model_description(str(fmu), validate=False)
+            missing = {v.name for v in md.modelVariables if v.start is None and v.causality == "input"}
+            if all(any(f'"{n}"' in p for n in missing) for p in problems):
+                return md
+        raise UserError(f"{where}: invalid modelDescription.xml:\n" + "\n".join("  " + p for p in problems)) from None
+    except Exception as e:  # noqa: BLE001 - fmpy raises plain exceptions
+        raise UserError(f"{where}: cannot read its modelDescription.xml: {e}") from e
+
+
+def _resolve_source(folder: Path, source: str, fmu_dirs: list[Path], where: str) -> Path:
+    if source is None or "://" in source:
+        raise UserError(f"{where}: source {source!r} must be a relative path such as resources/X.fmu")
+    local = folder / source
+    if local.is_file():
+        return local
+    for d in fmu_dirs:
+        cand = Path(d) / Path(source).name
+        if cand.is_file():
+            return cand
+    looked = [str(local)] + [str(Path(d) / Path(source).name) for d in fmu_dirs]
+    raise UserError(f"{where}: FMU {source} not found (looked at {', '.join(looked)})")
+
+
+def _check_connector(comp: ComponentSpec, c, ssd_name: str) -> None:
+    name, kind = c.get("name"), c.get("kind")
+    where = f"{ssd_name} line {c.sourceline}: connector {comp.name}.{name}"
+    var = comp.variables.get(name)
+    if var is None:
+        raise UserError(f"{where}: FMU {comp.model_name} has no variable {name!r}"
+                        f"{_did_you_mean(name, comp.variables)}")
+    expected = _KIND_OF_CAUSALITY.get(var.causality)
+    if kind != expected:
+        raise UserError(f"{where}: kind {kind!r} does not match the variable's causality "
+                        f"{var.causality!r}")
+    for child in c:
+        if isinstance(child.tag, str) and etree.QName(child).namespace == NS["ssc"]:
+            typ = etree.QName(child).localname
+            if typ != var.type:
+                raise UserError(f"{where}: connector type {typ} does not match the variable's type {var.type}")
+    comp.connectors[name] = kind
+
+
+def _apply_binding(comp: ComponentSpec, b, folder: Path, ssd_name: str) -> None:
+    if b.get("prefix"):
+        raise UserError(f"{ssd_name} line {b.sourceline}: parameter binding prefixes are not supported; "
+                        "use unprefixed names in a component-level binding")
+    if b.find("ssd:ParameterMapping", NS) is not None:
+        raise UserError(f"{ssd_name} line {b.sourceline}: parameter mappings are not supported")
+    source = b.get("source")
+    if source is not None:
+        ssv = folder / source
+        where = f"{ssd_name} line {b.sourceline}: {source}"
+        entries = read_ssv(ssv, where)
+        origin_file = f"{source}"
+    else:
+        where = f"{ssd_name} line {b.sourceline}"
+        entries = []
+        for ps in b.iterfind("ssd:ParameterValues/ssv:ParameterSet", NS):
+            entries += _parameter_set(ps, ssd_name)
+        origin_file = ssd_name
+    for name, _typ, value, line in entries:
+        apply_value(comp, name, value, f"{origin_file} line {line} ({comp.name})")
+
+
+def _check_connection(el, by_name: dict[str, ComponentSpec], ssd_name: str) -> ConnectionSpec:
+    se, sc, ee, ec = (el.get(a) for a in ("startElement", "startConnector", "endElement", "endConnector"))
+    where = f"{ssd_name} line {el.sourceline}: connection {se}.{sc} -> {ee}.{ec}"
+    if se is None or ee is None:
+        raise UserError(f"{where}: connections to the system boundary are not supported")
+    ends = []
+    for comp_name, conn_name, role in ((se, sc, "start"), (ee, ec, "end")):
+        comp = by_name.get(comp_name)
+        if comp is None:
+            raise UserError(f"{where}: no component named {comp_name!r}"
+                            f"{_did_you_mean(comp_name, by_name)}")
+        var = comp.variables.get(conn_name)
+        if var is None:
+            raise UserError(f"{where}: component {comp_name!r} ({comp.model_name}) has no variable "
+                            f"{conn_name!r}{_did_you_mean(conn_name, comp.variables)}")
+        if conn_name not in comp.connectors:
+            raise UserError(f"{where}: {comp_name}.{conn_name} is not declared as a connector of "
+                            f"component {comp_name!r} (external importers require it)")
+        ends.append(var)
+    src, dst = ends
+    if src.causality != "output":
+        raise UserError(f"{where}: the start {se}.{sc} has causality {src.causality!r}; "
+                        "a connection must start at an output")
+    if dst.causality != "input":
+        raise UserError(f"{where}: the end {ee}.{ec} has causality {dst.causality!r}; "
+                        "a connection must end at an input")
+    if src.type != dst.type:
+        raise UserError(f"{where}: type mismatch: {se}.{sc} is {src.type}, {ee}.{ec} is {dst.type}")
+    if src.type != "Real":
+        raise UserError(f"{where}: {src.type} connections are not supported (aicosim connects Real signals)")
+    factor, offset = 1.0, 0.0
+    lt = el.find("ssc:LinearTransformation", NS)
+    if lt is not None:
+        factor = float(lt.get("factor", 1.0))
+        offset = float(lt.get("offset", 0.0))
+    return ConnectionSpec((se, sc), (ee, ec), factor, offset, el.sourceline)
+
+
+def apply_variant(system: SystemSpec, variant: str) -> None:
+    ssv = system.variants.get(variant)
+    if ssv is None:
+        have = ", ".join(system.variants) or "none"
+        raise UserError(f"{system.path}: no variant {variant!r} (variants: {have})")
+    where = f"{system.path}: variants/{ssv.name}"
+    for name, _typ, value, line in read_ssv(ssv, where):
+        comp_name, _, var = name.partition(".")
+        if not var:
+            raise UserError(f"{where} line {line}: parameter name {name!r} must be component.variable")
+        apply_value(system.component(comp_name), var, value, f"{where} line {line}")
+
+
+def apply_override(system: SystemSpec, text: str) -> None:
+    """Apply ``component.variable=value`` (the CLI's ``--set``)."""
+    target, eq, value = text.partition("=")
+    comp_name, dot, var = target.strip().partition(".")
+    if not eq or not dot or not var or not value.strip():
+        raise UserError(f"--set {text!r}: expected component.variable=value")
+    apply_value(system.component(comp_name), var, value, f"--set {text}")
+
+
+def check_inputs(system: SystemSpec) -> None:
+    """Every unconnected input needs a start value (from the FMU, a binding or --set)."""
+    connected = {c.dst for c in system.connections}
+    for comp in system.components:
+        for v in comp.md.modelVariables:
+            if v.causality == "input" and (comp.name, v.name) not in connected:
+                if v.start is None and v.name not in comp.values:
+                    raise UserError(f"{system.ssd} line {comp.line}: input {comp.name}.{v.name} is not "
+                                    "connected and has no start value; connect it or set it "
+                                    f"(--set {comp.name}.{v.name}=VALUE)")
+
+
+def check_timing(system: SystemSpec, start: float, stop: float, step: float) -> tuple[int, dict[str, int]]:
+    """Number of base steps and the step multiple of each component; UserError if inconsistent."""
+    if not (math.isfinite(start) and math.isfinite(stop) and math.isfinite(step)):
+        raise UserError("start time, stop time and step size must be finite numbers")
+    if step <= 0:
+        raise UserError(f"step size must be > 0 (got {step:g})")
+    if stop <= start:
+        raise UserError(f"stop time {stop:g} must be after start time {start:g}")
+    n = (stop - start) / step
+    steps = round(n)
+    if steps < 1 or abs(n - steps) > 1e-9 * max(1.0, n):
+        raise UserError(f"step size {step:g} does not divide the interval [{start:g}, {stop:g}] "
+                        f"({n:.6g} steps)")
+    multiples = {}
+    for c in system.components:
+        m = 1
+        if c.step_hint is not None:
+            r = c.step_hint / step
+            m = round(r)
+            if m < 1 or abs(r - m) > 1e-9 * max(1.0, r):
+                raise UserError(f"{system.ssd} line {c.line}: component {c.name!r}: step size hint "
+                                f"{c.step_hint:g} s is not a whole multiple of the base step {step:g} s")
+        multiples[c.name] = m
+    return steps, multiples
+
+
+def match_variables(system: SystemSpec, patterns: list[str]) -> list[tuple[str, str]]:
+    """(component, variable) pairs of Real inputs/outputs matching glob patterns on ``comp.var``.
+
+    ``*`` and ``?`` are wildcards; brackets are literal, so ``arm.q[*]`` matches
+    ``arm.q[1]``, ``arm.q[2]``, ...
+    """
+    found: list[tuple[str, str]] = []
+    for raw in patterns:
+        pat = raw.replace("[", "[[]")
+        hits = [(c.name, v.name) for c in system.components for v in c.md.modelVariables
+                if v.type == "Real" and v.causality in ("input", "output")
+                and fnmatch.fnmatchcase(f"{c.name}.{v.name}", pat)]
+        if not hits:
+            raise UserError(f"--record {raw!r} matches no Real input or output "
+                            "(variables are named component.variable)")
+        found += [h for h in hits if h not in found]
+    return found

@@ -1,0 +1,516 @@
+"""Stepping: the execution of a loaded system (owns instances, time and the value bus).
+
+Semantics (design principle 5):
+
+* **Fixed communication step, integer time.**  Time is ``start + tick * h``
+  for an integer ``tick``: no drift from adding floats.  A component with
+  step-size hint ``m * h`` (OSP ``StepSizeHint``) steps at ticks that are
+  multiples of ``m`` with step size ``m * h``.
+* **Gauss-Seidel** (default): components step in the order of
+  :mod:`aicosim.ordering`; each reads its inputs from the bus just before
+  it steps, so it sees the new value of every upstream feedthrough output and
+  the old (time ``t``) value of every state output.  A discrete controller
+  before a plant gives the usual digital loop: ``u_k = f(r_k, y_k)`` held over
+  ``[t_k, t_k+1)``.  A slow component's outputs are visible to the others as
+  soon as it has stepped.
+* **Jacobi** (``algorithm="jacobi"``): every stepping component is given the
+  inputs transferred at the end of the previous macro step, all step, then
+  outputs are transferred.  This is libcosim's fixed-step algorithm,
+  decimation included: the outputs of a component with multiple ``m`` are
+  read when its interval ends (ticks that are multiples of ``m``), and a
+  connection between components with multiples ``a`` and ``b`` transfers at
+  ticks that are multiples of ``lcm(a, b)``.  Every connection carries one
+  (base or slow) sample of delay.
+* **Initialisation** (both algorithms): parameters and start values are set
+  before ``fmi2EnterInitializationMode``; then, as libcosim does, N rounds
+  (N = number of components) of "set connected inputs, get outputs" in
+  initialisation mode propagate initial values along feedthrough chains;
+  then every component exits initialisation mode, outputs are read and all
+  connections transfer once.  The first recorded row (``tick = 0``) holds
+  these initial values.
+* **Recording**: after every macro step, the row for the new time
+  ``t + h``: outputs as read after the step (a feedthrough output is the
+  value held over the step just taken), inputs as the values used in that
+  step.  This is also what libcosim's time-series observer records.
+
+The hot loop keeps per-component value-reference arrays and pointers into
+one ctypes ``double`` array (the bus: each component's connected inputs and
+its connected or recorded outputs, contiguous), so each stepping component
+costs exactly one ``fmi2SetReal`` (if it has connected inputs), one
+``fmi2DoStep`` and one ``fmi2GetReal``, plus one element copy per incoming
+connection; every returned status is checked.
+"""
+from __future__ import annotations
+
+import ctypes
+import math
+import shutil
+import tempfile
+import time as _time
+from ctypes import POINTER, c_double
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from aicosim.errors import SimulationError, UserError
+from aicosim.fmi import FMUCallFailed, Instance, LogSink, vr_array
+from aicosim.loading import SystemSpec, check_timing, match_variables
+from aicosim.observing import Recorder
+from aicosim.ordering import gauss_seidel_order
+
+ALGORITHMS = ("gauss-seidel", "jacobi")
+
+
+@dataclass
+class _Plan:
+    """What the hot loop needs for one component."""
+
+    name: str
+    inst: Instance
+    m: int
+    h: float
+    copies: tuple            # ((dst, src), ...) bus indices
+    tcopies: tuple           # ((dst, src, factor, offset), ...)
+    n_in: int
+    in_vr: object
+    in_ptr: object
+    n_out: int
+    out_vr: object
+    out_ptr: object
+
+
+@dataclass
+class RealTimeReport:
+    factor: float
+    steps: int = 0
+    overruns: int = 0
+    max_late: float = 0.0
+    wall: float = 0.0
+
+    def __str__(self) -> str:
+        return (f"real time x{self.factor:g}: {self.steps} steps in {self.wall:.3f} s wall, "
+                f"{self.overruns} overruns (steps finished after their deadline), "
+                f"largest lateness {self.max_late * 1e3:.3f} ms")
+
+
+@dataclass
+class Snapshot:
+    tick: int
+    states: dict
+    bus: np.ndarray
+    rows: int
+    fill: int = 0
+    _freed: bool = field(default=False, repr=False)
+
+
+class Execution:
+    """A co-simulation of one system: instantiate, initialise, step, observe, terminate.
+
+    Use as a context manager or call :meth:`close`.
+    """
+
+    def __init__(self, system: SystemSpec, *, algorithm: str = "gauss-seidel",
+                 start_time: float | None = None, stop_time: float | None = None,
+                 step_size: float | None = None, record: list[str] | None = None):
+        if algorithm not in ALGORITHMS:
+            raise UserError(f"unknown algorithm {algorithm!r} (choose {' or '.join(ALGORITHMS)})")
+        self.system = system
+        self.algorithm = algorithm
+        self.start = system.start_time if start_time is None else float(start_time)
+        stop = system.stop_time if stop_time is None else stop_time
+        step = system.step_size if step_size is None else step_size
+        if stop is None:
+            raise UserError(f"{system.ssd}: no stop time in the DefaultExperiment; give --stop-time")
+        if step is None:
+            raise UserError(f"{system.ssd}: no base step size (OSP FixedStepAlgorithm annotation); "
+                            "give --step-size")
+        self.stop, self.h = float(stop), float(step)
+        self.n_steps, self.multiples = check_timing(system, self.start, self.stop, self.h)
+        self.order = (gauss_seidel_order(system).names if algorithm == "gauss-seidel"
+                      else [c.name for c in system.components])
+        self.tick = 0
+        self.instances: dict[str, Instance] = {}
+        self._tmp = tempfile.mkdtemp(prefix="aicosim_run_")
+        self.sink = LogSink()
+        self._initialized = False
+        self.real_time: RealTimeReport | None = None
+        try:
+            self._layout(record)
+            unzipped: dict = {}
+            for c in system.components:
+                try:
+                    self.instances[c.name] = Instance(c, Path(self._tmp), self.sink, unzipped)
+                except Exception as e:  # noqa: BLE001 - fmpy raises plain exceptions
+                    raise UserError(f"{system.ssd} line {c.line}: component {c.name!r}: cannot "
+                                    f"instantiate FMU {c.source}: {e}") from e
+            self._plans = {c.name: self._plan(c) for c in system.components}
+        except BaseException:
+            self.close()
+            raise
+
+    # ------------------------------------------------------------- layout
+    def _layout(self, record: list[str] | None) -> None:
+        sys_ = self.system
+        if record:
+            rec_pairs = match_variables(sys_, record)
+        else:
+            rec_pairs = [(c.name, n) for c in sys_.components for n in c.connectors
+                         if c.variables[n].type == "Real" and c.variables[n].causality in ("input", "output")]
+        connected_in = {conn.dst for conn in sys_.connections}
+        sources = {conn.src for conn in sys_.connections}
+        rec_set = set(rec_pairs)
+        index: dict[tuple[str, str], int] = {}
+        self._segments: dict[str, tuple[list[str], list[str]]] = {}
+        pos = 0
+        for c in sys_.components:
+            ins = [v.name for v in c.md.modelVariables if v.causality == "input" and (c.name, v.name) in connected_in]
+            outs = [v.name for v in c.md.modelVariables if v.causality == "output" and v.type == "Real"
+                    and ((c.name, v.name) in sources or (c.name, v.name) in rec_set)]
+            for n in ins + outs:
+                index[(c.name, n)] = pos
+                pos += 1
+            self._segments[c.name] = (ins, outs)
+        # recorded inputs that are not connected hold their start value: static bus entries
+        self._static: list[tuple[int, str, str]] = []
+        for pair in rec_pairs:
+            if pair not in index:
+                index[pair] = pos
+                self._static.append((pos, *pair))
+                pos += 1
+        self.index = index
+        self.bus = (c_double * max(pos, 1))()
+        self.bus_np = np.frombuffer(self.bus, dtype=np.float64)[:pos]
+        self.record_names = [f"{c}.{v}" for c, v in rec_pairs]
+        self.recorder = Recorder(self.record_names, [index[p] for p in rec_pairs], self.bus_np,
+                                 self.n_steps + 1)
+        self._names_of_column = {i: f"{c}.{v}" for (c, v), i in index.items()}
+
+    def _ptr(self, offset: int):
+        return ctypes.cast(ctypes.addressof(self.bus) + 8 * offset, POINTER(c_double))
+
+    def _plan(self, c) -> _Plan:
+        ins, outs = self._segments[c.name]
+        inst = self.instances[c.name]
+        copies, tcopies = [], []
+        for conn in self.system.connections:
+            if conn.dst[0] == c.name:
+                d, s = self.index[conn.dst], self.index[conn.src]
+                if conn.factor == 1.0 and conn.offset == 0.0:
+                    copies.append((d, s))
+                else:
+                    tcopies.append((d, s, conn.factor, conn.offset))
+        m = self.multiples[c.name]
+        in0 = self.index[(c.name, ins[0])] if ins else 0
+        out0 = self.index[(c.name, outs[0])] if outs else 0
+        return _Plan(c.name, inst, m, m * self.h, tuple(copies), tuple(tcopies),
+                     len(ins), vr_array([c.variables[n].valueReference for n in ins]), self._ptr(in0),
+                     len(outs), vr_array([c.variables[n].valueReference for n in outs]), self._ptr(out0))
+
+    # ---------------------------------------------------------- failures
+    def _fail(self, message: str, *, time: float, component: str | None = None, variable: str | None = None):
+        """Raise SimulationError with the rows recorded so far (non-finite values found first)."""
+        bad = self.recorder.flush()
+        if bad is not None:
+            raise self._nonfinite(bad, later=f"then: {message}")
+        raise SimulationError(message, time=time, component=component, variable=variable,
+                              result=self.recorder.result(self.start, self.h))
+
+    def _nonfinite(self, bad, later: str | None = None) -> SimulationError:
+        row_tick, column, value = bad
+        t = self.start + row_tick * self.h
+        name = self._names_of_column.get(column, f"column {column}")
+        comp, _, var = name.partition(".")
+        msg = (f"{name} became {value} at t = {t:.9g} s (tick {row_tick}); the run stopped there. "
+               f"Results up to t = {t - self.h:.9g} s are kept.")
+        if later:
+            msg += f" ({later})"
+        return SimulationError(msg, time=t, component=comp, variable=var,
+                               result=self.recorder.result(self.start, self.h))
+
+    def _call_failed(self, e: FMUCallFailed, t: float):
+        return f"component {e.instance.name!r} ({e.instance.spec.model_name}) at t = {t:.9g} s: {e}"
+
+    # ------------------------------------------------------ initialisation
+    def initialize(self) -> None:
+        sys_ = self.system
+        t0 = self.start
+        phase = "setting parameters"
+        try:
+            for c in sys_.components:
+                inst = self.instances[c.name]
+                if c.values:
+                    inst.set_values({n: v for n, (v, _o) in c.values.items()})
+            phase = "setupExperiment / enterInitializationMode"
+            for c in sys_.components:
+                inst = self.instances[c.name]
+                inst.call("setupExperiment", None, t0, None)
+                inst.call("enterInitializationMode")
+            phase = "initialisation exchange"
+            order = [self._plans[n] for n in self.order]
+            for _ in range(len(order)):
+                for p in order:
+                    self._exchange(p)
+            phase = "exitInitializationMode"
+            for p in order:
+                self._set_inputs(p)
+                p.inst.call("exitInitializationMode")
+            phase = "reading initial outputs"
+            for p in order:
+                self._get_outputs(p)
+            for p in order:
+                self._transfer(p)
+        except FMUCallFailed as e:
+            raise UserError(f"{sys_.ssd}: initialisation failed ({phase}) in component "
+                            f"{e.instance.name!r} ({e.instance.spec.model_name}): {e}") from None
+        for pos, comp, var in self._static:
+            c = sys_.component(comp)
+            v = c.values.get(var, (None,))[0]
+            self.bus[pos] = float(v if v is not None else (c.variables[var].start or 0.0))
+        self._initialized = True
+        self.tick = 0
+        self.recorder.sample(0)
+        bad = self.recorder.flush()
+        if bad is not None:
+            raise self._nonfinite(bad)
+
+    def _transfer(self, p: _Plan) -> None:
+        bus = self.bus
+        for d, s in p.copies:
+            bus[d] = bus[s]
+        for d, s, f, o in p.tcopies:
+            bus[d] = f * bus[s] + o
+
+    def _set_inputs(self, p: _Plan) -> None:
+        self._transfer(p)
+        if p.n_in:
+            st = p.inst.raw_set_real(p.inst.component, p.in_vr, p.n_in, p.in_ptr)
+            if st > 1:
+                raise FMUCallFailed(p.inst, "fmi2SetReal", st)
+
+    def _get_outputs(self, p: _Plan) -> None:
+        if p.n_out:
+            st = p.inst.raw_get_real(p.inst.component, p.out_vr, p.n_out, p.out_ptr)
+            if st > 1:
+                raise FMUCallFailed(p.inst, "fmi2GetReal", st)
+
+    def _exchange(self, p: _Plan) -> None:
+        self._set_inputs(p)
+        self._get_outputs(p)
+
+    # ----------------------------------------------------------- stepping
+    def advance(self, ticks: int | None = None, *, progress=None, real_time: float | None = None,
+                interrupted=None) -> None:
+        """Step ``ticks`` macro steps (default: to the stop time).
+
+        ``progress(n)`` is called with the number of steps done since the
+        last call (about every 512 steps).  ``real_time`` paces the run to
+        the wall clock at that factor (1.0 = real time) and records overruns
+        in :attr:`real_time`.  ``interrupted()`` is polled at the same points;
+        when it returns True the run stops with KeyboardInterrupt at a step
+        boundary (the CLI turns Ctrl-C into this, so that the interrupt never
+        lands inside an FMU's Python code, where pythonfmu would make it fatal).
+        """
+        if not self._initialized:
+            self.initialize()
+        end = self.n_steps if ticks is None else min(self.n_steps, self.tick + int(ticks))
+        if real_time is not None:
+            if not (real_time > 0 and math.isfinite(real_time)):
+                raise UserError(f"--real-time factor must be a positive number (got {real_time})")
+            self.real_time = self.real_time or RealTimeReport(real_time)
+        jacobi = self.algorithm == "jacobi"
+        while self.tick < end:
+            stop = min(end, self.tick + 512)
+            if real_time is not None:
+                self._run_paced(stop, jacobi, real_time)
+            elif jacobi:
+                self._run_jacobi(stop)
+            else:
+                self._run_gauss_seidel(stop)
+            if progress is not None:
+                progress(self.recorder.fill)
+            bad = self.recorder.flush()
+            if bad is not None:
+                raise self._nonfinite(bad)
+            if interrupted is not None and interrupted():
+                raise KeyboardInterrupt
+
+    def _run_gauss_seidel(self, stop: int) -> None:
+        plans = [self._plans[n] for n in self.order]
+        multirate = any(p.m > 1 for p in plans)
+        rows = [(p.m, p.copies, p.tcopies, p.inst.raw_set_real, p.inst.raw_do_step, p.inst.raw_get_real,
+                 p.inst.component, p.n_in, p.in_vr, p.in_ptr, p.h, p.n_out, p.out_vr, p.out_ptr, p)
+                for p in plans]
+        bus = self.bus
+        rec = self.recorder
+        t0, h = self.start, self.h
+        k = self.tick
+        while k < stop:
+            t = t0 + k * h
+            for (m, copies, tcopies, set_real, do_step, get_real, comp, n_in, in_vr, in_ptr,
+                 hc, n_out, out_vr, out_ptr, p) in rows:
+                if multirate and k % m:
+                    continue
+                for d, s in copies:
+                    bus[d] = bus[s]
+                if tcopies:
+                    for d, s, f, o in tcopies:
+                        bus[d] = f * bus[s] + o
+                if n_in and (st := set_real(comp, in_vr, n_in, in_ptr)) > 1:
+                    self.tick = k
+                    self._fail_call(p, "fmi2SetReal", t, st)
+                if (st := do_step(comp, t, hc, 1)) > 1:
+                    self.tick = k
+                    self._fail_call(p, "fmi2DoStep", t, st)
+                if n_out and (st := get_real(comp, out_vr, n_out, out_ptr)) > 1:
+                    self.tick = k
+                    self._fail_call(p, "fmi2GetReal", t, st)
+            k += 1
+            rec.sample(k)
+        self.tick = k
+
+    def _run_jacobi(self, stop: int) -> None:
+        plans = [self._plans[n] for n in self.order]
+        groups = self._jacobi_groups(plans)
+        bus = self.bus
+        rec = self.recorder
+        t0, h = self.start, self.h
+        k = self.tick
+        while k < stop:
+            t = t0 + k * h
+            for p in plans:
+                if k % p.m == 0:
+                    inst = p.inst
+                    if p.n_in and (st := inst.raw_set_real(inst.component, p.in_vr, p.n_in, p.in_ptr)) > 1:
+                        self.tick = k
+                        self._fail_call(p, "fmi2SetReal", t, st)
+                    if (st := inst.raw_do_step(inst.component, t, p.h, 1)) > 1:
+                        self.tick = k
+                        self._fail_call(p, "fmi2DoStep", t, st)
+            k1 = k + 1
+            for p in plans:
+                if k1 % p.m == 0 and p.n_out:
+                    inst = p.inst
+                    if (st := inst.raw_get_real(inst.component, p.out_vr, p.n_out, p.out_ptr)) > 1:
+                        self.tick = k
+                        self._fail_call(p, "fmi2GetReal", t, st)
+            # record before transferring: a recorded input is the value used in the step just taken
+            rec.sample(k1)
+            for L, copies, tcopies in groups:
+                if k1 % L == 0:
+                    for d, s in copies:
+                        bus[d] = bus[s]
+                    for d, s, f, o in tcopies:
+                        bus[d] = f * bus[s] + o
+            k = k1
+        self.tick = k
+
+    def _jacobi_groups(self, plans):
+        by_l: dict[int, tuple[list, list]] = {}
+        mult = self.multiples
+        for conn in self.system.connections:
+            L = math.lcm(mult[conn.src[0]], mult[conn.dst[0]])
+            c, tc = by_l.setdefault(L, ([], []))
+            d, s = self.index[conn.dst], self.index[conn.src]
+            if conn.factor == 1.0 and conn.offset == 0.0:
+                c.append((d, s))
+            else:
+                tc.append((d, s, conn.factor, conn.offset))
+        return [(L, tuple(c), tuple(tc)) for L, (c, tc) in sorted(by_l.items())]
+
+    def _run_paced(self, stop: int, jacobi: bool, factor: float) -> None:
+        rt = self.real_time
+        if rt.steps == 0:
+            self._rt_origin = _time.perf_counter() - (self.tick * self.h) / factor
+        run = self._run_jacobi if jacobi else self._run_gauss_seidel
+        while self.tick < stop:
+            k = self.tick
+            run(k + 1)
+            deadline = self._rt_origin + ((k + 1) * self.h) / factor
+            now = _time.perf_counter()
+            late = now - deadline
+            rt.steps += 1
+            if late > 0:
+                rt.overruns += 1
+                rt.max_late = max(rt.max_late, late)
+            else:
+                _time.sleep(-late)
+        rt.wall = _time.perf_counter() - self._rt_origin
+
+    def _fail_call(self, p: _Plan, function: str, t: float, status: int):
+        if status >= 4:
+            p.inst.fatal = True
+        self._fail(self._call_failed(FMUCallFailed(p.inst, function, status), t), time=t, component=p.name)
+
+    # ------------------------------------------------------------ rollback
+    def save(self) -> Snapshot:
+        """Save the state of every FMU, the bus and the time (for rollback)."""
+        rows_before = self.recorder.rows + self.recorder.fill
+        try:
+            states = {n: inst.get_state() for n, inst in self.instances.items()}
+        except FMUCallFailed as e:
+            raise SimulationError(f"cannot save state: {e}") from None
+        return Snapshot(self.tick, states, self.bus_np.copy(), rows_before)
+
+    def restore(self, snap: Snapshot) -> None:
+        """Return to a saved snapshot; rows recorded after it are dropped."""
+        try:
+            for n, inst in self.instances.items():
+                inst.set_state(snap.states[n])
+        except FMUCallFailed as e:
+            raise SimulationError(f"cannot restore state: {e}") from None
+        self.bus_np[:] = snap.bus
+        self.recorder.flush()
+        self.recorder.rows = min(self.recorder.rows, snap.rows)
+        self.tick = snap.tick
+
+    def free(self, snap: Snapshot) -> None:
+        if not snap._freed:
+            for n, inst in self.instances.items():
+                if inst.alive:
+                    inst.free_state(snap.states[n])
+            snap._freed = True
+
+    # ------------------------------------------------------------- results
+    def result(self) -> np.ndarray:
+        """The recorded rows so far (structured array: time, component.variable...)."""
+        bad = self.recorder.flush()
+        if bad is not None:
+            raise self._nonfinite(bad)
+        return self.recorder.result(self.start, self.h)
+
+    def messages(self) -> list[tuple[str, int, str, str]]:
+        return list(self.sink.messages)
+
+    def close(self) -> None:
+        for inst in getattr(self, "instances", {}).values():
+            inst.terminate()
+        self.instances = {}
+        if getattr(self, "_tmp", None):
+            shutil.rmtree(self._tmp, ignore_errors=True)
+            self._tmp = None
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+
+def simulate(path, *, algorithm: str = "gauss-seidel", stop_time: float | None = None,
+             step_size: float | None = None, start_time: float | None = None,
+             overrides: list[str] | None = None, variant: str | None = None,
+             record: list[str] | None = None, fmu_dirs: list[Path] | None = None,
+             progress=None, real_time: float | None = None) -> np.ndarray:
+    """Load, run and close a loop; return the structured result array.
+
+    Raises :class:`~aicosim.errors.SimulationError` (with ``.result``) if the
+    run fails and :class:`~aicosim.errors.UserError` for bad input.
+    """
+    from aicosim.loading import load_system
+
+    with load_system(path, fmu_dirs=fmu_dirs, variant=variant, overrides=overrides) as system:
+        with Execution(system, algorithm=algorithm, start_time=start_time, stop_time=stop_time,
+                       step_size=step_size, record=record) as ex:
+            ex.advance(progress=progress, real_time=real_time)
+            return ex.result()

@@ -1,0 +1,1 @@
+"""Controller algorithms (cores, no FMI) and their FMU facades (``*_fmu.py``)."""

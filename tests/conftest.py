@@ -1,0 +1,53 @@
+"""Shared fixtures: the built test FMUs/loops and the built project FMUs/loops.
+
+Builds are incremental (hash per artefact), so these fixtures cost a few
+milliseconds when nothing changed.  Test artefacts go to ``tests/_build``;
+project artefacts to ``fmus/`` (the same place ``aicosim build`` uses).
+"""
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parent.parent
+TESTS = ROOT / "tests"
+TEST_BUILD = TESTS / "_build"
+sys.path.insert(0, str(TESTS))
+
+
+@pytest.fixture(scope="session")
+def test_build():
+    """Build tests/testfmus/*_fmu.py and tests/ssp/* into tests/_build."""
+    from aicosim.building import build
+
+    return build(ROOT, TEST_BUILD, extra_packages={"testfmus": TESTS / "testfmus"},
+                 ssp_roots=[TESTS / "ssp"])
+
+
+@pytest.fixture(scope="session")
+def project_build():
+    """Build every project FMU and loop into fmus/."""
+    from aicosim.building import build
+
+    return build(ROOT)
+
+
+@pytest.fixture
+def loop_dir(tmp_path, test_build):
+    """Factory: write a self-contained loop folder (SSD + resources/ with the named FMUs)."""
+    import shutil
+
+    from aicosim.ssdwrite import ssd_text
+
+    def make(name, comps, connections, stop=1.0, step=0.01, text=None, fmus=None):
+        folder = tmp_path / name
+        (folder / "resources").mkdir(parents=True, exist_ok=True)
+        for c in (sorted({c.fmu for c in comps}) if fmus is None else fmus):
+            shutil.copy(test_build.fmus[c], folder / "resources" / f"{c}.fmu")
+        (folder / "SystemStructure.ssd").write_text(
+            text if text is not None else ssd_text(name, comps, connections, stop=stop, step=step))
+        return folder
+
+    return make

@@ -1,0 +1,97 @@
+"""Run a built .ssp in an independent importer (libcosim) and compare with our master.
+
+libcosim (libcosimpy) is the reference: an independent C++ SSP importer whose
+fixed-step algorithm is Jacobi with decimation.  The comparison is generic:
+every variable our master records by default (every connector of the SSD) is
+recorded in libcosim too and compared sample for sample over libcosim's time
+grid (a component with a step-size hint is sampled only at its own steps).
+
+Known libcosim behaviours handled here, not in the loops:
+
+* all times are int64 nanoseconds (a float step size of 1e-3 becomes 0);
+* its Python helper for time-series samples trims the result by counting
+  zero step numbers, which drops a real sample at step 0 (or the last one);
+  we call the C function ourselves and use the count it returns;
+* only the first parameter set of each component is applied, so variants
+  (``--variant``) are not compared;
+* the real error text of a failed call is in ``get_last_error_message()``.
+"""
+from __future__ import annotations
+
+import ctypes
+from ctypes import POINTER, c_double, c_int, c_int64, c_size_t, c_uint32
+from pathlib import Path
+
+import numpy as np
+
+
+def libcosim_run(ssp: Path, step: float, stop: float, variables: list[tuple[str, str]]):
+    """Run ``ssp`` in libcosim; return {"comp.var": (steps, values)}."""
+    from libcosimpy._internal import get_last_error_message, libcosimc, wrap_function
+    from libcosimpy.CosimEnums import CosimVariableType
+    from libcosimpy.CosimExecution import CosimExecution
+    from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
+    from libcosimpy.CosimObserver import CosimObserver
+
+    log_output_level(CosimLogLevel.ERROR)
+    step_ns = int(round(step * 1e9))
+    ex = CosimExecution.from_ssp_file(str(ssp), step_size=step_ns)
+    if ex is None:
+        raise RuntimeError(f"libcosim cannot load {ssp}: {get_last_error_message()}")
+    obs = CosimObserver.create_time_series()
+    ex.add_observer(obs)
+    refs = {}
+    for comp, var in variables:
+        idx = ex.slave_index_from_instance_name(comp)
+        vr = {v.name.decode(): v.reference for v in ex.slave_variables(idx)}[var]
+        obs.start_time_series(idx, vr, CosimVariableType.REAL)
+        refs[f"{comp}.{var}"] = (idx, vr)
+    n_steps = int(round(stop / step))
+    if not ex.simulate_until(n_steps * step_ns):
+        raise RuntimeError(f"libcosim failed: {get_last_error_message()}")
+    get = wrap_function(lib=libcosimc(), funcname="cosim_observer_slave_get_real_samples", restype=c_int64,
+                        argtypes=[type(obs.ptr()), c_int, c_uint32, c_int64, c_size_t,
+                                  POINTER(c_double), POINTER(c_int64), POINTER(c_int64)])
+    out = {}
+    cap = n_steps + 2
+    for name, (idx, vr) in refs.items():
+        values = (c_double * cap)()
+        steps = (c_int64 * cap)()
+        times = (c_int64 * cap)()
+        n = get(obs.ptr(), idx, vr, 0, cap, values, steps, times)
+        if n < 0:
+            raise RuntimeError(f"libcosim samples of {name}: {get_last_error_message()}")
+        out[name] = (np.array(steps[:n]), np.array(values[:n]))
+    return out
+
+
+def compare(ours: np.ndarray, theirs: dict, rtol: float = 1e-12) -> dict[str, float]:
+    """Largest difference per column, relative to the column's magnitude; asserts <= rtol.
+
+    ``ours`` is our master's result in Jacobi mode; row i is tick i.
+    """
+    worst = {}
+    for name, (steps, values) in theirs.items():
+        assert steps.size > 0, f"libcosim recorded no samples of {name}"
+        mine = ours[name][steps]
+        scale = max(1.0, float(np.max(np.abs(mine))), float(np.max(np.abs(values))))
+        diff = float(np.max(np.abs(mine - values))) / scale
+        worst[name] = diff
+        assert diff <= rtol, (f"{name}: libcosim and aicosim differ by {diff:.3g} (relative); first "
+                              f"mismatch at step {int(steps[np.argmax(np.abs(mine - values))])}")
+    return worst
+
+
+def compare_with_libcosim(ssp: Path, rtol: float = 1e-12, stop_time: float | None = None):
+    """Run ``ssp`` in our master (Jacobi) and in libcosim; compare every recorded connector."""
+    from aicosim.loading import load_system
+    from aicosim.stepping import Execution
+
+    with load_system(ssp) as system:
+        with Execution(system, algorithm="jacobi", stop_time=stop_time) as ex:
+            ex.advance()
+            ours = ex.result()
+            step, stop = ex.h, ex.stop
+        variables = [tuple(n.split(".", 1)) for n in ours.dtype.names[1:]]
+    theirs = libcosim_run(ssp, step, stop, variables)
+    return compare(ours, theirs, rtol)

@@ -1,0 +1,119 @@
+"""The facade base as any FMI importer sees it (fmpy directly, no aicosim master)."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from fmpy import extract, read_model_description
+from fmpy.fmi1 import FMICallException
+from fmpy.fmi2 import FMU2Slave, fmi2CallbackFunctions, fmi2CallbackLoggerTYPE
+
+MESSAGES: list[tuple[str, int, str]] = []
+
+
+def _logger(env, instance, status, category, message):
+    MESSAGES.append((instance.decode(), status, message.decode()))
+
+
+_CALLBACKS = fmi2CallbackFunctions()
+_CALLBACKS.logger = fmi2CallbackLoggerTYPE(_logger)
+
+
+@pytest.fixture
+def open_fmu(test_build, tmp_path):
+    opened = []
+
+    def make(name, instance="inst"):
+        path = test_build.fmus[name]
+        md = read_model_description(str(path))
+        fmu = FMU2Slave(guid=md.guid, unzipDirectory=extract(str(path), unzipdir=str(tmp_path / instance)),
+                        modelIdentifier=name, instanceName=instance)
+        fmu.instantiate(loggingOn=True, callbacks=_CALLBACKS)
+        fmu.setupExperiment(startTime=0.0)
+        fmu.enterInitializationMode()
+        opened.append(fmu)
+        vr = {v.name: v.valueReference for v in md.modelVariables}
+        return fmu, vr
+
+    MESSAGES.clear()
+    yield make
+
+
+def test_parameter_out_of_range_is_an_fmi_error_naming_it(open_fmu):
+    fmu, vr = open_fmu("TestRanged", "r1")
+    fmu.setReal([vr["a"]], [0.0])        # a must be in (0, 10]
+    fmu.setInteger([vr["n"]], [9])       # n must be in [1, 5]
+    with pytest.raises(FMICallException) as e:
+        fmu.exitInitializationMode()
+    assert e.value.status >= 3
+    errors = [m for (i, s, m) in MESSAGES if i == "r1" and s == 3]
+    assert "[r1] invalid parameter a = 0.0: must be in (0, 10]" in errors
+    assert "[r1] invalid parameter n = 9: must be in [1, 5]" in errors
+
+
+def test_cross_parameter_check(open_fmu):
+    fmu, vr = open_fmu("TestRanged", "r2")
+    fmu.setInteger([vr["n"]], [5])
+    fmu.setReal([vr["a"]], [7.0])
+    with pytest.raises(FMICallException):
+        fmu.exitInitializationMode()
+    assert any("n = 5 needs a < 5" in m for (_i, s, m) in MESSAGES if s == 3)
+
+
+def test_valid_parameters_pass_and_outputs_follow_inputs_in_init_mode(open_fmu):
+    fmu, vr = open_fmu("TestRanged", "r3")
+    fmu.setReal([vr["a"]], [2.5])
+    fmu.setReal([vr["u"]], [4.0])
+    assert fmu.getReal([vr["y"]]) == [10.0]      # InitialUnknowns are computed in initialisation mode
+    fmu.exitInitializationMode()
+    fmu.setReal([vr["u"]], [2.0])
+    fmu.doStep(0.0, 0.1)
+    assert fmu.getReal([vr["y"]]) == [5.0]
+    assert not [m for m in MESSAGES if m[1] >= 2]
+
+
+def test_exception_in_do_step_is_an_error_with_the_traceback(open_fmu):
+    fmu, vr = open_fmu("TestRamp", "ramp")
+    fmu.setInteger([vr["fault"]], [2])
+    fmu.setReal([vr["fault_time"]], [0.2])
+    fmu.exitInitializationMode()
+    fmu.doStep(0.0, 0.1)
+    with pytest.raises(FMICallException) as e:
+        fmu.doStep(0.1, 0.1)
+    assert e.value.status >= 2
+    text = "\n".join(m for (_i, s, m) in MESSAGES if s == 3)
+    assert "[ramp] t=0.1 s: unexpected exception in do_step" in text
+    assert "ZeroDivisionError: injected test exception" in text
+    assert "Traceback (most recent call last)" in text
+
+
+def test_model_error_is_reported_as_its_message(open_fmu):
+    fmu, vr = open_fmu("TestRamp", "ramp2")
+    fmu.setInteger([vr["fault"]], [3])
+    fmu.setReal([vr["fault_time"]], [0.0])
+    fmu.exitInitializationMode()
+    with pytest.raises(FMICallException):
+        fmu.doStep(0.0, 0.1)
+    assert ("ramp2", 3, "[ramp2] t=0 s: injected model error: state left its domain") in MESSAGES
+
+
+def test_serialized_fmu_state_restores_numpy_state_exactly(open_fmu):
+    fmu, vr = open_fmu("TestWalk", "walk")
+    fmu.setReal([vr["sigma"]], [1.0])
+    fmu.exitInitializationMode()
+    xs = [vr["x[1]"], vr["x[2]"], vr["x[3]"]]
+    for i in range(5):
+        fmu.doStep(i * 0.1, 0.1)
+    state = fmu.getFMUstate()
+    blob = fmu.serializeFMUstate(state)
+    later = []
+    for i in range(5, 10):
+        fmu.doStep(i * 0.1, 0.1)
+        later.append(fmu.getReal(xs))
+    restored = fmu.deSerializeFMUstate(blob)
+    fmu.setFMUstate(restored)
+    again = []
+    for i in range(5, 10):
+        fmu.doStep(i * 0.1, 0.1)
+        again.append(fmu.getReal(xs))
+    assert np.array_equal(later, again)
+    assert np.ptp(np.array(later)[:, 0]) > 0.1
