@@ -1,0 +1,127 @@
+"""Lab hardware between a controller and a plant (cores): DAQ converters, servo amplifier, potentiometer.
+
+Parameter sets for the cards and amplifiers of the papers are in
+``plant_models.md`` (4.3, 6.2, 7.3) and in :data:`DAQ_CARDS` / :data:`AMPLIFIERS`.
+
+* :class:`Converter` - one direction of a DAQ card: saturation at the range,
+  uniform quantisation to ``bits`` over ``[vmin, vmax]`` (mid-tread: code
+  ``round((v - vmin) / lsb)``, the top code is ``vmax - lsb``), and
+  sample-and-hold (the converter is sampled when its FMU steps, and the master
+  holds the value until the next step).
+* :class:`ServoAmplifier` - voltage-mode power amplifier: gain, supply
+  saturation, optional first-order bandwidth, optional current limit.
+* :func:`potentiometer` - angle to volts by the paper's calibration.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from aicosim.core import Core
+
+#: (bits, vmin, vmax) of the converters of the papers' DAQ cards
+DAQ_CARDS = {
+    # Humusoft MF624 (LNT Sec. 6): 14-bit A/D and D/A, +-10 V (plant_models.md 4.3)
+    "MF624": {"ai": (14, -10.0, 10.0), "ao": (14, -10.0, 10.0)},
+    # Advantech PCI-1711 (A10, S05): 12-bit; A/D +-10 V; D/A 0-10 V with the internal reference,
+    # +-10 V through the external reference / interface module (plant_models.md 6.2)
+    "PCI-1711": {"ai": (12, -10.0, 10.0), "ao": (12, -10.0, 10.0)},
+}
+
+#: gain, supply, bandwidth (Hz, 0 = static), current limit (A, 0 = none)
+AMPLIFIERS = {
+    "AMC 30A8C": {"gain": 2.4, "v_supply": 24.0, "bandwidth": 0.0, "i_max": 15.0},   # plant_models.md 4.3/4.4
+    "SA150D": {"gain": 1.2, "v_supply": 12.0, "bandwidth": 0.0, "i_max": 2.0},       # plant_models.md 6.2
+}
+
+
+def quantise(v: np.ndarray, bits: int, vmin: float, vmax: float) -> np.ndarray:
+    """Saturate to [vmin, vmax] and quantise to ``bits`` (codes 0 .. 2**bits - 1)."""
+    levels = 1 << bits
+    lsb = (vmax - vmin) / levels
+    code = np.clip(np.rint((np.asarray(v, dtype=float) - vmin) / lsb), 0, levels - 1)
+    return vmin + code * lsb
+
+
+class Converter(Core):
+    """A bank of identical A/D or D/A channels."""
+
+    def __init__(self, bits: int, vmin: float, vmax: float, channels: int):
+        super().__init__()
+        self.bits, self.vmin, self.vmax, self.channels = int(bits), float(vmin), float(vmax), int(channels)
+        self.lsb = (self.vmax - self.vmin) / (1 << self.bits)
+
+    def convert(self, v: np.ndarray) -> np.ndarray:
+        out = np.zeros_like(v, dtype=float)
+        n = self.channels
+        x = v[:n]
+        if np.any((x < self.vmin) | (x > self.vmax)):
+            self.warn_once("saturation", f"a channel left the range [{self.vmin:g}, {self.vmax:g}] V "
+                                         "and was clipped")
+        out[:n] = quantise(x, self.bits, self.vmin, self.vmax)
+        return out
+
+
+class DAQ(Core):
+    """A DAQ card: a bank of D/A and a bank of A/D converters (warnings say which)."""
+
+    def __init__(self, ao: tuple[int, float, float, int], ai: tuple[int, float, float, int]):
+        super().__init__()
+        self.ao = Converter(*ao)
+        self.ai = Converter(*ai)
+
+    def _collect(self, conv: Converter, kind: str) -> None:
+        for text in conv.warnings:
+            self.warnings.append(f"{kind}: {text}")
+        conv.warnings.clear()
+        for k, n in conv.counts.items():
+            self.counts[f"{kind} {k}"] = n
+
+    def convert(self, ao_in: np.ndarray, ai_in: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        ao, ai = self.ao.convert(ao_in), self.ai.convert(ai_in)
+        if self.ao.warnings or self.ai.warnings:
+            self._collect(self.ao, "D/A")
+            self._collect(self.ai, "A/D")
+        return ao, ai
+
+
+class ServoAmplifier(Core):
+    """Voltage-mode servo amplifier.
+
+    ``v_a = clip(gain * v_cmd, -v_supply, v_supply)`` through an optional
+    first-order lag with cut-off ``bandwidth`` (Hz, exact discretisation over
+    the step), and an optional current limit: when the measured motor
+    current exceeds ``i_max`` the output is reduced by ``r_fold * (|i| - i_max)``
+    (a foldback that acts from the next sample, as the amplifier's current
+    loop would).
+    """
+
+    def __init__(self, gain: float, v_supply: float, bandwidth: float = 0.0, i_max: float = 0.0,
+                 r_fold: float = 1.0):
+        super().__init__()
+        self.gain, self.v_supply = float(gain), float(v_supply)
+        self.bandwidth, self.i_max, self.r_fold = float(bandwidth), float(i_max), float(r_fold)
+        self.v = 0.0
+
+    def step(self, v_cmd: float, current: float, h: float) -> float:
+        target = self.gain * v_cmd
+        if self.i_max > 0 and abs(current) > self.i_max:
+            target -= math.copysign(self.r_fold * (abs(current) - self.i_max), current)
+            self.warn_once("current", f"current limit {self.i_max:g} A reached")
+        target = min(self.v_supply, max(-self.v_supply, target))
+        if self.bandwidth > 0:
+            a = math.exp(-2.0 * math.pi * self.bandwidth * h)
+            self.v = a * self.v + (1.0 - a) * target
+        else:
+            self.v = target
+        return self.v
+
+    def static(self, v_cmd: float) -> float:
+        return min(self.v_supply, max(-self.v_supply, self.gain * v_cmd))
+
+
+def potentiometer(angle_rad: float, deg_per_volt: float, offset_deg: float, vmin: float, vmax: float) -> float:
+    """Volts of a linear potentiometer: (angle in degrees - offset) / calibration, within the supply."""
+    v = (math.degrees(angle_rad) - offset_deg) / deg_per_volt
+    return min(vmax, max(vmin, v))
