@@ -1,0 +1,26 @@
+"""The README's two commands stay true: CI runs exactly its test command; the main job names a real loop."""
+import re
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+def _readme_commands():
+    text = (ROOT / "README.md").read_text()
+    blocks = re.findall(r"```sh\n(.*?)\n```", text, flags=re.S)
+    return blocks[0].strip(), blocks[1].strip()
+
+
+def test_ci_runs_exactly_the_readme_test_command():
+    _, test_cmd = _readme_commands()
+    ci = [line.strip() for line in (ROOT / ".ci" / "run").read_text().splitlines()
+          if line.strip() and not line.strip().startswith("#")]
+    assert ci[-1] == test_cmd
+
+
+def test_main_job_runs_an_existing_loop_to_csv_and_plot():
+    main_cmd, _ = _readme_commands()
+    m = re.search(r"aicosim run (\S+) --output (\S+\.csv) --plot (\S+\.png)", main_cmd)
+    assert m, main_cmd
+    assert (ROOT / "ssp" / m.group(1) / "SystemStructure.ssd").is_file()
+    assert main_cmd.startswith("python3 -m pip install -e .")
