@@ -1,4 +1,4 @@
-"""The ``aicosim`` command line: build, run, info, validate, list.
+"""The ``aicosim`` command line: build, run, sweep, info, validate, list.
 
 Exit codes: 0 success; 2 user error (bad option, file, SSD, parameter); 1 the
 simulation failed (an FMU error, a NaN or Inf) or an internal error (shown
@@ -289,6 +289,71 @@ def cmd_list(args) -> int:
     return 0
 
 
+# -------------------------------------------------------------------- sweep
+def cmd_sweep(args) -> int:
+    from aicosim.loading import apply_override, load_system
+    from aicosim.plotting import read_plot_spec
+    from aicosim.sweeping import (SweepSpec, format_summary, make_runs, parse_vary, plot_sweep, seed_parameters,
+                                  summarise, sweep)
+    from aicosim.metrics import parse as parse_metric
+
+    path, fmu_dirs = resolve_loop(args.loop)
+    if not str(path).endswith(".ssp"):
+        raise UserError(f"{args.loop}: a sweep runs a built .ssp archive (a loop name in ssp/ or an .ssp file)")
+    axes = [parse_vary(v) for v in args.vary]
+    metrics = args.metric or ["rms:last-half"]
+    for m in metrics:
+        parse_metric(m)
+    out = Path(args.output) if args.output else Path(f"{Path(args.loop).stem}_sweep.csv")
+    from aicosim.observing import check_writable
+
+    check_writable(out)
+    if args.plot:
+        check_writable(Path(args.plot))
+    with load_system(path, variant=args.variant, overrides=args.set) as system:
+        if args.reference or args.output_signal:
+            if not (args.reference and args.output_signal):
+                raise UserError("give both --reference and --output-signal")
+            pairs = [(args.reference, args.output_signal)]
+        else:
+            spec_plot = read_plot_spec(system.ssd_file)
+            pairs = [(t.reference, t.output) for t in (spec_plot.tracking if spec_plot else [])]
+            if not pairs:
+                raise UserError(f"{args.loop}: the SSD names no tracking pair; give --reference and --output-signal")
+        seeds = args.seed_param or (seed_parameters(system) if args.seeds else [])
+        if args.seeds and not seeds:
+            raise UserError(f"{args.loop}: --seeds given but the loop has no Integer parameter named 'seed'")
+        spec = SweepSpec(ssp=Path(path), axes=axes, metrics=metrics, pairs=pairs, seed_targets=seeds,
+                         n_seeds=args.seeds, seed_base=args.seed_base, fixed=list(args.set),
+                         options={k: v for k, v in (("stop_time", args.stop_time), ("step_size", args.step_size),
+                                                    ("algorithm", args.algorithm), ("variant", args.variant))
+                                  if v is not None})
+        runs = make_runs(axes, seeds, args.seeds, args.seed_base)
+        for o in runs[0].overrides + runs[-1].overrides:     # fail early on a bad target or value
+            apply_override(system, o)
+        for col in {c for p in pairs for c in p}:
+            comp, _, var = col.partition(".")
+            if var not in system.component(comp).variables:
+                raise UserError(f"metric signal {col!r}: component {comp!r} has no variable {var!r}")
+    print(f"sweep of {system.name}: {len(runs)} runs ({len(runs) // max(1, args.seeds or 1)} grid points"
+          f"{f' x {args.seeds} seeds' if args.seeds else ''}) -> {out}")
+    t0 = __import__("time").perf_counter()
+    try:
+        runs, rows, raw = sweep(spec, out, workers=args.workers, scheduler=args.scheduler, progress=not args.quiet)
+    except KeyboardInterrupt:
+        print(f"aicosim: sweep interrupted; the finished rows are in {out}", file=sys.stderr)
+        return 130
+    wall = __import__("time").perf_counter() - t0
+    table = summarise(spec, runs, raw)
+    print(format_summary(spec, table))
+    failed = sum(1 for o in raw.values() if o["status"] != "ok")
+    print(f"{len(raw)} runs, {failed} failed, {wall:.1f} s wall; rows in {out}")
+    if args.plot:
+        plot_sweep(spec, table, Path(args.plot), title=f"{system.name}: sweep")
+        print(f"plot {args.plot}")
+    return 0
+
+
 # --------------------------------------------------------------------- main
 def _parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="aicosim", description="Adaptive inverse tracking controllers as FMUs: "
@@ -328,6 +393,31 @@ def _parser() -> argparse.ArgumentParser:
     v = sub.add_parser("validate", help="validate FMUs (fmpy) and loops (SSP schemas + semantic checks)")
     v.add_argument("paths", nargs="*", help="FMU files or loops (default: everything built and in ssp/)")
     v.set_defaults(func=cmd_validate)
+
+    sw = sub.add_parser("sweep", help="run a family of runs of a loop (grid x seeds) on Dask, with metrics")
+    sw.add_argument("loop")
+    sw.add_argument("--vary", action="append", default=[], metavar="COMP.VAR=V1,V2,...|START:STOP:NUM[:log]",
+                    help="a grid axis (repeatable; several axes combine as a product)")
+    sw.add_argument("--seeds", type=int, help="runs per grid point with independent seeds for every seed parameter")
+    sw.add_argument("--seed-param", action="append", metavar="COMP.VAR",
+                    help="vary only these seed parameters (repeatable)")
+    sw.add_argument("--seed-base", type=int, default=0, help="base of the seed sequence (default 0)")
+    sw.add_argument("--metric", action="append", metavar="NAME[:WINDOW]",
+                    help="rms, mse, max, mean, sigma, settling [:all|last-half|last-S|from-T|T0-T1] "
+                         "(repeatable; default rms:last-half)")
+    sw.add_argument("--reference", help="reference signal comp.var (default: the SSD's tracking pairs)")
+    sw.add_argument("--output-signal", help="output signal comp.var (default: the SSD's tracking pairs)")
+    sw.add_argument("--set", action="append", default=[], metavar="COMP.VAR=VALUE", help="fixed override")
+    sw.add_argument("--variant")
+    sw.add_argument("--stop-time", type=float)
+    sw.add_argument("--step-size", type=float)
+    sw.add_argument("--algorithm", choices=["gauss-seidel", "jacobi"])
+    sw.add_argument("-o", "--output", help="result CSV (default: <loop>_sweep.csv)")
+    sw.add_argument("--plot", help="PNG: metric against the first varied parameter, spread over seeds")
+    sw.add_argument("--workers", type=int, help="local worker processes (default: one per core)")
+    sw.add_argument("--scheduler", metavar="ADDRESS", help="use an existing Dask scheduler instead")
+    sw.add_argument("-q", "--quiet", action="store_true")
+    sw.set_defaults(func=cmd_sweep)
 
     lst = sub.add_parser("list", help="the loops in ssp/")
     lst.set_defaults(func=cmd_list)

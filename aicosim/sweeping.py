@@ -1,0 +1,362 @@
+"""Sweeps and Monte Carlo: families of runs of one loop on dask.distributed.
+
+``aicosim sweep LOOP --vary comp.var=... --seeds N --metric rms:last-half`` runs
+the product of the varied values and the seeds, each run in its own task.
+Python FMUs hold the GIL, so parallelism is across processes: by default a
+``LocalCluster`` of worker processes with one thread each, sized to the
+machine; ``--scheduler ADDRESS`` uses an existing Dask cluster instead.  Every
+task loads the loop from the built ``.ssp`` archive (sent to the workers as
+bytes), so a worker needs only numpy, scipy and fmpy; for an external cluster
+the ``aicosim`` package itself is uploaded to the workers as a zip.
+
+Rows are reproducible: each run is defined by its overrides (the varied
+values and the seed values, which are written in the row), so the same sweep
+gives the same rows, and a row equals what ``aicosim run LOOP --set ...``
+gives for the same settings.  A failing run (divergence, FMU error) is a row
+with status ``failed``, its message and the time it failed.  The result file
+is rewritten (atomically) after every finished run, so an interrupted sweep
+leaves the finished rows on disk.
+
+Seeds: ``--seeds N`` gives run ``s`` (0..N-1) of every grid point independent
+seed values for every Integer parameter named ``seed`` (or only those named by
+``--seed-param comp.seed``), drawn from ``numpy.random.SeedSequence(base,
+spawn_key=(s,))``; ``base`` is ``--seed-base`` (default 0).
+"""
+from __future__ import annotations
+
+import csv
+import hashlib
+import io
+import itertools
+import math
+import os
+import tempfile
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from aicosim.errors import UserError
+
+STATUS_OK, STATUS_FAILED = "ok", "failed"
+
+
+# --------------------------------------------------------------- the grid
+@dataclass
+class Axis:
+    target: str              # comp.var
+    values: list[str]        # textual values, as given to --set
+
+
+def parse_vary(text: str) -> Axis:
+    """``comp.var=v1,v2,...`` or ``comp.var=start:stop:num[:log]``."""
+    target, eq, spec = text.partition("=")
+    target = target.strip()
+    if not eq or "." not in target or not spec.strip():
+        raise UserError(f"--vary {text!r}: expected comp.var=v1,v2,... or comp.var=start:stop:num[:log]")
+    spec = spec.strip()
+    if ":" in spec:
+        parts = spec.split(":")
+        try:
+            start, stop, num = float(parts[0]), float(parts[1]), int(parts[2])
+        except (ValueError, IndexError):
+            raise UserError(f"--vary {text!r}: a range is start:stop:num[:log]") from None
+        log = len(parts) > 3 and parts[3] == "log"
+        if num < 1 or (log and (start <= 0 or stop <= 0)):
+            raise UserError(f"--vary {text!r}: need num >= 1 (and positive ends for log)")
+        vals = np.geomspace(start, stop, num) if log else np.linspace(start, stop, num)
+        values = [repr(float(v)) for v in vals]
+    else:
+        values = [v.strip() for v in spec.split(",") if v.strip()]
+    return Axis(target, values)
+
+
+@dataclass
+class Run:
+    index: int
+    point: tuple[str, ...]          # values of the axes
+    seed_index: int | None
+    overrides: list[str] = field(default_factory=list)
+    seeds: dict[str, int] = field(default_factory=dict)
+
+
+def seed_values(targets: list[str], base: int, s: int) -> dict[str, int]:
+    ss = np.random.SeedSequence(base, spawn_key=(s,))
+    vals = ss.generate_state(max(1, len(targets)), dtype=np.uint32)
+    return {t: int(v % 2_147_483_647) for t, v in zip(targets, vals)}
+
+
+def make_runs(axes: list[Axis], seed_targets: list[str], n_seeds: int | None, base: int) -> list[Run]:
+    runs = []
+    seed_range = range(n_seeds) if n_seeds else [None]
+    for point in itertools.product(*[a.values for a in axes]) if axes else [()]:
+        for s in seed_range:
+            over = [f"{a.target}={v}" for a, v in zip(axes, point)]
+            seeds = seed_values(seed_targets, base, s) if s is not None else {}
+            over += [f"{t}={v}" for t, v in seeds.items()]
+            runs.append(Run(len(runs), tuple(point), s, over, seeds))
+    return runs
+
+
+def seed_parameters(system) -> list[str]:
+    """Every Integer parameter named ``seed`` in the loop, as comp.var."""
+    return [f"{c.name}.{v.name}" for c in system.components for v in c.md.modelVariables
+            if v.causality == "parameter" and v.type == "Integer" and v.name == "seed"]
+
+
+# ------------------------------------------------------------ one run
+_LOCAL_SSP: dict[str, str] = {}
+
+
+def _local_ssp(blob: bytes, digest: str) -> str:
+    """Write the archive once per worker process; return its path."""
+    path = _LOCAL_SSP.get(digest)
+    if path is None or not os.path.exists(path):
+        fd, path = tempfile.mkstemp(prefix=f"aicosim_{digest[:12]}_", suffix=".ssp")
+        with os.fdopen(fd, "wb") as f:
+            f.write(blob)
+        _LOCAL_SSP[digest] = path
+    return path
+
+
+def run_one(ssp: bytes | str, digest: str, overrides: list[str], options: dict, metrics: list[str],
+            pairs: list[tuple[str, str]]) -> dict:
+    """Run one point and compute its metrics (executed on a worker)."""
+    from aicosim.errors import SimulationError
+    from aicosim.errors import UserError as _UserError
+    from aicosim.metrics import compute
+    from aicosim.stepping import simulate
+
+    path = _local_ssp(ssp, digest) if isinstance(ssp, (bytes, bytearray)) else ssp
+    record = sorted({c for pair in pairs for c in pair})
+    t0 = time.perf_counter()
+    try:
+        result = simulate(path, overrides=overrides, record=record, **options)
+    except SimulationError as e:
+        return {"status": STATUS_FAILED, "error": str(e), "fail_time": e.time, "wall": time.perf_counter() - t0}
+    except _UserError as e:
+        return {"status": STATUS_FAILED, "error": str(e), "fail_time": None, "wall": time.perf_counter() - t0}
+    values = {}
+    for spec in metrics:
+        for j, (r, y) in enumerate(pairs):
+            values[_metric_column(spec, j, len(pairs))] = compute(result, spec, r, y)
+    return {"status": STATUS_OK, "error": "", "fail_time": None, "metrics": values,
+            "wall": time.perf_counter() - t0}
+
+
+def _metric_column(spec: str, j: int, n: int) -> str:
+    return spec if n == 1 else f"{spec}[{j + 1}]"
+
+
+# --------------------------------------------------------------- results
+def _fmt(v) -> str:
+    if v is None:
+        return ""
+    if isinstance(v, float):
+        return "" if math.isnan(v) else repr(v)
+    return str(v)
+
+
+def write_rows(path: Path, header: list[str], rows: dict[int, list]) -> None:
+    """Rewrite the result CSV atomically with the rows finished so far (in run order)."""
+    from aicosim.observing import _atomic_target
+
+    tmp = _atomic_target(path)
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    w.writerow(header)
+    for i in sorted(rows):
+        w.writerow([_fmt(v) for v in rows[i]])
+    tmp.write_text(buf.getvalue())
+    os.replace(tmp, path)
+
+
+def read_rows(path: Path) -> list[dict]:
+    with open(path, newline="") as f:
+        return list(csv.DictReader(f))
+
+
+# ----------------------------------------------------------------- sweep
+@dataclass
+class SweepSpec:
+    ssp: Path
+    axes: list[Axis]
+    metrics: list[str]
+    pairs: list[tuple[str, str]]
+    seed_targets: list[str]
+    n_seeds: int | None
+    seed_base: int = 0
+    options: dict = field(default_factory=dict)
+    fixed: list[str] = field(default_factory=list)      # --set overrides applied to every run
+
+
+def header_of(spec: SweepSpec) -> list[str]:
+    cols = ["run"] + [a.target for a in spec.axes]
+    cols += ["seed_index"] + spec.seed_targets if spec.n_seeds else []
+    cols += ["status", "fail_time", "error"]
+    cols += [_metric_column(m, j, len(spec.pairs)) for m in spec.metrics for j in range(len(spec.pairs))]
+    return cols
+
+
+def row_of(spec: SweepSpec, run: Run, out: dict) -> list:
+    row = [run.index] + list(run.point)
+    if spec.n_seeds:
+        row += [run.seed_index] + [run.seeds[t] for t in spec.seed_targets]
+    row += [out["status"], out.get("fail_time"), out.get("error", "").replace("\n", " | ")]
+    m = out.get("metrics") or {}
+    row += [m.get(_metric_column(s, j, len(spec.pairs)), float("nan"))
+            for s in spec.metrics for j in range(len(spec.pairs))]
+    return row
+
+
+def sweep(spec: SweepSpec, output: Path, *, workers: int | None = None, scheduler: str | None = None,
+          progress: bool = True) -> tuple[list[Run], dict[int, list], dict[int, dict]]:
+    """Run the sweep on Dask; write rows to ``output`` as they finish; return (runs, rows, raw outputs)."""
+    from dask.distributed import Client, LocalCluster, as_completed
+
+    runs = make_runs(spec.axes, spec.seed_targets, spec.n_seeds, spec.seed_base)
+    header = header_of(spec)
+    blob = spec.ssp.read_bytes()
+    digest = hashlib.sha256(blob).hexdigest()
+    rows: dict[int, list] = {}
+    raw: dict[int, dict] = {}
+    write_rows(output, header, rows)
+    cluster = None
+    if scheduler:
+        client = Client(scheduler)
+        _upload_package(client)
+    else:
+        n = workers or os.cpu_count() or 1
+        import logging
+
+        for name in ("distributed", "distributed.scheduler", "distributed.nanny", "distributed.core",
+                     "distributed.http.proxy", "distributed.worker"):
+            logging.getLogger(name).setLevel(logging.ERROR)
+        cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=":0",
+                               silence_logs=logging.ERROR)
+        client = Client(cluster)
+    bar = None
+    try:
+        blob_f = client.scatter(blob, broadcast=True)
+        futures = {client.submit(run_one, blob_f, digest, spec.fixed + r.overrides, spec.options, spec.metrics,
+                                 spec.pairs, key=f"aicosim-run-{digest[:8]}-{r.index}-{time.time_ns()}",
+                                 pure=False): r for r in runs}
+        if progress:
+            from tqdm import tqdm
+
+            bar = tqdm(total=len(runs), unit="run", disable=None, leave=False)
+        for fut in as_completed(futures):
+            r = futures[fut]
+            try:
+                out = fut.result()
+            except Exception as e:  # noqa: BLE001 - a worker died: the run is a failed row
+                out = {"status": STATUS_FAILED, "error": f"task failed: {e!r}", "fail_time": None}
+            raw[r.index] = out
+            rows[r.index] = row_of(spec, r, out)
+            write_rows(output, header, rows)
+            if bar:
+                bar.update(1)
+    finally:
+        if bar:
+            bar.close()
+        client.close()
+        if cluster is not None:
+            cluster.close()
+    return runs, rows, raw
+
+
+def _upload_package(client) -> None:
+    """Send the aicosim package (pure Python) to the workers of an external cluster."""
+    import zipfile
+
+    import aicosim
+
+    pkg = Path(aicosim.__file__).parent
+    fd, path = tempfile.mkstemp(prefix="aicosim_pkg_", suffix=".zip")
+    os.close(fd)
+    with zipfile.ZipFile(path, "w") as zf:
+        for f in pkg.rglob("*.py"):
+            zf.write(f, f"aicosim/{f.relative_to(pkg)}")
+    client.upload_file(path)
+    os.unlink(path)
+
+
+# ------------------------------------------------------ summary and plot
+def summarise(spec: SweepSpec, runs: list[Run], raw: dict[int, dict]) -> list[dict]:
+    """Per grid point: runs, failures, mean/std/min/max of each metric over the seeds."""
+    groups: dict[tuple, list[int]] = {}
+    for r in runs:
+        groups.setdefault(r.point, []).append(r.index)
+    table = []
+    for point, idx in groups.items():
+        entry = {"point": point, "runs": len(idx),
+                 "failed": sum(raw.get(i, {}).get("status") != STATUS_OK for i in idx)}
+        for m in spec.metrics:
+            for j in range(len(spec.pairs)):
+                col = _metric_column(m, j, len(spec.pairs))
+                vals = np.array([raw[i]["metrics"][col] for i in idx
+                                 if i in raw and raw[i].get("status") == STATUS_OK])
+                entry[col] = (float(vals.mean()), float(vals.std()), float(vals.min()), float(vals.max())) \
+                    if vals.size else None
+        table.append(entry)
+    return table
+
+
+def format_summary(spec: SweepSpec, table: list[dict]) -> str:
+    cols = [_metric_column(m, j, len(spec.pairs)) for m in spec.metrics for j in range(len(spec.pairs))]
+    names = [a.target for a in spec.axes] or ["(single point)"]
+    lines = ["  ".join(f"{n:>14}" for n in names) + f"  {'runs':>4} {'fail':>4}  "
+             + "  ".join(f"{c + ' mean (std)':>26}" for c in cols)]
+    for e in table:
+        pt = "  ".join(f"{v:>14}" for v in (e["point"] or ("-",)))
+        ms = []
+        for c in cols:
+            s = e[c]
+            ms.append(f"{'-':>26}" if s is None else f"{s[0]:>15.6g} ({s[1]:.3g})".rjust(26))
+        lines.append(f"{pt}  {e['runs']:>4} {e['failed']:>4}  " + "  ".join(ms))
+    return "\n".join(lines)
+
+
+def plot_sweep(spec: SweepSpec, table: list[dict], path: Path, title: str = "") -> Path | None:
+    """Metric against the first varied parameter (log axis if the values span > 2 decades)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from aicosim.observing import atomic_savefig
+
+    cols = [_metric_column(m, j, len(spec.pairs)) for m in spec.metrics for j in range(len(spec.pairs))]
+    if not cols:
+        return None
+    fig, axes = plt.subplots(len(cols), 1, figsize=(7, 2.8 * len(cols)), squeeze=False)
+    numeric = bool(spec.axes)
+    try:
+        xs = [float(e["point"][0]) for e in table] if numeric else list(range(len(table)))
+    except ValueError:
+        numeric, xs = False, list(range(len(table)))
+    for ax, col in zip(axes[:, 0], cols):
+        stats = [e[col] for e in table]
+        x = np.array([xv for xv, s in zip(xs, stats) if s is not None])
+        if x.size:
+            m = np.array([s[0] for s in stats if s is not None])
+            lo = np.array([s[2] for s in stats if s is not None])
+            hi = np.array([s[3] for s in stats if s is not None])
+            sd = np.array([s[1] for s in stats if s is not None])
+            ax.fill_between(x, lo, hi, alpha=0.2, label="min..max over seeds")
+            ax.errorbar(x, m, yerr=sd, fmt="o-", ms=3, capsize=2, label="mean +- std")
+        failed = [xv for xv, e in zip(xs, table) if e["failed"]]
+        for xv in failed:
+            ax.axvline(xv, color="tab:red", lw=0.8, alpha=0.6)
+        ax.set_ylabel(col)
+        if numeric and x.size and x.min() > 0 and x.max() / x.min() > 100:
+            ax.set_xscale("log")
+        ax.legend(fontsize=7)
+    axes[-1, 0].set_xlabel(spec.axes[0].target if spec.axes else "grid point")
+    fig.suptitle(title or "sweep", fontsize=10)
+    fig.tight_layout()
+    try:
+        return atomic_savefig(fig, path)
+    finally:
+        plt.close(fig)
