@@ -1,4 +1,4 @@
-"""The ``aicosim`` command line: build, run, sweep, info, validate, list.
+"""The ``aicosim`` command line: build, run, sweep, export, info, validate, list.
 
 Exit codes: 0 success; 2 user error (bad option, file, SSD, parameter); 1 the
 simulation failed (an FMU error, a NaN or Inf) or an internal error (shown
@@ -289,6 +289,26 @@ def cmd_list(args) -> int:
     return 0
 
 
+# ------------------------------------------------------------------- export
+def cmd_export(args) -> int:
+    from fmpy.validation import validate_fmu
+
+    from aicosim.exporting import export_container
+    from aicosim.loading import load_system
+    from aicosim.observing import check_writable
+
+    path, fmu_dirs = resolve_loop(args.loop)
+    out = Path(args.output) if args.output else Path(f"{Path(args.loop).stem}.fmu")
+    check_writable(out)
+    with load_system(path, fmu_dirs=fmu_dirs, variant=args.variant, overrides=args.set) as system:
+        export_container(system, out, step_size=args.step_size, stop_time=args.stop_time)
+    problems = validate_fmu(str(out))
+    if problems:
+        raise AicoError(f"{out}: the exported FMU does not validate: " + "; ".join(problems))
+    print(f"{out}: loop {system.name} as one co-simulation FMU ({len(system.components)} components)")
+    return 0
+
+
 # -------------------------------------------------------------------- sweep
 def cmd_sweep(args) -> int:
     from aicosim.loading import apply_override, load_system
@@ -418,6 +438,16 @@ def _parser() -> argparse.ArgumentParser:
     sw.add_argument("--scheduler", metavar="ADDRESS", help="use an existing Dask scheduler instead")
     sw.add_argument("-q", "--quiet", action="store_true")
     sw.set_defaults(func=cmd_sweep)
+
+    ex = sub.add_parser("export", help="pack a loop into one co-simulation FMU (fmpy container, Jacobi)")
+    ex.add_argument("loop")
+    ex.add_argument("-o", "--output", help="FMU file (default: <loop>.fmu)")
+    ex.add_argument("--set", action="append", default=[], metavar="COMP.VAR=VALUE",
+                    help="override a parameter before export (repeatable)")
+    ex.add_argument("--variant")
+    ex.add_argument("--step-size", type=float, help="the container's fixed step (default: the SSD's base step)")
+    ex.add_argument("--stop-time", type=float, help="the FMU's DefaultExperiment stop time")
+    ex.set_defaults(func=cmd_export)
 
     lst = sub.add_parser("list", help="the loops in ssp/")
     lst.set_defaults(func=cmd_list)

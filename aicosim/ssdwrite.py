@@ -57,7 +57,7 @@ def ssd_text(name: str, comps: list[Comp], connections: list[tuple[str, str]], *
             out.append("        </ssd:Connectors>")
         if c.params:
             out.append("        <ssd:ParameterBindings><ssd:ParameterBinding><ssd:ParameterValues>"
-                       f'<ssv:ParameterSet version="1.0" name={quoteattr(c.name)}><ssv:Parameters>')
+                       '<ssv:ParameterSet version="1.0" name="default"><ssv:Parameters>')
             out += ["          " + _param(k, v) for k, v in c.params.items()]
             out.append("        </ssv:Parameters></ssv:ParameterSet></ssd:ParameterValues>"
                        "</ssd:ParameterBinding></ssd:ParameterBindings>")

@@ -20,7 +20,10 @@ Semantics (design principle 5):
   read when its interval ends (ticks that are multiples of ``m``), and a
   connection between components with multiples ``a`` and ``b`` transfers at
   ticks that are multiples of ``lcm(a, b)``.  Every connection carries one
-  (base or slow) sample of delay.
+  (base or slow) sample of delay.  ``slow_outputs="start"`` gives ecos's
+  variant instead: a slow component's outputs are read right after it steps
+  and every connection transfers every tick (the two agree when all
+  components run at the base step).
 * **Initialisation** (both algorithms): parameters and start values are set
   before ``fmi2EnterInitializationMode``; then, as libcosim does, N rounds
   (N = number of components) of "set connected inputs, get outputs" in
@@ -112,7 +115,10 @@ class Execution:
 
     def __init__(self, system: SystemSpec, *, algorithm: str = "gauss-seidel",
                  start_time: float | None = None, stop_time: float | None = None,
-                 step_size: float | None = None, record: list[str] | None = None):
+                 step_size: float | None = None, record: list[str] | None = None, slow_outputs: str = "end"):
+        if slow_outputs not in ("end", "start"):
+            raise UserError(f"slow_outputs must be 'end' or 'start' (got {slow_outputs!r})")
+        self.slow_outputs = slow_outputs
         if algorithm not in ALGORITHMS:
             raise UserError(f"unknown algorithm {algorithm!r} (choose {' or '.join(ALGORITHMS)})")
         self.system = system
@@ -372,6 +378,9 @@ class Execution:
     def _run_jacobi(self, stop: int) -> None:
         plans = [self._plans[n] for n in self.order]
         groups = self._jacobi_groups(plans)
+        # slow_outputs="end" (libcosim): a component with multiple m publishes its outputs when
+        # its interval ends; "start" (ecos): right after it steps, every connection every tick.
+        at_start = self.slow_outputs == "start"
         bus = self.bus
         rec = self.recorder
         t0, h = self.start, self.h
@@ -389,7 +398,7 @@ class Execution:
                         self._fail_call(p, "fmi2DoStep", t, st)
             k1 = k + 1
             for p in plans:
-                if k1 % p.m == 0 and p.n_out:
+                if ((k if at_start else k1) % p.m == 0) and p.n_out:
                     inst = p.inst
                     if (st := inst.raw_get_real(inst.component, p.out_vr, p.n_out, p.out_ptr)) > 1:
                         self.tick = k
@@ -409,7 +418,7 @@ class Execution:
         by_l: dict[int, tuple[list, list]] = {}
         mult = self.multiples
         for conn in self.system.connections:
-            L = math.lcm(mult[conn.src[0]], mult[conn.dst[0]])
+            L = 1 if self.slow_outputs == "start" else math.lcm(mult[conn.src[0]], mult[conn.dst[0]])
             c, tc = by_l.setdefault(L, ([], []))
             d, s = self.index[conn.dst], self.index[conn.src]
             if conn.factor == 1.0 and conn.offset == 0.0:
@@ -501,7 +510,7 @@ def simulate(path, *, algorithm: str = "gauss-seidel", stop_time: float | None =
              step_size: float | None = None, start_time: float | None = None,
              overrides: list[str] | None = None, variant: str | None = None,
              record: list[str] | None = None, fmu_dirs: list[Path] | None = None,
-             progress=None, real_time: float | None = None) -> np.ndarray:
+             progress=None, real_time: float | None = None, slow_outputs: str = "end") -> np.ndarray:
     """Load, run and close a loop; return the structured result array.
 
     Raises :class:`~aicosim.errors.SimulationError` (with ``.result``) if the
@@ -511,6 +520,6 @@ def simulate(path, *, algorithm: str = "gauss-seidel", stop_time: float | None =
 
     with load_system(path, fmu_dirs=fmu_dirs, variant=variant, overrides=overrides) as system:
         with Execution(system, algorithm=algorithm, start_time=start_time, stop_time=stop_time,
-                       step_size=step_size, record=record) as ex:
+                       step_size=step_size, record=record, slow_outputs=slow_outputs) as ex:
             ex.advance(progress=progress, real_time=real_time)
             return ex.result()

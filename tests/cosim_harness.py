@@ -95,3 +95,97 @@ def compare_with_libcosim(ssp: Path, rtol: float = 1e-12, stop_time: float | Non
         variables = [tuple(n.split(".", 1)) for n in ours.dtype.names[1:]]
     theirs = libcosim_run(ssp, step, stop, variables)
     return compare(ours, theirs, rtol)
+
+
+# ------------------------------------------------------------------- ecos
+#
+# ecos (the ``ecospy`` wheel) is a second independent C++ SSP importer.  Known
+# behaviours handled here:
+#
+# * it applies parameter sets only on request, by name; every parameter set
+#   in our SSDs is therefore named "default" (tests/test_exchange.py checks it);
+# * a slow component's outputs are visible right after it steps, not when its
+#   interval ends as in libcosim: compare with our Jacobi run with
+#   ``slow_outputs="start"`` (identical for single-rate loops);
+# * inputs are reported after the transfer that follows a step (the value for
+#   the next step), so only outputs are compared;
+# * its command-line tool writes CSV with six decimals (``%f``), so the 1e-9
+#   comparison goes through ecospy's library (the same engine, in process),
+#   and the command-line run - the C/C++ host, with libpython preloaded because
+#   pythonfmu's Linux binary does not link it - is compared to the CSV's
+#   precision.
+
+
+def ecos_run(ssp: Path, step: float, stop: float, variables: list[tuple[str, str]]):
+    """Run ``ssp`` through ecospy (in process); return {"comp.var": values at ticks 0..N}."""
+    from ecospy.EcosSimulation import EcosSimulation
+
+    n_steps = int(round(stop / step))
+    sim = EcosSimulation(ssp_path=str(ssp), step_size=step)
+    try:
+        sim.init(parameter_set="default")
+        names = [f"{c}::{v}" for c, v in variables]
+        out = np.empty((n_steps + 1, len(names)))
+        out[0] = [sim.get_real(n) for n in names]
+        for k in range(1, n_steps + 1):
+            sim.step()
+            out[k] = [sim.get_real(n) for n in names]
+        sim.terminate()
+    finally:
+        sim.free()
+    return {f"{c}.{v}": (np.arange(n_steps + 1), out[:, j]) for j, (c, v) in enumerate(variables)}
+
+
+def ecos_binary() -> Path:
+    import ecospy
+
+    exe = Path(ecospy.__file__).parent / "binaries" / "ecos"
+    if not exe.stat().st_mode & 0o111:
+        exe.chmod(exe.stat().st_mode | 0o755)
+    return exe
+
+
+def libpython() -> str:
+    import os
+    import sysconfig
+
+    return os.path.join(sysconfig.get_config_var("LIBDIR"), sysconfig.get_config_var("LDLIBRARY"))
+
+
+def ecos_cli_run(ssp: Path, step: float, stop: float, workdir: Path) -> np.ndarray:
+    """Run the ecos command-line tool (a C++ host) on ``ssp``; return its CSV as a structured array."""
+    import os
+    import subprocess
+    import sys
+
+    env = dict(os.environ, LD_PRELOAD=libpython(),
+               PATH=os.path.dirname(sys.executable) + os.pathsep + os.environ.get("PATH", ""))
+    cmd = [str(ecos_binary()), "simulate", "--path", str(ssp), "--stopTime", repr(stop), "--stepSize", repr(step),
+           "--parameterSet", "default", "--logLevel", "warn"]
+    r = subprocess.run(cmd, cwd=workdir, env=env, capture_output=True, text=True, timeout=600)
+    if r.returncode != 0:
+        raise RuntimeError(f"ecos failed ({r.returncode}): {r.stdout[-2000:]} {r.stderr[-2000:]}")
+    csvs = sorted(workdir.glob("*.csv"))
+    if not csvs:
+        raise RuntimeError(f"ecos wrote no CSV: {r.stdout[-2000:]}")
+    raw = np.genfromtxt(csvs[-1], delimiter=",", names=True, dtype=float, deletechars="")
+    names = {n: n.strip().replace("::", ".").replace("[REAL]", "") for n in raw.dtype.names}
+    out = {names[n]: raw[n] for n in raw.dtype.names}
+    return out
+
+
+def compare_with_ecos(ssp: Path, stop_time: float | None = None, rtol: float = 1e-9):
+    """Our Jacobi (ecos's decimation) against ecospy, every connector output; returns worst differences."""
+    from aicosim.loading import load_system
+    from aicosim.stepping import Execution
+
+    with load_system(ssp) as system:
+        outputs = [f"{c.name}.{n}" for c in system.components for n, k in c.connectors.items()
+                   if k == "output" and c.variables[n].type == "Real"]
+        with Execution(system, algorithm="jacobi", stop_time=stop_time, record=outputs,
+                       slow_outputs="start") as ex:
+            ex.advance()
+            ours = ex.result()
+            step, stop = ex.h, ex.stop
+    theirs = ecos_run(ssp, step, stop, [tuple(n.split(".", 1)) for n in outputs])
+    return compare(ours, theirs, rtol), ours
