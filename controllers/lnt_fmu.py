@@ -1,0 +1,111 @@
+"""FMU facades of the LNT family (Aftab & Shafiq 2015): LNT controller and its baselines.
+
+Cores and the equations are in :mod:`controllers.lnt` (LNT, linear adaptive
+filter).  Timing of :class:`LNTController` (read the core's docstring for why):
+in ``doStep(t_k, h)`` the FMU reads ``r(k)``, ``y(k)``, forms ``e_C(k) = r(k) -
+y(k)`` and computes sample k+1 of both networks from it (``delta_C(k+1) =
+sqrt(beta_C) e_C(k) + ...``, [LNT] eq. 5 with ``e(k-1)`` read literally).  So
+``u``, ``u_C``, ``u_E``, ``e_E``, ``w_max`` and ``s_drift`` are state outputs
+(after the step: their values at ``t_k+1``; at initialisation: sample 0), and
+``e_C`` is the only output with direct feedthrough (``r - y`` of the step just
+taken).  In a recorded result, row j therefore holds ``u_C(j)``, ``u_E(j)``,
+``e_E(j)`` and ``e_C(j-1)`` (row 0: ``e_C(0)``), so eq. (11) with ordering 0 reads
+``u_C[j] = sqrt(beta_C) e_C[j] + u_E[j]`` row by row.
+"""
+from aicosim.facade import AicoSlave
+from controllers.lnt import LNT, ORDERINGS
+
+_ORDER_CHOICES = {0: "estimator_first", 1: "controller_first", 2: "parallel"}
+assert set(_ORDER_CHOICES) == set(ORDERINGS)
+
+
+class LNTController(AicoSlave):
+    """LNT controller of [LNT] Sec. 4, Fig. 3: NNC + NNE Lyapunov networks, eqs. (2)-(6), (9)-(13).
+
+    Two single-hidden-layer tanh networks (m inputs fed with the constant
+    excitation ``x``, n hidden neurons, slope ``alpha``) with the weight
+    updates of [LNT] Theorem 1, eqs. (5)-(6), ``delta(k) = sqrt(beta) e(k-1) +
+    d(k)``.  The NNE's desired response is the NNC's output, the NNC's is the
+    NNE's output; the NNC learns from ``e_C = r - y``, the NNE from
+    ``e_E = u_E - u_C``.
+
+    ``ordering`` breaks the NNC-NNE algebraic loop inside one sample:
+    0 (default) estimator first -- Fig. 3 and its text have the NNE "generate
+    the desired trajectory d_N(k) = u_E(k) for the controller (NNC) to compute
+    the control input u_C(k) = u(k)", so the NNE is evaluated first and sees
+    the NNC's output of the previous sample; this ordering also gives eq. (12)
+    exactly.  1 controller first (NNC with u_E(k-1); gives eq. 10 exactly),
+    2 parallel (both with the other's previous output).  Details, the guards
+    (atanh, vanishing S_j or w2) and the state at k = -1: :mod:`controllers.lnt`.
+
+    Parameters are those of [LNT] Ex. 1 by default (m = n = 4, x = 0.5,
+    beta_C = 2.8, beta_E = 0.985, weights U[-1, 1]); alpha = 1 is an
+    assumption (plant_models.md 1.4).
+    """
+
+    description = ("LNT controller (Aftab & Shafiq 2015, Fig. 3): NNC and NNE single-hidden-layer tanh "
+                   "networks with Lyapunov weight updates eqs. (5)-(6), coupled by eqs. (9)-(13)")
+    default_step_size = 1e-3
+    default_stop_time = 200.0
+
+    def define(self):
+        self.parameter("m", 4, "1", "input neurons of each network (taps of the excitation x_N)",
+                       low=1, high=64)
+        self.parameter("n", 4, "1", "hidden neurons of each network", low=1, high=64)
+        self.parameter("alpha", 1.0, "1", "activation slope alpha in tanh(alpha .), eq. (3)",
+                       low=0.0, low_open=True)
+        self.parameter("x", 0.5, "1", "constant excitation input x_N(k) of both networks (Sec. 5)",
+                       low=0.0, low_open=True)
+        self.parameter("beta_C", 2.8, "1", "NNC learning parameter beta_C > 0 (eq. 17, Theorem 2)",
+                       low=0.0, low_open=True)
+        self.parameter("beta_E", 0.985, "1", "NNE learning parameter, 0 < beta_E < 1 (Theorem 2)",
+                       low=0.0, high=1.0, low_open=True, high_open=True)
+        self.parameter("w_init", 1.0, "1", "initial weights uniform in [-w_init, w_init]",
+                       low=0.0, low_open=True)
+        self.parameter("seed", 1, "1", "random seed of the initial weights", low=0)
+        self.parameter("ordering", 0, "1", "how the NNC-NNE algebraic loop is broken in one sample",
+                       choices=_ORDER_CHOICES)
+        self.input("r", 0.0, "1", "reference r(k)")
+        self.input("y", 0.0, "1", "measured plant output y(k)")
+        self.output("u", "1", "control input u(k) = u_C(k)", depends=())
+        self.output("u_C", "1", "NNC output u_C(k)", depends=())
+        self.output("u_E", "1", "NNE output u_E(k) (desired response of the NNC)", depends=())
+        self.output("e_C", "1", "NNC error e_C = r - y of the step just taken", depends=("r", "y"))
+        self.output("e_E", "1", "NNE error e_E(k) = u_E(k) - u_C(k)", depends=())
+        self.output("w_max", "1", "largest absolute weight of the two networks", depends=())
+        self.output("s_drift", "1", "max_j |S_j(k) - S_j(-1)| over both hidden layers", depends=())
+
+    # w_max and s_drift are computed only when an importer reads them
+    @property
+    def w_max(self):
+        return self.model.max_abs_weight() if self.model is not None else 0.0
+
+    @w_max.setter
+    def w_max(self, value):
+        pass
+
+    @property
+    def s_drift(self):
+        return self.model.hidden_drift() if self.model is not None else 0.0
+
+    @s_drift.setter
+    def s_drift(self, value):
+        pass
+
+    def setup(self):
+        self.model = LNT(self.m, self.n, self.alpha, self.x, self.beta_C, self.beta_E, self.w_init,
+                         self.seed, self.ordering)
+        self.e_C = self.r - self.y
+        self._publish(self.model.sample(0.0))          # sample 0, e_C(-1) = 0
+
+    def _publish(self, u):
+        model = self.model
+        self.u = u
+        self.u_C = u
+        self.u_E = model.u_E
+        self.e_E = model.e_E
+
+    def step(self, t, h):
+        e = self.r - self.y
+        self.e_C = e
+        self._publish(self.model.sample(e))
