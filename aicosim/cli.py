@@ -1,4 +1,4 @@
-"""The ``aicosim`` command line: build, run, sweep, export, info, validate, list.
+"""The ``aicosim`` command line: build, run, sweep, export, info, validate, list, docs.
 
 Exit codes: 0 success; 2 user error (bad option, file, SSD, parameter); 1 the
 simulation failed (an FMU error, a NaN or Inf) or an internal error (shown
@@ -309,6 +309,25 @@ def cmd_export(args) -> int:
     return 0
 
 
+# --------------------------------------------------------------------- docs
+def cmd_docs(args) -> int:
+    from aicosim.building import build
+    from aicosim.fmudocs import update
+
+    root = _root()
+    report = build(root)
+    doc = root / "docs" / "using-the-fmus.md"
+    ok = update(doc, list(report.fmus.values()), check=args.check)
+    if args.check:
+        if not ok:
+            print(f"{doc} is out of date with the FMUs; run: aicosim docs", file=sys.stderr)
+            return 1
+        print(f"{doc} is up to date ({len(report.fmus)} FMUs)")
+    else:
+        print(f"{doc}: {'unchanged' if ok else 'updated'} ({len(report.fmus)} FMUs)")
+    return 0
+
+
 # -------------------------------------------------------------------- sweep
 def cmd_sweep(args) -> int:
     from aicosim.loading import apply_override, load_system
@@ -448,6 +467,10 @@ def _parser() -> argparse.ArgumentParser:
     ex.add_argument("--step-size", type=float, help="the container's fixed step (default: the SSD's base step)")
     ex.add_argument("--stop-time", type=float, help="the FMU's DefaultExperiment stop time")
     ex.set_defaults(func=cmd_export)
+
+    dc = sub.add_parser("docs", help="regenerate the FMU list in docs/using-the-fmus.md from the FMUs")
+    dc.add_argument("--check", action="store_true", help="only check that the document is up to date")
+    dc.set_defaults(func=cmd_docs)
 
     lst = sub.add_parser("list", help="the loops in ssp/")
     lst.set_defaults(func=cmd_list)

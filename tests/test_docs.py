@@ -24,3 +24,13 @@ def test_main_job_runs_an_existing_loop_to_csv_and_plot():
     assert m, main_cmd
     assert (ROOT / "ssp" / m.group(1) / "SystemStructure.ssd").is_file()
     assert main_cmd.startswith("python3 -m pip install -e .")
+
+
+def test_fmu_documentation_is_generated_from_the_current_fmus(project_build):
+    from aicosim.fmudocs import update
+
+    doc = ROOT / "docs" / "using-the-fmus.md"
+    assert update(doc, list(project_build.fmus.values()), check=True), "run: aicosim docs"
+    text = doc.read_text()
+    for name in project_build.fmus:
+        assert f"| `{name}` |" in text and f"### {name}" in text
