@@ -1,0 +1,240 @@
+"""TQ MA3000 major axes (waist, shoulder, elbow): coupled 3-link arm driven by DC gearmotors (core).
+
+[LNT] = Aftab & Shafiq, ISA Trans. 59 (2015) 363-374, Sec. 6, Table 1; the numbers are those
+of ``plant_models.md`` 4.4 (all mechanical and electrical values there are *assumptions*:
+no public MA3000 data exist; they are engineered so that full command gives the Table 1 slew
+rate and the 2 kg / 0.75 m payload specification holds).
+
+Joint order everywhere: 1 = waist roll theta_WR, 2 = shoulder pitch theta_SP, 3 = elbow pitch
+theta_EP.  Angles are in rad, in the paper's joint convention: the potentiometer zero
+``theta0`` is 0, 180 deg and 0 (``plant_models.md`` 4.2: theta_SP = 180 deg + 20 deg/V * v).
+
+Model (``plant_models.md`` 4.4, "full model, joint i"), state
+``x = [theta_1..3, omega_1..3, i_1..3]``::
+
+    L di_i/dt      = v_a,i - R i_i - K_e N_i omega_i                       (armature)
+    M(theta) domega/dt = eta N K_t i - (N^2 B_m) omega - tau_g(theta) - h(theta, omega)
+                         - tau_f tanh(omega / omega_s) + tau_stop(theta, omega)
+    M(theta)       = M_link(theta) + diag(N_i^2 J_m)
+
+* **Geometry** (assumption): an anthropomorphic RRR arm, waist axis vertical and through the
+  shoulder; the shoulder angle theta_2 is the elevation of the upper arm measured from the
+  horizontal (so the paper's 180 deg is the upper arm horizontal, pointing backwards, where
+  gravity is largest); the elbow angle theta_3 is relative to the upper arm.  Upper arm: uniform
+  rod (m_ua, l_ua).  Forearm + wrist + payload (``plant_models.md`` "m_fw"): uniform forearm rod
+  (m_fa, l_fa), wrist and gripper as a point mass m_w at l_w, payload m_p at l_p, all on the
+  forearm line, lumped into mass m3, centre-of-mass distance lc3 and inertia I3 about it.
+* **Link inertia** (Lagrange; thin collinear bodies, so a link's inertia about the vertical is
+  its perpendicular inertia times cos^2 of its elevation)::
+
+      M11 = I_w + (m2 lc2^2 + I2) cos^2 q2 + m3 (l2 cos q2 + lc3 cos q23)^2 + I3 cos^2 q23
+      M22 = m2 lc2^2 + I2 + m3 (l2^2 + lc3^2 + 2 l2 lc3 cos q3) + I3
+      M23 = m3 (lc3^2 + l2 lc3 cos q3) + I3,   M33 = m3 lc3^2 + I3,   M12 = M13 = 0
+* **Coriolis and centrifugal terms** ``h_i = sum_jk (dM_ij/dq_k - 1/2 dM_jk/dq_i) w_j w_k``.
+* **Gravity** on shoulder and elbow only (``plant_models.md`` 4.4)::
+
+      tau_g2 = g [(m2 lc2 + m3 l2) cos q2 + m3 lc3 cos(q2 + q3)],   tau_g3 = g m3 lc3 cos(q2 + q3)
+* **Coupling switch.**  ``coupling = True`` is the model above.  ``coupling = False`` removes
+  every interaction between the joints: the inertia matrix becomes its constant diagonal at the
+  nominal pose ``theta0``, ``h = 0``, and each gravity torque is evaluated with the other joint
+  at its nominal angle.  The arm is then three independent SISO joints, exactly the plant a
+  decentralised controller assumes.
+* **Friction**: viscous ``N^2 B_m`` (motor bearing reflected to the joint) and Coulomb
+  ``tau_f`` on the joint side, smoothed with ``tanh(omega/omega_s)`` (assumption: keeps the
+  right-hand side smooth so fixed-step RK4 and ``solve_ivp`` agree; omega_s = 1 mrad/s is far
+  below the reference speeds).  The gear efficiency ``eta`` scales the motor torque.
+* **Joint limits** +-135 deg about ``theta0`` ([LNT] Table 1; for the shoulder that is
+  45..315 deg in the paper's angle): a stiff one-sided spring-damper end stop
+  (``k_stop``, ``c_stop``) that only pushes back.
+* **Slew rates** are not imposed: they follow from the motor and gear ratio.  The no-load speed
+  at the full amplifier voltage is V/(K_e N): 24 V / (0.08 * 750) = 0.4 rad/s = 22.9 deg/s, the
+  Table 1 major-axis slew rate of 22.5 deg/s (``plant_models.md`` 4.1 reading; the alternative
+  reading waist 22.5, shoulder 45, elbow 90 deg/s is N = 750, 375, 190).
+
+Integration: fixed-substep classical RK4 over the communication step with the armature voltages
+held (``aicosim.core.rk4_substeps``).  The electrical pole is -R/L = -667 1/s, so substeps of
+0.5 ms (h R / L = 0.33) are accurate; the tests compare with ``solve_ivp``.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from aicosim.core import Core, ModelError, rk4_substeps
+
+G = 9.81
+JOINTS = ("waist", "shoulder", "elbow")
+
+#: plant_models.md 4.4 (assumptions); per-joint entries in the order waist, shoulder, elbow
+DEFAULTS = dict(
+    R=2.0, L=3e-3, K_t=0.08, K_e=0.08, J_m=6e-5, B_m=1e-5, eta=0.6,
+    N=(750.0, 750.0, 750.0), tau_f=(2.0, 2.0, 2.0), omega_s=1e-3,
+    I_waist=0.1, m_ua=3.0, l_ua=0.35, m_fa=2.0, l_fa=0.30, m_w=1.5, l_w=0.35, m_p=0.0, l_p=0.40,
+    theta0_deg=(0.0, 180.0, 0.0), limit_deg=135.0, k_stop=1.0e5, c_stop=4.0e3,
+)
+
+
+def forearm_lump(m_fa, l_fa, m_w, l_w, m_p, l_p):
+    """Mass, centre-of-mass distance from the elbow and inertia about it of forearm + wrist + payload."""
+    m3 = m_fa + m_w + m_p
+    lc3 = (m_fa * l_fa / 2.0 + m_w * l_w + m_p * l_p) / m3
+    I3 = (m_fa * l_fa ** 2 / 12.0 + m_fa * (l_fa / 2.0 - lc3) ** 2 + m_w * (l_w - lc3) ** 2
+          + m_p * (l_p - lc3) ** 2)
+    return m3, lc3, I3
+
+
+class MA3000Arm(Core):
+    """Waist, shoulder, elbow with gearmotors; ``step(v_a, h)`` advances one interval (see module doc)."""
+
+    def __init__(self, *, coupling: bool = True, substeps: int = 2, theta_start_deg=None, **params):
+        super().__init__()
+        p = dict(DEFAULTS)
+        unknown = set(params) - set(p)
+        if unknown:
+            raise ValueError(f"unknown MA3000 parameters {sorted(unknown)}")
+        p.update(params)
+        self.p = p
+        self.coupling = bool(coupling)
+        self.substeps = int(substeps)
+        self.R, self.L = float(p["R"]), float(p["L"])
+        self.K_t, self.K_e, self.eta = float(p["K_t"]), float(p["K_e"]), float(p["eta"])
+        self.N = [float(n) for n in p["N"]]
+        self.tau_f = [float(t) for t in p["tau_f"]]
+        self.omega_s = float(p["omega_s"])
+        self.Jr = [n * n * float(p["J_m"]) for n in self.N]          # reflected rotor inertia
+        self.Bv = [n * n * float(p["B_m"]) for n in self.N]          # reflected viscous friction
+        self.m2, self.l2 = float(p["m_ua"]), float(p["l_ua"])
+        self.lc2 = self.l2 / 2.0
+        self.I2 = self.m2 * self.l2 ** 2 / 12.0
+        self.m3, self.lc3, self.I3 = forearm_lump(p["m_fa"], p["l_fa"], p["m_w"], p["l_w"], p["m_p"], p["l_p"])
+        self.Iw = float(p["I_waist"])
+        self.theta0 = [math.radians(a) for a in p["theta0_deg"]]
+        self.lim = math.radians(float(p["limit_deg"]))
+        self.k_stop, self.c_stop = float(p["k_stop"]), float(p["c_stop"])
+        # constant diagonal inertia of the decoupled model (at the nominal pose)
+        M = self.mass_matrix(self.theta0, full=True)
+        self.Mdiag0 = [M[0][0], M[1][1], M[2][2]]
+        start = p["theta0_deg"] if theta_start_deg is None else theta_start_deg
+        self.x = np.zeros(9)
+        self.x[:3] = np.radians(np.asarray(start, dtype=float))
+        for j in range(3):
+            if abs(self.x[j] - self.theta0[j]) > self.lim:
+                raise ModelError(f"start angle of the {JOINTS[j]} ({start[j]:g} deg) is outside the joint "
+                                 f"limits {math.degrees(self.theta0[j]):g} +- {p['limit_deg']:g} deg")
+
+    # ----------------------------------------------------------- mechanics
+    def mass_matrix(self, q, full: bool | None = None):
+        """Joint-space inertia (link part plus reflected rotors), as nested lists."""
+        full = self.coupling if full is None else full
+        if not full:
+            d = self.Mdiag0
+            return [[d[0], 0.0, 0.0], [0.0, d[1], 0.0], [0.0, 0.0, d[2]]]
+        m2, l2, lc2, I2, m3, lc3, I3 = self.m2, self.l2, self.lc2, self.I2, self.m3, self.lc3, self.I3
+        c2 = math.cos(q[1])
+        c23 = math.cos(q[1] + q[2])
+        c3 = math.cos(q[2])
+        r3 = l2 * c2 + lc3 * c23
+        M11 = self.Iw + (m2 * lc2 * lc2 + I2) * c2 * c2 + m3 * r3 * r3 + I3 * c23 * c23 + self.Jr[0]
+        M22 = m2 * lc2 * lc2 + I2 + m3 * (l2 * l2 + lc3 * lc3 + 2.0 * l2 * lc3 * c3) + I3 + self.Jr[1]
+        M23 = m3 * (lc3 * lc3 + l2 * lc3 * c3) + I3
+        M33 = m3 * lc3 * lc3 + I3 + self.Jr[2]
+        return [[M11, 0.0, 0.0], [0.0, M22, M23], [0.0, M23, M33]]
+
+    def coriolis(self, q, w):
+        """h(q, w) = C(q, w) w from the Christoffel symbols of M (zero when decoupled)."""
+        if not self.coupling:
+            return (0.0, 0.0, 0.0)
+        m2, l2, lc2, I2, m3, lc3, I3 = self.m2, self.l2, self.lc2, self.I2, self.m3, self.lc3, self.I3
+        s2, c2 = math.sin(q[1]), math.cos(q[1])
+        s23, c23 = math.sin(q[1] + q[2]), math.cos(q[1] + q[2])
+        s3 = math.sin(q[2])
+        r3 = l2 * c2 + lc3 * c23
+        a = -2.0 * (m2 * lc2 * lc2 + I2) * c2 * s2 - 2.0 * m3 * r3 * (l2 * s2 + lc3 * s23) - 2.0 * I3 * c23 * s23
+        b = -2.0 * m3 * r3 * lc3 * s23 - 2.0 * I3 * c23 * s23
+        d22 = -2.0 * m3 * l2 * lc3 * s3
+        d23 = -m3 * l2 * lc3 * s3
+        w1, w2, w3 = w
+        return ((a * w2 + b * w3) * w1,
+                d22 * w2 * w3 + d23 * w3 * w3 - 0.5 * a * w1 * w1,
+                -0.5 * b * w1 * w1 - 0.5 * d22 * w2 * w2)
+
+    def gravity(self, q):
+        """Gravity torques (waist, shoulder, elbow), N.m."""
+        if self.coupling:
+            q2, q23a, q23b = q[1], q[1] + q[2], q[1] + q[2]
+        else:
+            q2 = q[1]
+            q23a = q[1] + self.theta0[2]      # shoulder torque with the elbow at its nominal angle
+            q23b = self.theta0[1] + q[2]      # elbow torque with the shoulder at its nominal angle
+        g3 = G * self.m3 * self.lc3
+        return (0.0, G * (self.m2 * self.lc2 + self.m3 * self.l2) * math.cos(q2) + g3 * math.cos(q23a),
+                g3 * math.cos(q23b))
+
+    def potential_energy(self, q) -> float:
+        """Gravitational potential energy (coupled model), J; for the energy check in the tests."""
+        return G * ((self.m2 * self.lc2 + self.m3 * self.l2) * math.sin(q[1])
+                    + self.m3 * self.lc3 * math.sin(q[1] + q[2]))
+
+    def rhs(self, x, v):
+        """dx/dt for state ``x`` (9) and held armature voltages ``v`` (3)."""
+        q = x[0:3].tolist()
+        w = x[3:6].tolist()
+        cur = x[6:9].tolist()
+        R, L, Kt, Ke, eta = self.R, self.L, self.K_t, self.K_e, self.eta
+        N = self.N
+        tg = self.gravity(q)
+        h = self.coriolis(q, w)
+        tau = [0.0, 0.0, 0.0]
+        di = [0.0, 0.0, 0.0]
+        lim = self.lim
+        for j in range(3):
+            tj = eta * N[j] * Kt * cur[j] - self.Bv[j] * w[j] - tg[j] - h[j]
+            tj -= self.tau_f[j] * math.tanh(w[j] / self.omega_s)
+            dev = q[j] - self.theta0[j]
+            if dev > lim:
+                tj += min(0.0, -self.k_stop * (dev - lim) - self.c_stop * w[j])
+            elif dev < -lim:
+                tj += max(0.0, -self.k_stop * (dev + lim) - self.c_stop * w[j])
+            tau[j] = tj
+            di[j] = (v[j] - R * cur[j] - Ke * N[j] * w[j]) / L
+        M = self.mass_matrix(q)
+        # M = [[M11, 0, 0], [0, M22, M23], [0, M23, M33]]: waist alone, 2x2 block for shoulder/elbow
+        M22, M23, M33 = M[1][1], M[1][2], M[2][2]
+        det = M22 * M33 - M23 * M23
+        a1 = tau[0] / M[0][0]
+        a2 = (M33 * tau[1] - M23 * tau[2]) / det
+        a3 = (M22 * tau[2] - M23 * tau[1]) / det
+        return np.array([w[0], w[1], w[2], a1, a2, a3, di[0], di[1], di[2]])
+
+    # ------------------------------------------------------------- stepping
+    def step(self, v, h: float) -> None:
+        """Integrate over [t, t+h] with the armature voltages ``v`` (waist, shoulder, elbow) held."""
+        v = [float(v[0]), float(v[1]), float(v[2])]
+        x = rk4_substeps(self.rhs, self.x, v, h, self.substeps)
+        if not np.all(np.isfinite(x)):
+            raise ModelError(f"MA3000 state became non-finite ({x.tolist()}); reduce the step or add "
+                             "substeps")
+        self.x = x
+        for j in range(3):
+            if abs(x[j] - self.theta0[j]) > self.lim + math.radians(5.0):
+                self.warn_once(f"stop{j}", f"the {JOINTS[j]} is {math.degrees(x[j]):.1f} deg, more than 5 deg "
+                                           "past its end stop (command too large for the stop model)")
+
+    @property
+    def theta(self) -> np.ndarray:
+        return self.x[0:3]
+
+    @property
+    def omega(self) -> np.ndarray:
+        return self.x[3:6]
+
+    @property
+    def current(self) -> np.ndarray:
+        return self.x[6:9]
+
+    def no_load_speed(self, v: float, joint: int) -> float:
+        """Steady joint speed (rad/s) at armature voltage v with no gravity: eta N Kt (v - Ke N w)/R = B w + tau_f."""
+        N = self.N[joint]
+        k = self.eta * N * self.K_t / self.R
+        return (k * v - self.tau_f[joint]) / (k * self.K_e * N + self.Bv[joint])
