@@ -1,0 +1,71 @@
+"""Adaptive backstepping baseline of [SB11] Sec. 5 (eqs. 35-37), for the scalar plant of eq. (38).
+
+[SB11] M. Shafiq, N.R. Butt, IJCAS 9(3) (2011) 489-496; the design is Krstic,
+Kanellakopoulos & Kokotovic (1995), the scalar example.
+
+Plant (eq. 35): ``y' = u + phi(y)^T theta`` with the nonlinearity ``phi`` known and
+the parameters ``theta`` unknown.  Controller and estimator (tracking ``y_d``)::
+
+    e = y - y_d
+    u = -c e + y_d' - phi(y)^T theta_hat                       (eq. 36)
+    theta_hat' = Gamma phi(y) e                                (eq. 37)
+
+Reading (``plant_models.md`` 5.3): the dump prints eq. (36) as
+``u = c(y_d - y) + phi(y_d - y)^T theta_hat`` and (37) without its dot and with
+``phi(y_d - y)``.  That cannot be the design: with ``V = e^2/2 + theta~^T Gamma^-1 theta~/2``
+(``theta~ = theta - theta_hat``) the law above gives ``V' = -c e^2``, and it needs the
+regressor at the plant output, ``phi(y)``, plus the feed-forward ``y_d'``.  The
+standard form is used.  As the paper says, the controller is *given* phi: here
+``phi(y) = [log(|y| + 0.1), y^2]`` of eq. (38) (``theta = [-0.1, -0.1]`` unknown to it).
+
+Discrete implementation (the paper ran Simulink at 1 ms): at sample k the
+controller reads ``y_d(t_k)``, ``y_d'(t_k)`` and ``y(t_k)``, applies
+``u_k = -c e_k + y_d'(t_k) - phi(y_k)^T theta_hat_k`` over ``[t_k, t_{k+1})``
+(zero-order hold) and integrates (37) by forward Euler,
+``theta_hat_{k+1} = theta_hat_k + h Gamma phi(y_k) e_k``.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from aicosim.core import Core, ModelError
+
+__all__ = ["AdaptiveBackstepping", "phi_eq38"]
+
+
+def phi_eq38(y: float) -> np.ndarray:
+    """The known nonlinearity of eq. (38): ``phi(y) = [log(|y| + 0.1), y^2]``."""
+    return np.array([math.log(abs(y) + 0.1), y * y])
+
+
+class AdaptiveBackstepping(Core):
+    """Eqs. (35)-(37) of [SB11] (standard form, see the module docstring).
+
+    Parameters
+    ----------
+    c : feedback gain (> 0)
+    Gamma : adaptation gain, symmetric positive definite 2x2
+    theta0 : initial estimate ``theta_hat(0)``
+    phi : the known regressor (default :func:`phi_eq38`)
+    """
+
+    def __init__(self, c: float = 1.0, Gamma=((1.0, 0.0), (0.0, 1.0)), theta0=(0.0, 0.0), phi=phi_eq38):
+        super().__init__()
+        self.c = float(c)
+        self.Gamma = np.array(Gamma, dtype=float)
+        self.theta = np.array(theta0, dtype=float)
+        self.phi = phi
+        self.e = 0.0
+        self.u = 0.0
+
+    def step(self, yd: float, dyd: float, y: float, h: float) -> float:
+        e = float(y) - float(yd)
+        ph = self.phi(float(y))
+        u = -self.c * e + float(dyd) - float(ph @ self.theta)
+        theta = self.theta + h * (self.Gamma @ ph) * e
+        if not (math.isfinite(u) and np.all(np.isfinite(theta))):
+            raise ModelError(f"backstepping: control or estimate became non-finite (y = {y!r})")
+        self.e, self.u, self.theta = e, u, theta
+        return u

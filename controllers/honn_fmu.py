@@ -1,0 +1,184 @@
+"""FMU facades of Shafiq & Butt 2011 [SB11]: the HONN U-model IMC and the backstepping baseline.
+
+Cores: :mod:`controllers.honn_umodel` (HONN, U-model regrouping, Newton-Raphson, IMC)
+and :mod:`controllers.honn_backstepping`.
+"""
+from math import comb
+
+from aicosim.facade import AicoSlave
+from controllers.honn_backstepping import AdaptiveBackstepping
+from controllers.honn_umodel import HONNUModelIMC
+
+#: largest HONN order the FMU supports (the number of alpha outputs is fixed at build time)
+MAX_ORDER = 7
+MAX_TERMS = 5000
+
+
+class HONNUModelController(AicoSlave):
+    """Adaptive IMC with a HONN plant model and its U-model inverse, [SB11] Figs. 1 and 3.
+
+    Interface (for use in any loop)
+    -------------------------------
+    inputs ``r`` (reference) and ``y`` (measured plant output); output ``u`` (the plant
+    input), plus diagnostics: ``y_M`` (HONN model output), ``eps`` (plant-model
+    mismatch), ``U = r - eps`` (eq. 28), ``alpha0..alpha7`` (U-model coefficients,
+    eqs. 13-16/19-20; those above the order are 0), ``nr_iterations``,
+    ``nr_residual``, ``limited``, ``converged`` (Newton-Raphson outcome, eqs. 17, 21-24).
+
+    Timing (the U-model's assumption; make the loop match it)
+    ---------------------------------------------------------
+    A discrete controller: ``do_step(t_k, h)`` reads ``r_k = r(t_k)`` and ``y_k = y(t_k)``
+    and holds ``u_k`` over ``[t_k, t_k + h)`` (``u``, ``U``, ``eps``, ``alpha*`` and the
+    Newton outputs have direct feedthrough).  The HONN input vector is
+    ``x(t) = [u(t-d), ..., u(t-d-n_u+1), y(t-d), ..., y(t-d-n_y+1)]``; with ``delay`` d = 1
+    (the paper's ``x = [u(t-1), u(t-2), u(t-3)]``) the controller assumes that the plant
+    output first responds to ``u_k`` at ``t_{k+1}``: a discrete plant
+    ``y(t+1) = f(..., u(t))`` stepped after the controller in the same sample
+    (Gauss-Seidel order, controller first, no delay on the u connection).  Each
+    extra sample on the path (a Jacobi master delays every connection by one)
+    must be added to ``delay``; a one-sample slip is not a small error, the scheme
+    collapses (``tests/test_honn_loops.py``).  ``y_M`` is a state output
+    (``dependencies=""``): after the step at ``t_k`` it is the model output for
+    ``t_{k+1}``, so ``y - y_M`` in one recorded row is the model error at that time;
+    ``eps`` is the mismatch at the sample read, ``y_k - y_M(t_k)``.
+
+    Input limit: ``u`` stays in ``[u_min, u_max]``; a root outside gives the limit
+    (saturation, ``limited = 1``, reported once and counted).  See
+    :mod:`controllers.honn_umodel` for the scaling (``u_scale``, ``y_scale``) and for
+    what happens when no root exists.
+    """
+
+    description = ("HONN U-model adaptive IMC (Shafiq & Butt 2011, Figs. 1, 3): HONN eqs. 1-8 learnt by "
+                   "eqs. 4-5, regrouped into U-model coefficients (eqs. 13-16), inverse by safeguarded "
+                   "Newton-Raphson (eqs. 17, 21-24), U = r - eps (eq. 28)")
+    default_step_size = 1e-2
+    default_stop_time = 60.0
+
+    def define(self):
+        self.parameter("order", 3, "1", "HONN order N (odd: a real root exists)", low=1, high=MAX_ORDER)
+        self.parameter("n_u", 3, "1", "number of past inputs u(t-d)..u(t-d-n_u+1) in x", low=1, high=20)
+        self.parameter("n_y", 0, "1", "number of past outputs y(t-d)..y(t-d-n_y+1) in x", low=0, high=20)
+        self.parameter("delay", 1, "1", "d: samples from u to its first effect on y (x_1 = u(t-d))",
+                       low=1, high=50)
+        self.parameter("eta", 0.3, "1", "step size of the gradient rules (4)-(5)", low=0.0, low_open=True)
+        self.parameter("seed", 1, "1", "seed of the initial weights", low=0)
+        self.parameter("w_low", 0.0, "1", "initial weights uniform in [w_low, w_high]")
+        self.parameter("w_high", 1.0, "1", "initial weights uniform in [w_low, w_high]")
+        self.parameter("u_scale", 1.0, "1", "the HONN sees u/u_scale", low=0.0, low_open=True)
+        self.parameter("y_scale", 1.0, "1", "the HONN models y/y_scale", low=0.0, low_open=True)
+        self.parameter("u_min", -10.0, "1", "input limit, lower (actuator range)")
+        self.parameter("u_max", 10.0, "1", "input limit, upper (actuator range)")
+        self.parameter("u_start", 0.0, "1", "past inputs before the start (clipped to the limits)")
+        self.parameter("y_start", 0.0, "1", "past outputs before the start (n_y > 0)")
+        self.parameter("mu", 0.8, "1", "Newton-Raphson damping, eq. (24) (1: undamped eq. 17)",
+                       low=0.0, low_open=True, high=1.0)
+        self.parameter("delta", 1e-3, "1", "step when the derivative vanishes, eq. (21) (scaled u)",
+                       low=0.0, low_open=True)
+        self.parameter("deriv_tol", 1e-9, "1", "|derivative| below which eq. (21) applies",
+                       low=0.0, low_open=True)
+        self.parameter("tol", 1e-10, "1", "Newton-Raphson tolerance on the residual (scaled y)",
+                       low=0.0, low_open=True)
+        self.parameter("max_iter", 50, "1", "Newton-Raphson iteration limit", low=1, high=10000)
+        self.input("r", 0.0, "1", "reference r(t)")
+        self.input("y", 0.0, "1", "measured plant output y(t)")
+        self.output("u", "1", "control u(t), held over the sample", depends=("r", "y"))
+        self.output("y_M", "1", "HONN model output for the next sample, eq. (16)", depends=())
+        self.output("eps", "1", "mismatch eps = y - y_M at the sample read (Fig. 1)", depends=("y",))
+        self.output("U", "1", "U = r - eps, eq. (28)", depends=("r", "y"))
+        for j in range(MAX_ORDER + 1):
+            self.output(f"alpha{j}", "1", f"U-model coefficient alpha_{j}(t) of u(t-d)^{j}, eqs. 13-16 "
+                                          "(scaled units)", depends=("y",))
+        self.output("nr_iterations", "1", "Newton-Raphson iterations this sample", depends=("r", "y"))
+        self.output("nr_residual", "1", "U-model residual sum alpha_j u^j - U at the applied u (scaled)",
+                    depends=("r", "y"))
+        self.output("limited", "1", "1 if the root was outside [u_min, u_max] and the limit applied",
+                    depends=("r", "y"))
+        self.output("converged", "1", "1 if Newton-Raphson met the tolerance", depends=("r", "y"))
+
+    def validate(self):
+        p = []
+        if not self.u_max > self.u_min:
+            p.append(f"invalid parameters: u_max = {self.u_max} must be > u_min = {self.u_min}")
+        if not self.w_high >= self.w_low:
+            p.append(f"invalid parameters: w_high = {self.w_high} must be >= w_low = {self.w_low}")
+        terms = comb(self.n_u + self.n_y + self.order, self.order)
+        if terms > MAX_TERMS:
+            p.append(f"invalid parameters: order = {self.order} with n_u + n_y = {self.n_u + self.n_y} "
+                     f"inputs gives {terms} HONN weights (at most {MAX_TERMS})")
+        return p
+
+    def _publish(self):
+        m = self.model
+        self.u, self.y_M, self.eps, self.U = m.u, m.y_M, m.eps, m.U
+        for j in range(MAX_ORDER + 1):
+            setattr(self, f"alpha{j}", float(m.alpha[j]) if j < len(m.alpha) else 0.0)
+        res = m.result
+        self.nr_iterations = float(res.iterations) if res else 0.0
+        self.nr_residual = float(res.residual) if res else 0.0
+        self.limited = 1.0 if (res and res.limited) else 0.0
+        self.converged = 1.0 if (res and res.converged) else 0.0
+
+    def setup(self):
+        self.model = HONNUModelIMC(
+            order=self.order, n_u=self.n_u, n_y=self.n_y, delay=self.delay, eta=self.eta, seed=self.seed,
+            w_low=self.w_low, w_high=self.w_high, u_scale=self.u_scale, y_scale=self.y_scale,
+            u_min=self.u_min, u_max=self.u_max, u_start=self.u_start, y_start=self.y_start, mu=self.mu,
+            delta=self.delta, deriv_tol=self.deriv_tol, tol=self.tol, max_iter=self.max_iter)
+        self._publish()
+
+    def step(self, t, h):
+        self.model.step(self.r, self.y)
+        self._publish()
+
+
+class AdaptiveBacksteppingController(AicoSlave):
+    """Adaptive backstepping for ``y' = u + phi(y)^T theta``, [SB11] eqs. (35)-(37), standard form.
+
+    ``u = -c (y - y_d) + y_d' - phi(y)^T theta_hat``, ``theta_hat' = Gamma phi(y) (y - y_d)``,
+    with the nonlinearity of eq. (38) given: ``phi(y) = [log(|y| + 0.1), y^2]``
+    (backstepping needs it, the paper's point).  The printed (36)-(37) are garbled;
+    the reading is in :mod:`controllers.honn_backstepping`.
+
+    Timing: reads ``r = y_d(t_k)``, ``dr = y_d'(t_k)`` and ``y(t_k)``, holds ``u_k`` over
+    ``[t_k, t_k + h)``; ``theta_hat`` is integrated by forward Euler, and after the
+    step it is the estimate at ``t_{k+1}`` (a state output).
+    """
+
+    description = ("Adaptive backstepping (Shafiq & Butt 2011 Sec. 5, eqs. 35-37, standard form): "
+                   "u = -c e + yd' - phi(y)'theta_hat, theta_hat' = Gamma phi(y) e, phi = [log(|y|+0.1), y^2]")
+    default_step_size = 1e-3
+    default_stop_time = 100.0
+
+    def define(self):
+        self.parameter("c", 1.0, "1/s", "feedback gain c", low=0.0, low_open=True)
+        self.parameter("Gamma11", 1.0, "1", "adaptation gain Gamma, element (1,1)")
+        self.parameter("Gamma12", 0.0, "1", "adaptation gain Gamma, elements (1,2) = (2,1)")
+        self.parameter("Gamma22", 1.0, "1", "adaptation gain Gamma, element (2,2)")
+        self.parameter("theta1_0", 0.0, "1", "initial estimate of theta_1 (log term)")
+        self.parameter("theta2_0", 0.0, "1", "initial estimate of theta_2 (y^2 term)")
+        self.input("r", 0.0, "1", "desired output y_d(t)")
+        self.input("dr", 0.0, "1/s", "derivative of the desired output y_d'(t)")
+        self.input("y", 0.0, "1", "plant output y(t)")
+        self.output("u", "1/s", "control u(t), held over the sample", depends=("r", "dr", "y"))
+        self.output("e", "1", "tracking error e = y - y_d at the sample read", depends=("r", "y"))
+        self.output("theta_hat1", "1", "estimate of theta_1 (true -0.1) at the next sample", depends=())
+        self.output("theta_hat2", "1", "estimate of theta_2 (true -0.1) at the next sample", depends=())
+
+    def validate(self):
+        g11, g12, g22 = self.Gamma11, self.Gamma12, self.Gamma22
+        if not (g11 > 0 and g11 * g22 - g12 * g12 > 0):
+            return [f"invalid parameters: Gamma = [[{g11}, {g12}], [{g12}, {g22}]] must be positive definite"]
+        return []
+
+    def setup(self):
+        self.model = AdaptiveBackstepping(self.c, ((self.Gamma11, self.Gamma12), (self.Gamma12, self.Gamma22)),
+                                          (self.theta1_0, self.theta2_0))
+        e = self.y - self.r
+        self.e = e
+        self.u = -self.c * e + self.dr - float(self.model.phi(self.y) @ self.model.theta)
+        self.theta_hat1, self.theta_hat2 = (float(v) for v in self.model.theta)
+
+    def step(self, t, h):
+        self.u = self.model.step(self.r, self.dr, self.y, h)
+        self.e = self.model.e
+        self.theta_hat1, self.theta_hat2 = (float(v) for v in self.model.theta)

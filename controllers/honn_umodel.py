@@ -1,0 +1,362 @@
+"""HONN plant model, its U-model regrouping and the Newton-Raphson inverse in IMC [SB11].
+
+[SB11] M. Shafiq, N.R. Butt, "Utilizing higher-order neural networks in U-model based
+controllers for stable nonlinear plants", IJCAS 9(3) (2011) 489-496.
+
+Three pieces, each usable alone, and the controller that combines them:
+
+:class:`HONN`
+    The higher-order neural network of eqs. (1)-(2) with the correlation terms
+    (6)-(8): ``z = w_0 + sum_i w_i x_i + sum_{i1<=i2} w_{i1 i2} x_i1 x_i2 + ...`` up to
+    order N, ``y_M = phi(z)`` with the linear activation ``phi(z) = z`` (the premise of
+    the U-model conversion, Sec. 3.1: "Consider phi(z) = z").  One weight per
+    multiset ``{i1 <= ... <= ij}``, ``j = 0..N``: C(n + N, N) weights (20 for n = N = 3,
+    the 20 terms of eq. (18)).  Learning by the steepest-descent rules (4)-(5) on
+    ``E = (y - y_M)^2 / 2`` (eq. 3): ``w <- w + eta (y - y_M) phi'(z) v`` with
+    ``phi' = 1``.
+
+:meth:`HONN.regroup`
+    The U-model coefficients ``alpha_j`` of eqs. (13)-(16): the HONN output written
+    as a polynomial ``y_M = sum_j alpha_j u^j`` in its first input ``x_1 = u``
+    (``u(t-1)`` in the paper).  Derived for any N and n from the terms, not written
+    out for N = 3: a term ``w_S prod_{i in S} x_i`` in which index 1 occurs m times
+    contributes ``w_S prod_{i in S, i != 1} x_i`` to ``alpha_m``.  For N = 3 and
+    x = [u(t-1), u(t-2), u(t-3)] this is eq. (20); the printed eq. (20) shifts the
+    weight indices (it writes ``alpha_1 = w_0 + ...``, ``alpha_2 = w_1 + ...``,
+    ``alpha_3 = w_111``), which the dump or the typesetting garbled; the regrouping
+    here is checked against the HONN output to 1e-12 in the tests.
+
+:func:`newton_umodel`
+    The root of ``sum_j alpha_j u^j = U`` by Newton-Raphson, eq. (17)/(12), with the
+    safeguards of Sec. 3.3: a step ``delta`` "in the direction of the solution" when
+    the derivative vanishes (eqs. 21-22), the damping ``0 < mu < 1`` (eq. 24), a
+    bounded number of iterations, and an odd order so that a real root exists
+    (eq. 23 discussion).  Reading of "in the direction of the solution": the one of
+    ``u +- delta`` with the smaller ``|residual|``.  The iterate is projected onto
+    the input range ``[u_min, u_max]`` (the actuator range): see the function.
+
+:class:`HONNUModelIMC`
+    The IMC of Figs. 1 and 3, one sample at a time (timing below).
+
+Timing (the U-model's assumption, and the loop's)
+-------------------------------------------------
+The HONN input vector is ``x(t) = [u(t-d), ..., u(t-d-n_u+1), y(t-d), ..., y(t-d-n_y+1)]``
+with the delay ``d = 1`` of the paper (``x = [u(t-1), u(t-2), u(t-3)]`` for
+``n_u = 3, n_y = 0``).  At sample k the controller reads ``r_k`` and ``y_k``, and
+
+1. ``y_M(k) = w_{k-1} . v(x_k)``, the model output for the sample just read (it was
+   the controller's ``y_M`` output after step k-1), and ``eps_k = y_k - y_M(k)``
+   (Fig. 1, the mismatch; the identification error of Figs. 4 and 7);
+2. learns: ``w_k = w_{k-1} + eta eps_k v(x_k)`` (eqs. 4-5);
+3. ``U_k = r_k - eps_k`` (eq. 28);
+4. regroups ``w_k`` with the known part of ``x_{k+d}`` into ``alpha_j`` and solves
+   ``sum_j alpha_j u_k^j = U_k`` for ``u_k`` (eq. 17), so that the model output at
+   ``t_{k+d}`` is ``U_k``;
+5. applies ``u_k`` over ``[t_k, t_{k+1})`` and publishes ``y_M(k+1) = w_k . v(x_{k+1})``.
+
+This is right only if the plant's output really responds to ``u_k`` first at
+``t_{k+d}``.  A discrete plant ``y(t+1) = f(..., u(t))`` stepped after the controller
+in the same sample (Gauss-Seidel, controller first) gives exactly ``d = 1``.  A
+master that adds a sample on the connection (Jacobi) makes the true delay 2: the
+plant output then does not depend on ``u(t-1)`` at all, the coefficients of the
+polynomial in ``u(t-1)`` learn towards zero and the inverse is meaningless (the
+tests show the collapse, and that ``delay = 2`` restores the scheme under Jacobi).
+
+Input limit
+-----------
+``u`` is kept in ``[u_min, u_max]`` (the actuator range).  When the root of the
+U-model polynomial lies outside, the projected iteration stops at the limit the
+Newton step points beyond, and that limit is applied: the controller saturates,
+reports it once (``warn_once``), counts it, and flags it (``limited``).  The model
+is fed the applied (limited) input, so ``eps`` stays the true plant-model mismatch
+(IMC has no integrator to wind up).  When no root exists anywhere (possible only
+for an even order, or ``alpha_N = 0``) the iteration ends after ``max_iter``
+iterations on the best iterate found (smallest ``|residual|``), flagged
+``converged = False``.
+
+Signal scaling (assumption)
+---------------------------
+The paper gives step size 0.3 and weights U(0, 1) but no scaling.  The plain
+gradient rule is stable only while ``eta |v|^2 < 2``; with volts up to 220 V and
+cubic terms (the DC motor) it diverges at the first sample.  So the HONN works on
+``u / u_scale`` and ``y / y_scale`` (defaults 1: the paper's rule as printed); the
+Newton-Raphson iteration runs in the scaled input and all published signals
+(``u``, ``y_M``, ``eps``, ``U``) are in plant units.  The ``alpha_j`` are published in
+scaled units (``y_M / y_scale = sum_j alpha_j (u / u_scale)^j``).
+"""
+from __future__ import annotations
+
+import math
+from itertools import combinations_with_replacement
+
+import numpy as np
+
+from aicosim.core import Core, ModelError
+
+__all__ = ["HONN", "honn_terms", "newton_umodel", "NewtonResult", "HONNUModelIMC"]
+
+
+def honn_terms(n: int, order: int) -> np.ndarray:
+    """Exponent matrix of the HONN terms, eqs. (2), (6)-(8).
+
+    Row s gives the exponents ``(e_1, ..., e_n)`` of the monomial
+    ``x_1^e_1 ... x_n^e_n`` of term s: first the bias ``w_0`` (all zeros), then the
+    multisets ``i1 <= ... <= ij`` of order ``j = 1..N`` in lexicographic order (the
+    order of eq. (18)).  C(n + N, N) rows.
+    """
+    rows = []
+    for j in range(order + 1):
+        for combo in combinations_with_replacement(range(n), j):
+            e = [0] * n
+            for i in combo:
+                e[i] += 1
+            rows.append(e)
+    return np.array(rows, dtype=np.int64).reshape(len(rows), n)
+
+
+class HONN(Core):
+    """Higher-order neural network with linear activation, eqs. (1)-(8) of [SB11].
+
+    Parameters
+    ----------
+    n : number of neural inputs (the length of x)
+    order : network order N
+    eta : step size of the gradient rules (4)-(5) (0.3 in the paper)
+    seed : seed of the initial weights, drawn uniformly in ``[w_low, w_high]``
+        ((0, 1) in the paper, Sec. 4.1)
+    """
+
+    def __init__(self, n: int, order: int, eta: float = 0.3, seed: int = 1,
+                 w_low: float = 0.0, w_high: float = 1.0):
+        super().__init__()
+        if n < 1 or order < 1:
+            raise ValueError("a HONN needs n >= 1 inputs and order N >= 1")
+        self.n, self.order, self.eta = int(n), int(order), float(eta)
+        self.E = honn_terms(self.n, self.order)              # (n_terms, n)
+        self.m = self.E[:, 0].copy()                         # power of x_1 in each term
+        self.E_rest = self.E.copy()
+        self.E_rest[:, 0] = 0                                # the term without its x_1 factor
+        rng = np.random.default_rng(seed)
+        self.w = rng.uniform(w_low, w_high, size=len(self.E))
+        self.last_gain = 0.0
+        self._rows = np.arange(self.n)[None, :]
+
+    @property
+    def n_terms(self) -> int:
+        return len(self.E)
+
+    def _powers(self, x: np.ndarray) -> np.ndarray:
+        # P[i, p] = x_i ** p, p = 0..N
+        return np.asarray(x, dtype=float)[:, None] ** np.arange(self.order + 1)[None, :]
+
+    def features(self, x) -> np.ndarray:
+        """The correlation terms v of eqs. (6)-(8) (with v_0 = 1 for the bias)."""
+        return np.prod(self._powers(x)[self._rows, self.E], axis=1)
+
+    def output(self, x) -> float:
+        """``y_M = phi(z) = z``, eqs. (1)-(2)."""
+        return float(self.w @ self.features(x))
+
+    def learn(self, x, y: float) -> float:
+        """One step of eqs. (4)-(5) on the pair (x, y); returns the a-priori error ``y - y_M``."""
+        v = self.features(x)
+        e = float(y) - float(self.w @ v)
+        self.w = self.w + self.eta * e * v          # phi'(z) = 1 for phi(z) = z
+        self.last_gain = self.eta * float(v @ v)    # the rule contracts the error only if < 2
+        return e
+
+    def regroup(self, x_rest) -> np.ndarray:
+        """U-model coefficients ``alpha_0..alpha_N`` in ``x_1``, eqs. (13)-(16), (19)-(20).
+
+        ``x_rest`` is the input vector whose first element is ignored (it is the
+        unknown ``u``).  ``output(x) == sum_j alpha_j(x) x[0]**j`` for every x.
+        """
+        P = self._powers(x_rest)
+        P[0, :] = 1.0                               # drop the x_1 factors
+        rest = np.prod(P[self._rows, self.E_rest], axis=1)
+        return np.bincount(self.m, weights=self.w * rest, minlength=self.order + 1)
+
+
+class NewtonResult:
+    """Outcome of :func:`newton_umodel`."""
+
+    __slots__ = ("u", "residual", "iterations", "converged", "limited", "flat_steps")
+
+    def __init__(self, u, residual, iterations, converged, limited, flat_steps):
+        self.u, self.residual, self.iterations = u, residual, iterations
+        self.converged, self.limited, self.flat_steps = converged, limited, flat_steps
+
+    def __repr__(self):
+        return (f"NewtonResult(u={self.u!r}, residual={self.residual:.3g}, iterations={self.iterations}, "
+                f"converged={self.converged}, limited={self.limited}, flat_steps={self.flat_steps})")
+
+
+def _poly(alpha, u):
+    """Residual polynomial value and derivative by Horner (alpha_0 first)."""
+    p = 0.0
+    dp = 0.0
+    for a in reversed(alpha):
+        dp = dp * u + p
+        p = p * u + a
+    return p, dp
+
+
+def newton_umodel(alpha, U: float, u0: float, *, mu: float = 0.8, delta: float = 1e-3,
+                  deriv_tol: float = 1e-9, tol: float = 1e-10, max_iter: int = 50,
+                  u_min: float = -math.inf, u_max: float = math.inf) -> NewtonResult:
+    """Solve ``sum_j alpha_j u^j = U`` for u by safeguarded Newton-Raphson, [SB11] Sec. 3.3.
+
+    Iteration (start ``u0``, the previous control: the root nearest to it is found,
+    which keeps u smooth):
+
+    * converged when ``|g(u)| <= tol``, ``g(u) = sum_j alpha_j u^j - U``;
+    * eqs. (21)-(22): if ``|g'(u)| < deriv_tol`` (an extremum of the polynomial),
+      ``u <- u +- delta``, the sign that gives the smaller ``|g|``;
+    * eq. (24): otherwise ``u <- u - mu g(u)/g'(u)``, ``0 < mu <= 1`` (``mu = 1`` is the
+      undamped eq. (17));
+    * the iterate is projected onto ``[u_min, u_max]``; if it sits on a limit and the
+      next step points further out, the iteration stops there (``limited``): the
+      root is beyond the actuator range and the limit is the answer;
+    * at most ``max_iter`` iterations; if none converged, the iterate with the
+      smallest ``|g|`` is returned (``converged = False``).
+
+    ``residual`` is ``g`` at the returned u.
+    """
+    alpha = [float(a) for a in alpha]
+    alpha[0] -= float(U)
+    u = min(max(float(u0), u_min), u_max)
+    best_u, best_g = u, math.inf
+    flat = 0
+    for it in range(max_iter + 1):
+        g, dg = _poly(alpha, u)
+        if not math.isfinite(g):
+            raise ModelError(f"Newton-Raphson: the U-model polynomial is {g} at u = {u!r} "
+                             f"(coefficients {alpha}): the HONN weights have diverged")
+        if abs(g) < abs(best_g):
+            best_u, best_g = u, g
+        if abs(g) <= tol:
+            return NewtonResult(u, g, it, True, False, flat)
+        if it == max_iter:
+            break
+        if abs(dg) < deriv_tol:                       # eqs. (21)-(22)
+            flat += 1
+            up = min(u + delta, u_max)
+            dn = max(u - delta, u_min)
+            u_new = up if abs(_poly(alpha, up)[0]) <= abs(_poly(alpha, dn)[0]) else dn
+        else:                                         # eq. (24)
+            u_new = u - mu * g / dg
+        if u_new > u_max or u_new < u_min:
+            lim = u_max if u_new > u_max else u_min
+            if u == lim:                              # pinned: the root is beyond the range
+                return NewtonResult(u, g, it + 1, False, True, flat)
+            u_new = lim
+        u = u_new
+    return NewtonResult(best_u, best_g, max_iter, False, False, flat)
+
+
+class HONNUModelIMC(Core):
+    """Adaptive IMC with a HONN plant model and its U-model inverse, Figs. 1 and 3 of [SB11].
+
+    See the module docstring for the timing (``d``), the input limit and the
+    scaling.  ``step(r, y)`` is one controller sample: it returns ``u_k`` and
+    leaves ``eps``, ``U``, ``y_M`` (model output at the next sample), ``alpha`` and
+    the Newton-Raphson outcome on the object.
+
+    Parameters
+    ----------
+    order : HONN order N (odd in the paper: an odd-order polynomial has a real root)
+    n_u, n_y : numbers of past inputs and outputs in x (3 and 0 in the paper)
+    delay : d, the lag of the first input, ``x_1 = u(t-d)`` (1 in the paper)
+    eta, seed, w_low, w_high : learning, see :class:`HONN`
+    u_scale, y_scale : signal scaling of the HONN (assumption, module docstring)
+    u_min, u_max : input limits (plant units)
+    u_start, y_start : values of the past inputs / outputs before the start
+    mu, delta, deriv_tol, tol, max_iter : Newton-Raphson, see :func:`newton_umodel`
+        (tol in scaled output units)
+    """
+
+    def __init__(self, order: int = 3, n_u: int = 3, n_y: int = 0, delay: int = 1, eta: float = 0.3,
+                 seed: int = 1, w_low: float = 0.0, w_high: float = 1.0, u_scale: float = 1.0,
+                 y_scale: float = 1.0, u_min: float = -math.inf, u_max: float = math.inf,
+                 u_start: float = 0.0, y_start: float = 0.0, mu: float = 0.8, delta: float = 1e-3,
+                 deriv_tol: float = 1e-9, tol: float = 1e-10, max_iter: int = 50):
+        super().__init__()
+        if n_u < 1 or n_y < 0 or delay < 1:
+            raise ValueError("need n_u >= 1, n_y >= 0, delay >= 1")
+        self.n_u, self.n_y, self.d = int(n_u), int(n_y), int(delay)
+        self.honn = HONN(self.n_u + self.n_y, order, eta, seed, w_low, w_high)
+        self.u_scale, self.y_scale = float(u_scale), float(y_scale)
+        self.lo, self.hi = u_min / self.u_scale, u_max / self.u_scale
+        self.nr = dict(mu=mu, delta=delta, deriv_tol=deriv_tol, tol=tol, max_iter=max_iter)
+        # histories, newest first, scaled: uh[j] = u(k-1-j) before step k; yh[j] = y(k-1-j)
+        us = min(max(u_start / self.u_scale, self.lo), self.hi)
+        self.uh = [us] * (self.d + self.n_u - 1)
+        self.yh = [y_start / self.y_scale] * (self.d + self.n_y - 1)
+        if order % 2 == 0:
+            self.warn(f"HONN order {order} is even: the U-model polynomial may have no real root "
+                      "([SB11] Sec. 3.3 asks for an odd order)")
+        self.u = us * self.u_scale
+        self.eps = 0.0
+        self.U = 0.0
+        self.result: NewtonResult | None = None
+        # before the first step: the model output for the first sample read, t_0
+        self.alpha = self.honn.regroup(self._x_now())
+        self.y_M = self.honn.output(self._x_now()) * self.y_scale
+
+    # x for the sample k+1 given u_k (history as after step k)
+    def _x_next(self, u_k: float, uh=None, yh=None) -> np.ndarray:
+        uh = self.uh if uh is None else uh
+        yh = self.yh if yh is None else yh
+        # u(k+1-d-i) for i = 0..n_u-1: u_k is index -1 in "newest first" with u_k prepended
+        u_all = [u_k] + uh
+        xs = u_all[self.d - 1:self.d - 1 + self.n_u]
+        # y(k+1-d-i): y_k is yh[0] after the step's shift
+        xs += yh[self.d - 1:self.d - 1 + self.n_y]
+        return np.array(xs, dtype=float)
+
+    def model_output(self, x) -> float:
+        """HONN output in plant units for a scaled input vector."""
+        return self.honn.output(x) * self.y_scale
+
+    def step(self, r: float, y: float) -> float:
+        ys = float(y) / self.y_scale
+        # 1. model output for this sample: x_k from the histories before step k
+        x_k = self._x_now()
+        # 2. eps and learning (eqs. 4-5); the HONN returns the a-priori error in scaled units
+        e = self.honn.learn(x_k, ys)
+        if not math.isfinite(e) or not np.all(np.isfinite(self.honn.w)):
+            raise ModelError("HONN weights diverged (eta |v|^2 too large: scale u and y, "
+                             "parameters u_scale / y_scale)")
+        if self.honn.last_gain >= 2.0:
+            self.warn_once("rate", f"eta |v|^2 = {self.honn.last_gain:.3g} >= 2: the gradient rule (4)-(5) "
+                                   "amplifies the error at this sample (scale u and y: u_scale, y_scale)")
+        self.eps = e * self.y_scale
+        # 3. U = r - eps (eq. 28)
+        self.U = float(r) - self.eps
+        # 4. shift the output history (y_k is now known), regroup, solve (eq. 17)
+        if self.yh:
+            self.yh = [ys] + self.yh[:-1]
+        self.alpha = self.honn.regroup(self._x_next(0.0))
+        res = newton_umodel(self.alpha, self.U / self.y_scale, self.uh[0],   # warm start: u_{k-1}
+                            u_min=self.lo, u_max=self.hi, **self.nr)
+        self.result = res
+        if res.limited:
+            self.warn_once("limited", f"the U-model root left the input range [{self.lo * self.u_scale:g}, "
+                                      f"{self.hi * self.u_scale:g}]: the limit is applied")
+        elif not res.converged:
+            self.warn_once("no_root", f"Newton-Raphson did not converge in {self.nr['max_iter']} iterations "
+                                      f"(|residual| = {abs(res.residual):.3g}): best iterate applied")
+        if res.flat_steps:
+            self.counts["flat_derivative"] = self.counts.get("flat_derivative", 0) + res.flat_steps
+        u_k = res.u
+        # 5. model output for t_{k+1}, then shift the input history
+        self.y_M = self.honn.output(self._x_next(u_k)) * self.y_scale
+        self.uh = [u_k] + self.uh[:-1]
+        self.u = u_k * self.u_scale
+        return self.u
+
+    def _x_now(self) -> np.ndarray:
+        """x_k (input vector for the sample k just read), from the histories before step k."""
+        # u(k-d-i) = uh[d-1+i]; y(k-d-i) = yh[d-1+i] where yh[0] = y(k-1)
+        xs = self.uh[self.d - 1:self.d - 1 + self.n_u] + self.yh[self.d - 1:self.d - 1 + self.n_y]
+        return np.array(xs, dtype=float)
