@@ -1,0 +1,345 @@
+"""Adaptive internal model control with an adaptive FIR inverse ([S05], cores, no FMI).
+
+[S05] M. Shafiq, "Internal model control structure using adaptive inverse control
+strategy", ISA Transactions 44 (2005) 353-362 (``seed_papers.txt`` lines 630-749;
+plant readings in ``plant_models.md`` section 7).
+
+The scheme of [S05] Fig. 2, one sample ``k`` at a time:
+
+* **Internal model** ([S05] eq. 1): the ARMA model
+  ``A(q) yhat(k) = B(q) u(k-d)`` with ``A(q) = 1 + a_1 q^-1 + ... + a_n q^-n`` and
+  ``B(q) = b_0 + b_1 q^-1 + ... + b_m q^-m``.  It runs in parallel with the plant,
+  driven by the control only (an IMC internal model, not a one-step predictor):
+  ``yhat(k) = -sum_i a_i yhat(k-i) + sum_j b_j u(k-d-j)`` with the current estimates.
+* **Identification** ([S05] Appendix A, eqs. A1-A4): the estimates
+  ``alpha = [a_1..a_n, b_0..b_m]`` come from robust recursive least squares on the
+  filtered signals ``F(q) u_f = D(q) u``, ``F(q) y_f = D(q) y`` (see :class:`RobustRLS`).
+* **Approximate inverse** ([S05] Appendix B, eq. B1): an FIR filter
+  ``Q(q) = q_0 + q_1 q^-1 + ... + q_p q^-p`` trained by NLMS so that
+  ``y_1(k) = W^T phi(k)``, ``phi(k) = [y(k), ..., y(k-p)]``, tracks ``u(k-L)``
+  (see :class:`NLMSInverse`).
+* **Control** ([S05] Sec. 3): ``u(k) = Q(q) [r(k) - y(k) + yhat(k)]``, so that
+  ``y(k) ~ r(k-L)`` (the closed loop is approximately a pure delay of L samples).
+* **Stability watch** ([S05] Sec. 4, eqs. 6-7): the closed-loop characteristic
+  polynomial ``D(z) = A(z) Ahat(z) + z^-d Q(z) [Ahat(z) B(z) - A(z) Bhat(z)]``
+  needs the true ``A``, ``B``; :func:`closed_loop_polynomial` computes it when they
+  are given (simulation), :func:`condition7_margin` evaluates eq. (7) on the unit
+  circle.
+
+Readings of the garbled text (the dump drops Greek letters and minus signs):
+
+* Appendix A prints ``alpha(k) = alpha(k-1) - Gamma(k-1) X_f E_f / (1 + X_f^T Gamma(k-1) X_f)``,
+  ``E_f = alpha^T(k-1) X_f - y_f``, ``Gamma(k) = (1/.)[Gamma(k-1) - Psi(k)]``,
+  ``Psi = Gamma X_f X_f^T Gamma / (. + X_f^T Gamma X_f)``, ``Gamma(0) = delta I``,
+  "where 0 < . <= 1 and 0 < . < 2".  We read the first lost letter as the
+  forgetting factor ``lambda`` (in both places of the covariance update: the
+  exponentially weighted RLS of Goodwin and Sin) and the second as a gain
+  ``mu`` in ``(0, 2)`` multiplying the parameter step (the normalised-gain RLS
+  of the same book); ``lambda = mu = 1`` is ordinary RLS.  The parameter
+  step keeps the printed denominator ``1 + X^T Gamma X``.
+* "Robust" is read as what keeps RLS alive in a long run with forgetting and
+  poor excitation: the covariance is kept symmetric, its trace is bounded by
+  ``cov_max`` (scaled down when it exceeds it), and optionally reset to
+  ``delta I`` every ``reset_every`` samples.
+* Appendix B: ``W(k) = W(k-1) + mu phi(k) eps(k) / (epsilon + phi^T(k) phi(k))``,
+  ``eps(k) = u(k-L) - y_1(k)``, ``0 < mu < 1``, ``epsilon > 0``.  The inverse
+  is trained on the plant output ``y`` as printed; ``inverse_input = "model"``
+  trains it on ``yhat`` instead (the criterion of Sec. 3, ``||z^-L - Phat_1 Q||``,
+  is stated for the model).
+* ``y_1(k)`` uses ``W(k-1)`` (the a-priori error of NLMS); the control at ``k``
+  uses the updated ``W(k)``.
+* The control is clipped to ``[u_min, u_max]`` (the actuator range), and the
+  clipped value is what enters the internal model, the RLS regressor and the
+  NLMS target: the model must see the input the plant really got.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from aicosim.core import Core, ModelError
+
+__all__ = ["DisturbanceFilter", "RobustRLS", "NLMSInverse", "AdaptiveIMC",
+           "closed_loop_polynomial", "max_root_modulus", "condition7_margin"]
+
+
+class DisturbanceFilter:
+    """``F(q) x_f(k) = D(q) x(k)`` ([S05] eqs. A1-A2), direct form, one sample at a time.
+
+    ``D = [d_0, ..., d_nd]``; ``F = [1, f_1, ..., f_nf]`` (monic; its roots, in
+    ``z``, must lie inside the unit circle: the paper's "Hurwitz" for a
+    discrete filter).  ``D = F = [1]`` is the identity.
+    """
+
+    def __init__(self, D, F):
+        self.D = np.asarray(D, dtype=float)
+        self.F = np.asarray(F, dtype=float)
+        if self.F[0] != 1.0:
+            raise ModelError(f"disturbance filter F must be monic, got f_0 = {self.F[0]}")
+        self.identity = self.D.size == 1 and self.F.size == 1 and self.D[0] == 1.0
+        self.x = np.zeros(self.D.size)          # x(k), x(k-1), ...
+        self.xf = np.zeros(max(self.F.size - 1, 0))  # x_f(k-1), x_f(k-2), ...
+
+    def __call__(self, value: float) -> float:
+        if self.identity:
+            return value
+        if self.x.size > 1:
+            self.x[1:] = self.x[:-1]
+        self.x[0] = value
+        out = float(self.D @ self.x)
+        if self.xf.size:
+            out -= float(self.F[1:] @ self.xf)
+            self.xf[1:] = self.xf[:-1]
+            self.xf[0] = out
+        return out
+
+
+class RobustRLS(Core):
+    """Robust recursive least squares for ``A(q) y(k) = B(q) u(k-d)`` ([S05] Appendix A).
+
+    Regressor ([S05] eq. A3) ``X_f(k) = [-y_f(k-1) .. -y_f(k-n), u_f(k-d) .. u_f(k-d-m)]``;
+    parameters ``alpha = [a_1 .. a_n, b_0 .. b_m]``.  Update ([S05] eq. A4, read
+    as stated in the module docstring)::
+
+        E_f(k)     = alpha(k-1)^T X_f(k) - y_f(k)
+        alpha(k)   = alpha(k-1) - mu Gamma(k-1) X_f E_f / (1 + X_f^T Gamma(k-1) X_f)
+        Gamma(k)   = (1/lambda) [Gamma(k-1) - Gamma X_f X_f^T Gamma / (lambda + X_f^T Gamma X_f)]
+
+    followed by the robustness guards: symmetrisation, ``trace(Gamma) <= cov_max``,
+    and a reset to ``delta I`` every ``reset_every`` samples (0: never).
+    """
+
+    def __init__(self, n: int, m: int, d: int, lam: float = 1.0, mu: float = 1.0, delta: float = 100.0,
+                 cov_max: float = 1e4, reset_every: int = 0, filter_D=(1.0,), filter_F=(1.0,),
+                 alpha0=None):
+        super().__init__()
+        if n < 0 or m < 0 or d < 1:
+            raise ModelError(f"RLS orders must be n >= 0, m >= 0, d >= 1 (got n={n}, m={m}, d={d})")
+        self.n, self.m, self.d = int(n), int(m), int(d)
+        self.lam, self.mu, self.delta = float(lam), float(mu), float(delta)
+        self.cov_max, self.reset_every = float(cov_max), int(reset_every)
+        npar = self.n + self.m + 1
+        self.alpha = np.zeros(npar) if alpha0 is None else np.array(alpha0, dtype=float)
+        if self.alpha.size != npar:
+            raise ModelError(f"alpha0 has {self.alpha.size} elements, expected n + m + 1 = {npar}")
+        self.Gamma = self.delta * np.eye(npar)
+        self.fu = DisturbanceFilter(filter_D, filter_F)
+        self.fy = DisturbanceFilter(filter_D, filter_F)
+        self.yf = np.zeros(self.n)                    # y_f(k-1) .. y_f(k-n)
+        self.uf = np.zeros(self.d + self.m)           # u_f(k-1) .. u_f(k-d-m)
+        self.k = 0
+        self.error = 0.0                              # last a-priori error E_f(k)
+
+    def regressor(self) -> np.ndarray:
+        return np.concatenate((-self.yf, self.uf[self.d - 1:]))
+
+    def update(self, y: float, u_prev: float) -> np.ndarray:
+        """One sample: ``u_prev = u(k-1)`` (the control held over the last interval), ``y = y(k)``."""
+        uf = self.fu(u_prev)
+        if self.uf.size:
+            self.uf[1:] = self.uf[:-1]
+            self.uf[0] = uf
+        yf = self.fy(y)
+        X = self.regressor()
+        G = self.Gamma
+        GX = G @ X
+        xgx = float(X @ GX)
+        e = float(self.alpha @ X) - yf                                    # E_f(k), eq. A4
+        self.alpha = self.alpha - (self.mu / (1.0 + xgx)) * GX * e        # eq. A4
+        G = (G - np.outer(GX, GX) / (self.lam + xgx)) / self.lam         # eq. A4, Psi(k)
+        G = 0.5 * (G + G.T)
+        tr = float(np.trace(G))
+        if not math.isfinite(tr):
+            raise ModelError("RLS covariance became non-finite")
+        if tr > self.cov_max:
+            G *= self.cov_max / tr
+            self.counts["covariance bound"] = self.counts.get("covariance bound", 0) + 1
+        self.k += 1
+        if self.reset_every > 0 and self.k % self.reset_every == 0:
+            G = self.delta * np.eye(G.shape[0])
+        self.Gamma = G
+        if self.n:
+            self.yf[1:] = self.yf[:-1]
+            self.yf[0] = yf
+        self.error = e
+        if not np.all(np.isfinite(self.alpha)):
+            raise ModelError("RLS estimates became non-finite")
+        return self.alpha
+
+    @property
+    def a(self) -> np.ndarray:
+        return self.alpha[:self.n]
+
+    @property
+    def b(self) -> np.ndarray:
+        return self.alpha[self.n:]
+
+
+class NLMSInverse(Core):
+    """Adaptive FIR approximate inverse trained by NLMS ([S05] Appendix B, eq. B1).
+
+    ``y_1(k) = W^T phi(k)``, ``phi(k) = [x(k) .. x(k-p)]`` (``x`` is the plant
+    output ``y``, or ``yhat``), ``eps(k) = u(k-L) - y_1(k)``,
+    ``W(k) = W(k-1) + mu phi eps / (epsilon + phi^T phi)``.
+    """
+
+    def __init__(self, p: int, mu: float = 0.5, epsilon: float = 1e-6, w0=None):
+        super().__init__()
+        self.p = int(p)
+        self.mu, self.epsilon = float(mu), float(epsilon)
+        self.W = np.zeros(self.p + 1) if w0 is None else np.array(w0, dtype=float)
+        if self.W.size != self.p + 1:
+            raise ModelError(f"w0 has {self.W.size} taps, expected p + 1 = {self.p + 1}")
+        self.phi = np.zeros(self.p + 1)
+        self.error = 0.0
+
+    def update(self, x: float, target: float) -> np.ndarray:
+        """Push ``x(k)`` into phi and adapt towards ``target = u(k-L)``."""
+        phi = self.phi
+        phi[1:] = phi[:-1]
+        phi[0] = x
+        e = target - float(self.W @ phi)                          # eps(k) = u(k-L) - y_1(k)
+        self.W = self.W + (self.mu / (self.epsilon + float(phi @ phi))) * e * phi   # eq. B1
+        self.error = e
+        if not np.all(np.isfinite(self.W)):
+            raise ModelError("NLMS inverse taps became non-finite")
+        return self.W
+
+
+class AdaptiveIMC(Core):
+    """The controller of [S05] Fig. 2: RLS internal model, NLMS inverse, IMC control law.
+
+    Per sample ``k`` (:meth:`step` with ``r(k)``, ``y(k)``):
+
+    1. RLS update with ``y(k)`` and the regressor of past filtered signals;
+    2. internal model output ``yhat(k)`` (parallel model, current estimates);
+    3. NLMS update of ``Q`` with ``phi(k) = [y(k)..y(k-p)]`` towards ``u(k-L)``;
+    4. ``u(k) = Q(q)[r(k) - y(k) + yhat(k)]``, clipped to ``[u_min, u_max]``.
+
+    Step 4 uses the ``Q`` of step 3; ``yhat(k)`` depends on ``u(k-d)`` and older
+    only (``d >= 1``), so there is no algebraic loop inside the sample.
+    """
+
+    def __init__(self, n: int, m: int, d: int, p: int, L: int, *, lam=1.0, mu_rls=1.0, delta=1000.0,
+                 cov_max=1e6, reset_every=0, filter_D=(1.0,), filter_F=(1.0,), mu=0.5, epsilon=1e-6,
+                 inverse_input="plant", u_min=-math.inf, u_max=math.inf, alpha0=None, w0=None,
+                 adapt_model=True, adapt_inverse=True):
+        super().__init__()
+        if L < 1:
+            raise ModelError(f"inverse delay L must be >= 1 (got {L})")
+        if inverse_input not in ("plant", "model"):
+            raise ModelError(f"inverse_input must be 'plant' or 'model' (got {inverse_input!r})")
+        self.n, self.m, self.d, self.p, self.L = int(n), int(m), int(d), int(p), int(L)
+        self.rls = RobustRLS(n, m, d, lam, mu_rls, delta, cov_max, reset_every, filter_D, filter_F, alpha0)
+        self.inv = NLMSInverse(p, mu, epsilon, w0)
+        self.inverse_input = inverse_input
+        self.u_min, self.u_max = float(u_min), float(u_max)
+        self.adapt_model, self.adapt_inverse = bool(adapt_model), bool(adapt_inverse)
+        self.uh = np.zeros(max(self.L, self.d + self.m))   # u(k-1), u(k-2), ...
+        self.yh = np.zeros(self.n)                          # yhat(k-1) .. yhat(k-n)
+        self.v = np.zeros(self.p + 1)                       # v(k) .. v(k-p), v = r - y + yhat
+        self.u = 0.0
+        self.yhat = 0.0
+
+    def model_output(self) -> float:
+        """``yhat(k) = -sum a_i yhat(k-i) + sum b_j u(k-d-j)`` ([S05] eq. 1, parallel model)."""
+        a, b = self.rls.a, self.rls.b
+        return float(-(a @ self.yh) + b @ self.uh[self.d - 1:self.d + self.m])
+
+    def step(self, r: float, y: float) -> tuple[float, float]:
+        if not (math.isfinite(r) and math.isfinite(y)):
+            raise ModelError(f"non-finite input r = {r}, y = {y}")
+        u_prev = self.uh[0]
+        if self.adapt_model:
+            self.rls.update(y, u_prev)
+        yhat = self.model_output()
+        if not math.isfinite(yhat) or abs(yhat) > 1e12:
+            raise ModelError(f"internal model output diverged (yhat = {yhat:g}): estimated A(q) unstable?")
+        if self.adapt_inverse:
+            self.inv.update(y if self.inverse_input == "plant" else yhat, self.uh[self.L - 1])
+        v = self.v
+        v[1:] = v[:-1]
+        v[0] = r - y + yhat
+        u = float(self.inv.W @ v)
+        if u > self.u_max or u < self.u_min:
+            self.counts["control limit"] = self.counts.get("control limit", 0) + 1
+            u = min(self.u_max, max(self.u_min, u))
+        if not math.isfinite(u):
+            raise ModelError("control became non-finite")
+        if self.n:
+            self.yh[1:] = self.yh[:-1]
+            self.yh[0] = yhat
+        self.uh[1:] = self.uh[:-1]
+        self.uh[0] = u
+        self.u, self.yhat = u, yhat
+        return u, yhat
+
+    # ------------------------------------------------------------ diagnosis
+    def model_poles_modulus(self) -> float:
+        """Largest modulus of the roots of ``Ahat(z)`` (0 for n = 0)."""
+        return max_root_modulus(np.concatenate(([1.0], self.rls.a)))
+
+
+def _add(x: np.ndarray, y: np.ndarray) -> np.ndarray:
+    """Sum of two coefficient sequences of different lengths."""
+    if x.size < y.size:
+        x, y = y, x
+    out = x.copy()
+    out[:y.size] += y
+    return out
+
+
+def _delayed(c: np.ndarray, d: int) -> np.ndarray:
+    out = np.zeros(c.size + d)
+    out[d:] = c
+    return out
+
+
+def closed_loop_polynomial(A, B, d: int, Ahat, Bhat, dhat: int, Q) -> np.ndarray:
+    """Coefficients (in powers of ``z^-1``) of ``D(z)`` of [S05] Sec. 4.
+
+    Plant ``P_1 = z^-d B/A``, model ``Phat_1 = z^-dhat Bhat/Ahat``; the denominator of
+    ``1 + Q (P_1 - Phat_1)`` ([S05] eq. 6) is ``A Ahat + Q (z^-d Ahat B - z^-dhat A Bhat)``,
+    which for ``dhat = d`` is the paper's ``D(z) = A Ahat + z^-d Q (Ahat B - A Bhat)``.
+    ``A = [1, a_1..]``, ``B = [b_0..]`` and so on.  The closed loop of [S05] eq. (6) is
+    stable iff every root of ``D`` lies inside the unit circle.
+    """
+    A, B, Ahat, Bhat, Q = (np.asarray(x, dtype=float) for x in (A, B, Ahat, Bhat, Q))
+    diff = _add(np.convolve(Ahat, _delayed(B, d)), -np.convolve(A, _delayed(Bhat, dhat)))
+    return _add(np.convolve(A, Ahat), np.convolve(Q, diff))
+
+
+def max_root_modulus(coeffs_in_zinv) -> float:
+    """Largest |z| with ``sum_i c_i z^-i = 0`` (``c_0 != 0``); 0 for a constant.
+
+    ``sum c_i z^-i = 0`` iff ``sum c_i z^(N-i) = 0``: the roots are the eigenvalues
+    of the companion matrix of ``c`` (what ``numpy.roots`` computes, without its checks).
+    """
+    c = np.asarray(coeffs_in_zinv, dtype=float)
+    nz = np.flatnonzero(c)
+    if nz.size == 0 or nz[-1] == 0:
+        return 0.0
+    c = c[:nz[-1] + 1]
+    if c[0] == 0.0:
+        raise ModelError("leading coefficient of the characteristic polynomial is zero")
+    N = c.size - 1
+    if N == 1:
+        return abs(c[1] / c[0])
+    comp = np.zeros((N, N))
+    comp[0, :] = -c[1:] / c[0]
+    comp[np.arange(1, N), np.arange(N - 1)] = 1.0
+    return float(np.max(np.abs(np.linalg.eigvals(comp))))
+
+
+def condition7_margin(A, B, d: int, Ahat, Bhat, Q, n_fft: int = 512) -> float:
+    """``min_w |A Ahat| - |z^-d Q (Ahat B - A Bhat)|`` on the unit circle ([S05] eq. 7).
+
+    Evaluated at ``n_fft/2 + 1`` frequencies in ``[0, pi]`` (an FFT of the coefficients:
+    ``sum_i c_i e^{-j w i}``).  Positive: the sufficient stability condition (7) holds.
+    """
+    A, B, Ahat, Bhat, Q = (np.asarray(x, dtype=float) for x in (A, B, Ahat, Bhat, Q))
+    lhs = np.abs(np.fft.rfft(np.convolve(A, Ahat), n_fft))
+    diff = _add(np.convolve(Ahat, B), -np.convolve(A, Bhat))
+    rhs = np.abs(np.fft.rfft(np.convolve(Q, diff), n_fft))
+    return float(np.min(lhs - rhs))

@@ -1,0 +1,203 @@
+"""FMU facade of the adaptive IMC controller of Shafiq 2005 (see :mod:`controllers.imc`).
+
+Interface (for reuse in other loops): inputs ``r`` (reference) and ``y``
+(measured plant output, same unit); output ``u`` (control, held over the
+sample).  Everything else is diagnosis.  The controller is discrete: one
+sample per communication step (``do_step(t, h)`` reads ``r(k), y(k)`` and
+computes ``u(k)``), so its step size is the sampling interval; in
+Gauss-Seidel order before the plant this is the digital loop of [S05] Fig. 2.
+"""
+import math
+
+import numpy as np
+
+from aicosim.facade import AicoSlave
+from controllers.imc import (AdaptiveIMC, closed_loop_polynomial, condition7_margin,
+                             max_root_modulus)
+
+N_MAX = 4       # largest order n of A(q)
+M_MAX = 4       # largest order m of B(q)
+P_MAX = 30      # largest order p of the FIR inverse Q(q)
+
+
+class AdaptiveIMCController(AicoSlave):
+    """Adaptive IMC: RLS ARMA internal model + NLMS FIR approximate inverse ([S05] Fig. 2).
+
+    Parameters (see :mod:`controllers.imc` for the equations and readings):
+
+    * model orders ``n``, ``m``, delay ``d`` ([S05] eq. 1);
+    * RLS ([S05] App. A): ``lam`` (forgetting factor), ``mu_rls`` (gain in (0, 2)),
+      ``delta`` (``Gamma(0) = delta I``), ``cov_max`` (trace bound), ``reset_every``
+      (covariance reset period in samples, 0 = never), disturbance filter
+      ``D(q) = filter_D[1] + filter_D[2] q^-1 + filter_D[3] q^-2`` over
+      ``F(q) = 1 + filter_F[1] q^-1 + filter_F[2] q^-2`` (identity by default);
+    * NLMS inverse ([S05] App. B): order ``p``, delay ``L``, rate ``mu``, ``epsilon``,
+      ``inverse_input`` (0: trained on the plant output y as printed, 1: on yhat);
+    * ``u_min``, ``u_max``: actuator range (the clipped control enters the model);
+    * ``seed``, ``init_scale``: random initial estimates and taps, uniform in
+      ``[-init_scale, init_scale]`` ([S05] Sec. 5/6: "initial parameters are chosen randomly");
+    * diagnosis: ``plant_known`` with ``plant_a``, ``plant_b``, ``plant_d`` (the true plant,
+      used only for the closed-loop polynomial ``D(z)`` of [S05] Sec. 4 and eq. 7;
+      never for control), ``diag_every`` (samples between evaluations, 0 = never).
+
+    Diagnostic outputs: ``a[i]`` = a_i, ``b[j+1]`` = b_j, ``q[i+1]`` = q_i (unused
+    entries 0), ``rho`` = largest |root| of ``D(z)`` (with ``plant_known`` false,
+    ``A, B`` are replaced by their estimates and ``D = Ahat^2``), ``rho_model`` =
+    largest |pole| of the internal model, ``margin7`` = ``min |A Ahat| - |Q (Ahat B - A Bhat)|``
+    on the unit circle (eq. 7 holds when positive), ``e_model`` (RLS a-priori
+    error), ``e_inv`` (NLMS error ``u(k-L) - y_1(k)``), ``r_delayed`` = ``r(k-L)``
+    aligned with the plant output (the target of [S05] Sec. 3).
+    """
+
+    description = ("Adaptive IMC (Shafiq 2005, Fig. 2): RLS ARMA internal model A(q)yhat = B(q)u(k-d) (App. A), "
+                   "NLMS FIR inverse Q(q) (App. B), u(k) = Q(q)[r(k) - y(k) + yhat(k)]")
+    default_step_size = 1.0
+    default_stop_time = 2000.0
+
+    def define(self):
+        self.parameter("n", 2, "1", "order n of A(q)", low=0, high=N_MAX)
+        self.parameter("m", 1, "1", "order m of B(q)", low=0, high=M_MAX)
+        self.parameter("d", 1, "1", "plant delay d in samples (eq. 1)", low=1, high=200)
+        self.parameter("p", 10, "1", "order p of the FIR inverse Q(q)", low=0, high=P_MAX)
+        self.parameter("L", 5, "1", "delay L of the inverse: y tracks r(k-L) (samples, L >= d)",
+                       low=1, high=500)
+        self.parameter("lam", 1.0, "1", "RLS forgetting factor lambda (App. A)", low=0.0, high=1.0,
+                       low_open=True)
+        self.parameter("mu_rls", 1.0, "1", "RLS step gain in (0, 2) (App. A)", low=0.0, high=2.0,
+                       low_open=True, high_open=True)
+        self.parameter("delta", 1000.0, "1", "initial covariance Gamma(0) = delta I (App. A)", low=0.0,
+                       low_open=True)
+        self.parameter("cov_max", 1e6, "1", "bound on trace(Gamma) (robust RLS)", low=0.0, low_open=True)
+        self.parameter("reset_every", 0, "1", "covariance reset to delta I every N samples (0: never)",
+                       low=0)
+        self.parameter_vector("filter_D", [1.0, 0.0, 0.0], "1",
+                              "disturbance filter numerator D(q) = D1 + D2 q^-1 + D3 q^-2 (eqs. A1-A2)")
+        self.parameter_vector("filter_F", [0.0, 0.0], "1",
+                              "disturbance filter denominator F(q) = 1 + F1 q^-1 + F2 q^-2 (eqs. A1-A2)")
+        self.parameter("mu", 0.5, "1", "NLMS learning rate mu, 0 < mu < 1 (App. B)", low=0.0, high=1.0,
+                       low_open=True, high_open=True)
+        self.parameter("epsilon", 1e-6, "1", "NLMS regulariser epsilon > 0 (App. B)", low=0.0, low_open=True)
+        self.parameter("inverse_input", 0, "1", "signal the inverse is trained on",
+                       choices={0: "plant output y (App. B)", 1: "internal model output yhat"})
+        self.parameter("u_min", -1e9, "1", "lower end of the actuator range")
+        self.parameter("u_max", 1e9, "1", "upper end of the actuator range")
+        self.parameter("seed", 1, "1", "seed of the random initial estimates and taps", low=0)
+        self.parameter("init_scale", 0.1, "1", "initial estimates and taps uniform in +-init_scale", low=0.0)
+        self.parameter("adapt_model", True, None, "adapt the internal model (RLS on)")
+        self.parameter("adapt_inverse", True, None, "adapt the inverse (NLMS on)")
+        self.parameter("plant_known", False, None,
+                       "true plant given in plant_a/plant_b/plant_d (diagnosis of D(z) only)")
+        self.parameter_vector("plant_a", [0.0] * N_MAX, "1", "true a_i for the diagnosis of D(z)")
+        self.parameter_vector("plant_b", [0.0] * (M_MAX + 1), "1", "true b_j (plant_b[j+1] = b_j) for D(z)")
+        self.parameter("plant_d", 1, "1", "true plant delay for D(z)", low=1, high=200)
+        self.parameter("diag_every", 1, "1", "evaluate rho, rho_model, margin7 every N samples (0: never)",
+                       low=0)
+        self.input("r", 0.0, "1", "reference r(k)")
+        self.input("y", 0.0, "1", "measured plant output y(k)")
+        self.output("u", "1", "control u(k) = Q(q)[r - y + yhat], held over the sample", depends=("r", "y"))
+        self.output("yhat", "1", "internal model output yhat(k)", depends=("y",))
+        self.output("r_delayed", "1", "r(k-L): the target of y(k), aligned with the plant output", depends=())
+        self.output_vector("a", N_MAX, "1", "estimate a_i of A(q) (0 beyond n)", depends=("y",))
+        self.output_vector("b", M_MAX + 1, "1", "estimate b_(j-1) of B(q) (0 beyond m)", depends=("y",))
+        self.output_vector("q", P_MAX + 1, "1", "inverse tap q_(i-1) of Q(q) (0 beyond p)", depends=("y",))
+        self.output("rho", "1", "largest |root| of the closed-loop polynomial D(z) (Sec. 4)", depends=("y",))
+        self.output("rho_model", "1", "largest |pole| of the internal model Ahat(z)", depends=("y",))
+        self.output("margin7", "1", "min over the unit circle of |A Ahat| - |Q (Ahat B - A Bhat)| (eq. 7)",
+                    depends=("y",))
+        self.output("e_model", "1", "RLS a-priori error E_f(k) (App. A)", depends=("y",))
+        self.output("e_inv", "1", "NLMS error u(k-L) - y_1(k) (App. B)", depends=("y",))
+
+    def validate(self):
+        p = []
+        if self.L < self.d:
+            p.append(f"invalid parameters: L = {self.L} must be >= d = {self.d} "
+                     "(y(k) holds no information on u(k-L) for L < d)")
+        if not self.u_max > self.u_min:
+            p.append(f"invalid parameters: u_max = {self.u_max} must be > u_min = {self.u_min}")
+        F = np.concatenate(([1.0], self.filter_F))
+        rF = max_root_modulus(F)
+        if rF >= 1.0:
+            p.append(f"invalid parameter filter_F = {list(self.filter_F)}: F(q) has a root of modulus "
+                     f"{rF:.4g} >= 1 (must be stable)")
+        if not np.any(self.filter_D != 0.0):
+            p.append("invalid parameter filter_D: D(q) is zero")
+        npar = self.n + self.m + 1
+        if self.cov_max < self.delta * npar:
+            p.append(f"invalid parameters: cov_max = {self.cov_max:g} must be >= delta*(n+m+1) = "
+                     f"{self.delta * npar:g} (trace of Gamma(0))")
+        if self.plant_known and not np.any(self.plant_b != 0.0):
+            p.append("invalid parameter plant_b: plant_known is true but B(q) is zero")
+        return p
+
+    def setup(self):
+        rng = np.random.default_rng(self.seed)
+        s = self.init_scale
+        npar = self.n + self.m + 1
+        alpha0 = rng.uniform(-s, s, npar)
+        w0 = rng.uniform(-s, s, self.p + 1)
+        D = np.trim_zeros(np.array(self.filter_D, dtype=float), "b")
+        F = np.trim_zeros(np.concatenate(([1.0], self.filter_F)), "b")
+        self.model = AdaptiveIMC(
+            self.n, self.m, self.d, self.p, self.L, lam=self.lam, mu_rls=self.mu_rls, delta=self.delta,
+            cov_max=self.cov_max, reset_every=self.reset_every, filter_D=D, filter_F=F, mu=self.mu,
+            epsilon=self.epsilon, inverse_input=("plant", "model")[self.inverse_input],
+            u_min=self.u_min, u_max=self.u_max, alpha0=alpha0, w0=w0,
+            adapt_model=self.adapt_model, adapt_inverse=self.adapt_inverse)
+        if self.plant_known:
+            self._A = np.concatenate(([1.0], self.plant_a))
+            self._B = np.trim_zeros(np.array(self.plant_b, dtype=float), "b")
+            self._dp = self.plant_d
+        self._r_hist = np.zeros(self.L)           # r(k-1) .. r(k-L) as of the next sample
+        self._k = 0
+        self.u = 0.0
+        self.yhat = 0.0
+        self.r_delayed = 0.0
+        self.e_model = 0.0
+        self.e_inv = 0.0
+        self._publish()
+        self._diagnose()
+
+    def _publish(self):
+        c = self.model
+        self.a[:] = 0.0
+        self.b[:] = 0.0
+        self.q[:] = 0.0
+        self.a[:c.n] = c.rls.a
+        self.b[:c.m + 1] = c.rls.b
+        self.q[:c.p + 1] = c.inv.W
+
+    def _diagnose(self):
+        c = self.model
+        Ahat = np.concatenate(([1.0], c.rls.a))
+        Bhat = c.rls.b
+        if self.plant_known:
+            A, B, dp = self._A, self._B, self._dp
+        else:
+            A, B, dp = Ahat, Bhat, c.d
+        Dz = closed_loop_polynomial(A, B, dp, Ahat, Bhat, c.d, c.inv.W)
+        self.rho = max_root_modulus(Dz)
+        self.rho_model = max_root_modulus(Ahat)
+        if dp == c.d:
+            self.margin7 = condition7_margin(A, B, dp, Ahat, Bhat, c.inv.W)
+        else:  # eq. (7) with the model's delay differing from the plant's: compare z^-d B with z^-dhat Bhat
+            Bp = np.concatenate((np.zeros(dp), B))
+            Bh = np.concatenate((np.zeros(c.d), Bhat))
+            self.margin7 = condition7_margin(A, Bp, 0, Ahat, Bh, c.inv.W)
+
+    def step(self, t, h):
+        c = self.model
+        self.u, self.yhat = c.step(self.r, self.y)
+        self.e_model, self.e_inv = c.rls.error, c.inv.error
+        rh = self._r_hist
+        if rh.size > 1:
+            rh[1:] = rh[:-1]
+        rh[0] = self.r
+        # after this step the plant output is y(k+1), whose target is r(k+1-L) = rh[L-1]
+        self.r_delayed = float(rh[self.L - 1])
+        self._publish()
+        self._k += 1
+        if self.diag_every > 0 and self._k % self.diag_every == 0:
+            self._diagnose()
+        if not (math.isfinite(self.rho) and math.isfinite(self.margin7)):
+            from aicosim.core import ModelError
+            raise ModelError("closed-loop diagnosis became non-finite")

@@ -1,0 +1,382 @@
+"""Plants of Shafiq 2005 [S05] (cores, no FMI): ARMA simulation plant and the three lab processes.
+
+[S05] M. Shafiq, "Internal model control structure using adaptive inverse control
+strategy", ISA Trans. 44 (2005) 353-362.  The paper gives the simulation plant
+(eqs. 8-9) and only names the lab processes; ``plant_models.md`` section 7 pins
+the models used here (labels there: paper / derived / public / assumption).
+
+* :class:`ARMAPlant` - ``A(q) y(k) = B(q) u(k-d)`` plus optional seeded output
+  noise and an optional sinusoidal output disturbance; default eqs. (8)-(9).
+* :class:`HeatingProcess` - Feedback PT326 process trainer (7.2): second order
+  plus transport delay, unipolar heater input, optional operating-point drift.
+* :class:`CrouzetDCMotor` - Crouzet 82 850 0 brush DC motor with tachometer (7.3).
+* :class:`PumpFlow` - Shurflo 8000 diaphragm pump, turbine flow sensor and F/V
+  converter (7.4): dead zone, saturation, lag, transport delay, ripple.
+* :class:`Setpoints` - cyclic piecewise-constant set-points (the step/square
+  references of the paper's figures; ``plant_models.md`` 7.4 last paragraph).
+
+Continuous plants integrate over the communication step with the input held
+(zero-order hold): exactly (matrix exponential via ``scipy.signal.cont2discrete``)
+where the plant is linear, with fixed-substep RK4 otherwise.  A transport delay
+``theta`` on a held input is handled exactly: within a step the delayed input
+is piecewise constant with at most one switch (at ``t + theta mod h``), and each
+piece is integrated on its own.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from aicosim.core import Core, ModelError, rk4_substeps
+
+__all__ = ["ARMAPlant", "DelayedHold", "HeatingProcess", "CrouzetDCMotor", "PumpFlow", "Setpoints",
+           "pt326_discrete"]
+
+
+class ARMAPlant(Core):
+    """``A(q) y(k) = B(q) u(k-d)`` ([S05] eq. 1; eqs. 8-9 by default), one sample per step.
+
+    ``A = [1, a_1..a_n]``, ``B = [b_0..b_m]``, ``d >= 1`` (so the output after a step is a
+    function of the state: ``y(k+1)`` from ``u(k)`` and older).  Measured output
+    ``y_m(k) = y(k) + v(k) + c_d sin(2 pi f_d t_k + phi_d)`` where ``v`` is seeded Gaussian noise
+    of standard deviation ``noise_std``, optionally coloured by ``noise_ma``:
+    ``v(k) = noise_std (e(k) + c e(k-1)) / sqrt(1 + c^2)`` (``c = -1``: high-pass).
+    """
+
+    def __init__(self, a, b, d: int, noise_std: float = 0.0, noise_ma: float = 0.0, seed: int = 0,
+                 dist_amplitude: float = 0.0, dist_frequency: float = 0.0, dist_phase: float = 0.0):
+        super().__init__()
+        self.a = np.trim_zeros(np.asarray(a, dtype=float), "b")
+        self.b = np.trim_zeros(np.asarray(b, dtype=float), "b")
+        if self.b.size == 0:
+            raise ModelError("B(q) is zero: the plant has no input")
+        self.d = int(d)
+        if self.d < 1:
+            raise ModelError(f"delay d must be >= 1 (got {d})")
+        roots = np.roots(np.concatenate(([1.0], self.a))) if self.a.size else np.zeros(0)
+        self.pole_modulus = float(np.max(np.abs(roots))) if roots.size else 0.0
+        if self.pole_modulus >= 1.0:
+            self.warn(f"A(q) has a pole of modulus {self.pole_modulus:.4g} >= 1: the plant is unstable "
+                      "([S05] assumes a stable plant)")
+        self.y_hist = np.zeros(max(self.a.size, 1))                 # y(k), y(k-1), ...
+        self.u_hist = np.zeros(self.d + self.b.size - 1)            # u(k-1), u(k-2), ...
+        self.noise_std, self.noise_ma = float(noise_std), float(noise_ma)
+        self.rng = np.random.default_rng(seed)
+        self.e_prev = 0.0
+        self.dist = (float(dist_amplitude), float(dist_frequency), float(dist_phase))
+        self.y = 0.0
+
+    def measured(self, t: float) -> float:
+        v = 0.0
+        if self.noise_std > 0.0:
+            e = float(self.rng.standard_normal())
+            c = self.noise_ma
+            v = self.noise_std * (e + c * self.e_prev) / math.sqrt(1.0 + c * c)
+            self.e_prev = e
+        amp, f, ph = self.dist
+        if amp != 0.0:
+            v += amp * math.sin(2.0 * math.pi * f * t + ph)
+        return self.y + v
+
+    def step(self, u: float) -> float:
+        """Apply ``u(k)``; return ``y(k+1)`` (noise-free)."""
+        if not math.isfinite(u):
+            raise ModelError(f"non-finite input u = {u}")
+        uh = self.u_hist
+        if uh.size > 1:
+            uh[1:] = uh[:-1]
+        uh[0] = u                                                # now u(k), u(k-1), ...  (as of k+1: u(k+1-1)..)
+        # y(k+1) = -sum a_i y(k+1-i) + sum b_j u(k+1-d-j)
+        y_new = float(-(self.a @ self.y_hist[:self.a.size]) + self.b @ uh[self.d - 1:self.d - 1 + self.b.size])
+        if not math.isfinite(y_new) or abs(y_new) > 1e15:
+            raise ModelError(f"plant output diverged (y = {y_new:g})")
+        yh = self.y_hist
+        if yh.size > 1:
+            yh[1:] = yh[:-1]
+        yh[0] = y_new
+        self.y = y_new
+        return y_new
+
+
+class DelayedHold:
+    """Zero-order-held input seen through a transport delay ``theta`` at a fixed step ``h``.
+
+    ``segments(u_k)`` records the input held over the new step and returns the
+    pieces ``[(duration, value), ...]`` of ``u(t - theta)`` over ``[t_k, t_k + h)``:
+    one piece when ``theta`` is a multiple of ``h``, two otherwise.  Before the
+    first input the delayed input is ``u0``.
+    """
+
+    def __init__(self, theta: float, u0: float = 0.0):
+        self.theta = float(theta)
+        self.u0 = float(u0)
+        self.h = None
+        self.buf: list[float] = []
+
+    def _configure(self, h: float) -> None:
+        ratio = self.theta / h
+        n = round(ratio)
+        if abs(ratio - n) <= 1e-9 * max(1.0, ratio):
+            self.n, self.frac = int(n), 0.0
+        else:
+            self.n, self.frac = int(math.floor(ratio)), ratio - math.floor(ratio)
+        self.h = h
+        self.buf = [self.u0] * (self.n + 2)       # newest first: u_k, u_{k-1}, ...
+
+    def segments(self, u: float, h: float) -> list[tuple[float, float]]:
+        if self.h is None:
+            self._configure(h)
+        elif abs(h - self.h) > 1e-9 * self.h:
+            raise ModelError(f"the transport delay needs a constant step (got {h:g} s after {self.h:g} s)")
+        self.buf.insert(0, float(u))
+        self.buf.pop()
+        if self.frac == 0.0:
+            return [(h, self.buf[self.n])]
+        # over [t_k, t_k + frac h): u_{k-n-1}; then u_{k-n}
+        return [(self.frac * h, self.buf[self.n + 1]), ((1.0 - self.frac) * h, self.buf[self.n])]
+
+
+def pt326_discrete(K: float, tau1: float, tau2: float, theta: float, h: float):
+    """ZOH discretisation of ``K e^{-theta s} / ((tau1 s + 1)(tau2 s + 1))`` for ``theta`` a multiple of ``h``.
+
+    Returns ``(a, b, d)`` with ``y(k) = -a_1 y(k-1) - a_2 y(k-2) + b_0 u(k-d) + b_1 u(k-d-1)``
+    (``plant_models.md`` 7.2 "derived": at h = 0.1 s, theta = 0.2 s: 1.29222, -0.39985,
+    0.05267, 0.03881 and d = 3).  Computed from the closed-form ZOH of two real poles.
+    """
+    p1, p2 = math.exp(-h / tau1), math.exp(-h / tau2)
+    a = (-(p1 + p2), p1 * p2)
+    # step response y(t) = K (1 - c1 e^{-t/tau1} - c2 e^{-t/tau2}); G(z) = (1 - z^-1) Z{y(kh)}
+    # = K [num1 z^-1 + num2 z^-2] / ((1 - p1 z^-1)(1 - p2 z^-1))   (the z^0 term 1 - c1 - c2 is 0)
+    c1 = tau1 / (tau1 - tau2)
+    c2 = -tau2 / (tau1 - tau2)
+    num1 = -(p1 + p2) + c1 * (1.0 + p2) + c2 * (1.0 + p1)
+    num2 = p1 * p2 - c1 * p2 - c2 * p1
+    b0, b1 = K * num1, K * num2
+    n = round(theta / h)
+    if abs(theta / h - n) > 1e-9 * max(1.0, theta / h):
+        raise ModelError("pt326_discrete needs theta to be a multiple of h")
+    return a, (b0, b1), n + 1
+
+
+class HeatingProcess(Core):
+    """Feedback PT326 process trainer ([S05] Sec. 6, Fig. 8; ``plant_models.md`` 7.2).
+
+    ``G(s) = K e^{-theta s} / ((tau1 s + 1)(tau2 s + 1))`` as two lags in series::
+
+        tau1 x1' = -x1 + K u_h(t - theta)      (heater grid and air: "temperature" in output volts)
+        tau2 x2' = -x2 + x1                    (bead thermistor and bridge)
+        y = x2 (+ seeded measurement noise)
+
+    with the heater command clipped to ``[u_min, u_max]`` (unipolar: 0-10 V; the
+    PT326's own power circuit drives the grid, so no servo amplifier is in this
+    loop).  ``y`` is the temperature rise above ambient in volts of the bridge
+    output (ambient reads 0 V: an assumption that keeps the ARMA model of [S05]
+    eq. 1, which has no constant term, exact at every operating point when the
+    drift is off).
+
+    Operating-point drift (optional, ``drift = True``; assumption, ``plant_models.md``
+    7.2 "optionally make K and tau depend on the temperature level"):
+    ``K(x1) = K (1 + drift_K (x1 - x_ref))`` and
+    ``tau1(x1) = tau1 (1 + drift_tau (x1 - x_ref))``, each factor kept >= 0.1.
+    The plant is then nonlinear and is integrated with RK4; otherwise exactly.
+    """
+
+    def __init__(self, K=0.85, theta=0.2, tau1=0.4, tau2=0.15, u_min=0.0, u_max=10.0, drift=False,
+                 drift_K=-0.05, drift_tau=0.05, x_ref=5.0, substeps=20, noise_std=0.0, seed=0):
+        super().__init__()
+        self.K, self.tau1, self.tau2 = float(K), float(tau1), float(tau2)
+        self.u_min, self.u_max = float(u_min), float(u_max)
+        self.drift = bool(drift)
+        self.drift_K, self.drift_tau, self.x_ref = float(drift_K), float(drift_tau), float(x_ref)
+        self.substeps = int(substeps)
+        self.delay = DelayedHold(theta, 0.0)
+        self.x = np.zeros(2)
+        self.noise_std = float(noise_std)
+        self.rng = np.random.default_rng(seed)
+        self._zoh: dict[float, tuple[np.ndarray, np.ndarray]] = {}
+
+    def gain_tau(self, x1: float) -> tuple[float, float]:
+        if not self.drift:
+            return self.K, self.tau1
+        fk = max(0.1, 1.0 + self.drift_K * (x1 - self.x_ref))
+        ft = max(0.1, 1.0 + self.drift_tau * (x1 - self.x_ref))
+        return self.K * fk, self.tau1 * ft
+
+    def rhs(self, x: np.ndarray, u: float) -> np.ndarray:
+        K, tau1 = self.gain_tau(x[0])
+        return np.array([(-x[0] + K * u) / tau1, (-x[1] + x[0]) / self.tau2])
+
+    def _exact(self, dt: float):
+        key = round(dt, 15)
+        got = self._zoh.get(key)
+        if got is None:
+            from scipy.signal import cont2discrete
+
+            A = np.array([[-1.0 / self.tau1, 0.0], [1.0 / self.tau2, -1.0 / self.tau2]])
+            B = np.array([[self.K / self.tau1], [0.0]])
+            Ad, Bd, *_ = cont2discrete((A, B, np.eye(2), np.zeros((2, 1))), dt, method="zoh")
+            got = (Ad, Bd[:, 0])
+            self._zoh[key] = got
+        return got
+
+    def clip(self, u: float) -> float:
+        if u < self.u_min or u > self.u_max:
+            self.warn_once("heater clip", f"heater command outside [{self.u_min:g}, {self.u_max:g}] V was clipped")
+        return min(self.u_max, max(self.u_min, u))
+
+    def step(self, u: float, h: float) -> float:
+        if not math.isfinite(u):
+            raise ModelError(f"non-finite heater command u = {u}")
+        x = self.x
+        for dt, ud in self.delay.segments(self.clip(u), h):
+            if self.drift:
+                n = max(1, int(math.ceil(self.substeps * dt / h)))
+                x = rk4_substeps(self.rhs, x, ud, dt, n)
+            else:
+                Ad, Bd = self._exact(dt)
+                x = Ad @ x + Bd * ud
+        self.x = x
+        return self.output()
+
+    def output(self) -> float:
+        y = float(self.x[1])
+        if self.noise_std > 0.0:
+            y += self.noise_std * float(self.rng.standard_normal())
+        return y
+
+
+class CrouzetDCMotor(Core):
+    """Crouzet 82 850 0 brush DC motor with tachometer ([S05] Sec. 6, Fig. 13; ``plant_models.md`` 7.3).
+
+    Armature inductance neglected (``tau_e ~ 0.4 ms`` against ``Ts = 10 ms``)::
+
+        i = (v - K_e w) / R
+        J w' = K_t i - B w - T_c tanh(w / w_c) - T_load        (K_t = K_e)
+        tau_t v_t' = -v_t + k_t w                              (tachometer + 5 ms filter)
+
+    ``k_t`` gives 10 V at 3200 rpm.  The Coulomb friction is smoothed with
+    ``tanh(w / w_c)`` (``w_c`` small) so RK4 sees a Lipschitz right-hand side.
+    Outputs: tachometer volts, speed in rpm, armature current (for the servo
+    amplifier's current limit; computed with the voltage held over the step).
+    """
+
+    def __init__(self, Ke=0.052, R=3.4, J=1.7e-5, B=6e-6, Tc=3e-3, w_c=1.0, T_load=0.0,
+                 volts_per_rpm=10.0 / 3200.0, tau_t=0.005, substeps=10, noise_std=0.0, seed=0):
+        super().__init__()
+        self.Ke, self.R, self.J, self.B = float(Ke), float(R), float(J), float(B)
+        self.Tc, self.w_c, self.T_load = float(Tc), float(w_c), float(T_load)
+        self.kt = float(volts_per_rpm) * 60.0 / (2.0 * math.pi)      # V per rad/s
+        self.tau_t = float(tau_t)
+        self.substeps = int(substeps)
+        self.x = np.zeros(2)            # w (rad/s), v_t (V)
+        self.v = 0.0
+        self.noise_std = float(noise_std)
+        self.rng = np.random.default_rng(seed)
+
+    def rhs(self, x: np.ndarray, v: float) -> np.ndarray:
+        w = x[0]
+        i = (v - self.Ke * w) / self.R
+        dw = (self.Ke * i - self.B * w - self.Tc * math.tanh(w / self.w_c) - self.T_load) / self.J
+        if self.tau_t > 0:
+            dv = (-x[1] + self.kt * w) / self.tau_t
+        else:
+            dv = 0.0
+        return np.array([dw, dv])
+
+    def step(self, v: float, h: float) -> None:
+        if not math.isfinite(v):
+            raise ModelError(f"non-finite armature voltage v = {v}")
+        self.v = float(v)
+        self.x = rk4_substeps(self.rhs, self.x, self.v, h, self.substeps)
+        if self.tau_t <= 0:
+            self.x[1] = self.kt * self.x[0]
+        if not np.all(np.isfinite(self.x)):
+            raise ModelError("motor state became non-finite")
+
+    def outputs(self) -> tuple[float, float, float]:
+        w, vt = float(self.x[0]), float(self.x[1])
+        if self.tau_t <= 0:
+            vt = self.kt * w
+        if self.noise_std > 0:
+            vt += self.noise_std * float(self.rng.standard_normal())
+        return vt, w * 60.0 / (2.0 * math.pi), (self.v - self.Ke * w) / self.R
+
+
+class PumpFlow(Core):
+    """Diaphragm pump, turbine flow sensor and F/V converter ([S05] Sec. 6; ``plant_models.md`` 7.4).
+
+    ::
+
+        Q_ss(v) = Q_max clip((v - v_dz) / (v_max - v_dz), 0, 1)      dead zone and saturation
+        tau_p Q' = -Q + Q_ss(v(t - theta))                            motor + hydraulics, transport delay
+        Q_i = Q (1 + ripple sin(phi)),  phi' = 2 pi f_r Q / Q_max     diaphragm pulsation
+        f ~ Q_i if Q_i >= Q_min else 0                                turbine (stalls below Q_min)
+        tau_fv y' = -y + (10 V / Q_fs) Q_i [Q_i >= Q_min]             F/V converter
+
+    ``f_r`` is the pulsation frequency at ``Q_max`` (three pulses per motor
+    revolution).  Nonlinear: RK4 with ``substeps`` per step (the pulsation needs
+    a fine substep), pieces split at the delayed-input switch.
+    """
+
+    def __init__(self, Q_max=5.0, v_dz=3.0, v_max=24.0, tau_p=0.15, theta=0.02, Q_min=0.25,
+                 Q_fs=6.5, tau_fv=0.1, ripple=0.03, f_r=125.0, substeps=40, noise_std=0.0, seed=0):
+        super().__init__()
+        self.Q_max, self.v_dz, self.v_max = float(Q_max), float(v_dz), float(v_max)
+        self.tau_p, self.Q_min, self.Q_fs, self.tau_fv = float(tau_p), float(Q_min), float(Q_fs), float(tau_fv)
+        self.ripple, self.f_r = float(ripple), float(f_r)
+        self.substeps = int(substeps)
+        self.delay = DelayedHold(theta, 0.0)
+        self.x = np.zeros(3)            # Q (L/min), y (V), phase (rad)
+        self.noise_std = float(noise_std)
+        self.rng = np.random.default_rng(seed)
+
+    def q_static(self, v: float) -> float:
+        return self.Q_max * min(1.0, max(0.0, (v - self.v_dz) / (self.v_max - self.v_dz)))
+
+    def rhs(self, x: np.ndarray, qss: float) -> np.ndarray:
+        Q, y, ph = x
+        Qi = Q * (1.0 + self.ripple * math.sin(ph))
+        sensed = (10.0 / self.Q_fs) * Qi if Qi >= self.Q_min else 0.0
+        return np.array([(qss - Q) / self.tau_p, (sensed - y) / self.tau_fv,
+                         2.0 * math.pi * self.f_r * Q / self.Q_max])
+
+    def step(self, v: float, h: float) -> None:
+        if not math.isfinite(v):
+            raise ModelError(f"non-finite pump voltage v = {v}")
+        x = self.x
+        for dt, vd in self.delay.segments(v, h):
+            n = max(1, int(math.ceil(self.substeps * dt / h)))
+            x = rk4_substeps(self.rhs, x, self.q_static(vd), dt, n)
+        x[2] = math.fmod(x[2], 2.0 * math.pi)
+        if not np.all(np.isfinite(x)):
+            raise ModelError("pump state became non-finite")
+        self.x = x
+
+    def outputs(self) -> tuple[float, float]:
+        y = float(self.x[1])
+        if self.noise_std > 0:
+            y += self.noise_std * float(self.rng.standard_normal())
+        return y, float(self.x[0])
+
+
+class Setpoints(Core):
+    """Cyclic piecewise-constant set-points: ``levels[0]`` for ``hold`` s, then ``levels[1]``, ...
+
+    Intervals are counted from the start time with a relative tolerance, so a
+    time grid in integer nanoseconds and one in float multiples of the step give
+    the same level at every boundary (as :class:`plants.signals.RandomLevels`).
+    """
+
+    def __init__(self, levels, hold: float, start_time: float = 0.0, repeat: bool = True):
+        super().__init__()
+        self.levels = [float(v) for v in levels]
+        self.hold = float(hold)
+        self.start_time = float(start_time)
+        self.repeat = bool(repeat)
+
+    def level(self, t: float) -> float:
+        x = (t - self.start_time) / self.hold
+        j = max(0, int(math.floor(x + 1e-9 * max(1.0, abs(x)))))
+        n = len(self.levels)
+        return self.levels[j % n] if self.repeat else self.levels[min(j, n - 1)]
