@@ -1,0 +1,114 @@
+"""FMU facades of the LNT simulation plants (cores and equations in :mod:`plants.lnt_plants`).
+
+All outputs are functions of the state (``dependencies=""``): after
+``doStep(t, h)`` they hold the value at ``t + h``; the input is held over
+``[t, t + h)``.
+"""
+from aicosim.facade import AicoSlave
+from plants.lnt_plants import NoisyNonlinearMap as MapCore
+from plants.lnt_plants import SingleLinkArm as ArmCore
+from plants.lnt_plants import TransferFunction as TFCore
+
+N_COEF = 8
+
+
+class SingleLinkArm(AicoSlave):
+    """Single-link arm of [LNT] eq. (19): y'' + lambda1 y' + lambda2 sin y = lambda3 u, RK4 with held u.
+
+    In the LNT Ex. 1 loops the input is ``u_arm = u - K y`` from the shared
+    ``OutputFeedback`` (gain 1, K = 3), so the right-hand side is the paper's
+    ``u_new = lambda3 (u - K y)`` with lambda3 applied once, here.
+    """
+
+    description = ("Single-link robot arm, LNT eq. (19): y'' + lambda1 y' + lambda2 sin(y) = lambda3 u, "
+                   "continuous, fixed-substep RK4 over each step with u held")
+    default_step_size = 1e-3
+    default_stop_time = 200.0
+
+    def define(self):
+        self.parameter("lambda1", 1.0, "1/s", "viscous coefficient lambda1", low=0.0)
+        self.parameter("lambda2", 1.0, "rad/s2", "gravity coefficient lambda2")
+        self.parameter("lambda3", 1.0, "rad/(N.m.s2)", "input coefficient lambda3")
+        self.parameter("y0", 0.0, "rad", "initial angle")
+        self.parameter("dy0", 0.0, "rad/s", "initial angular velocity")
+        self.parameter("substeps", 1, "1", "RK4 substeps per communication step", low=1, high=10000)
+        self.parameter("y_max", 1000.0, "rad", "divergence bound: |y| beyond it stops the run with an error",
+                       low=0.0, low_open=True)
+        self.input("u", 0.0, "N.m", "input torque (u_new = u - K y in the stabilised loop)")
+        self.output("y", "rad", "arm angle", depends=())
+        self.output("dy", "rad/s", "arm angular velocity", depends=())
+
+    def setup(self):
+        self.model = ArmCore(self.lambda1, self.lambda2, self.lambda3, self.y0, self.dy0,
+                             self.substeps, self.y_max)
+        self.y, self.dy = self.model.y, self.model.dy
+
+    def step(self, t, h):
+        self.y, self.dy = self.model.step(self.u, h)
+
+
+class NoisyNonlinearMap(AicoSlave):
+    """Noisy nonlinear discrete plant of [LNT] eq. (21), one sample per communication step."""
+
+    description = ("Nonlinear discrete plant, LNT eq. (21): rho(k+1) = sin rho(k) + u(k)(5 + cos(rho(k) u(k))), "
+                   "y = rho + zeta, zeta seeded uniform in [-noise, noise]")
+    default_step_size = 1e-3
+    default_stop_time = 200.0
+
+    def define(self):
+        self.parameter("noise", 0.1, "1", "noise bound: zeta uniform in [-noise, noise]", low=0.0)
+        self.parameter("seed", 1, "1", "random seed of the measurement noise", low=0)
+        self.parameter("rho0", 0.0, "1", "initial state rho(0)")
+        self.parameter("y_max", 1e6, "1", "divergence bound: |rho| beyond it stops the run with an error",
+                       low=0.0, low_open=True)
+        self.input("u", 0.0, "1", "plant input u(k)")
+        self.output("y", "1", "measured output y(k) = rho(k) + zeta(k)", depends=())
+        self.output("rho", "1", "noise-free output rho(k)", depends=())
+        self.output("zeta", "1", "measurement noise zeta(k)", depends=())
+
+    def setup(self):
+        self.model = MapCore(self.noise, self.seed, self.rho0, self.y_max)
+        self.y, self.rho, self.zeta = self.model.y, self.model.rho, self.model.zeta
+
+    def step(self, t, h):
+        m = self.model
+        self.y, self.rho = m.step(self.u)
+        self.zeta = m.zeta
+
+
+class TransferFunction(AicoSlave):
+    """Continuous strictly proper SISO transfer function b(s)/a(s), exact zero-order-hold discretisation.
+
+    Coefficients in ascending powers of s: ``b[1]`` multiplies s^0, ``b[2]``
+    s^1, ...; trailing zeros are ignored (up to degree 7).  Defaults: [LNT]
+    eq. (18), ``(s^3 + 10 s^2 + 10 s + 5) / (s^4 + 15 s^3 + 25 s^2 + 5 s + 2)``.
+    """
+
+    description = ("Continuous SISO transfer function y/u = b(s)/a(s) (ascending powers), strictly proper, "
+                   "exact ZOH per step (scipy cont2discrete); default LNT eq. (18)")
+    default_step_size = 1e-3
+    default_stop_time = 200.0
+
+    def define(self):
+        self.parameter_vector("b", [5.0, 10.0, 10.0, 1.0] + [0.0] * (N_COEF - 4), "1",
+                              "numerator coefficient of s^(i-1)")
+        self.parameter_vector("a", [2.0, 5.0, 25.0, 15.0, 1.0] + [0.0] * (N_COEF - 5), "1",
+                              "denominator coefficient of s^(i-1)")
+        self.parameter("y_max", 1e6, "1", "divergence bound: |y| beyond it stops the run with an error",
+                       low=0.0, low_open=True)
+        self.input("u", 0.0, "1", "input u (held over each step)")
+        self.output("y", "1", "output y", depends=())
+
+    def validate(self):
+        try:
+            TFCore(self.b, self.a)
+        except ValueError as e:
+            return [f"invalid parameters b, a: {e}"]
+        return []
+
+    def setup(self):
+        self.model = TFCore(self.b, self.a, self.y_max)
+        self.y = self.model.y
+
+    def step(self, t, h):
+        self.y = self.model.step(self.u, h)
