@@ -131,7 +131,8 @@ def plot_result(result: np.ndarray, path: Path, spec: PlotSpec | None = None, ti
         fig.suptitle(title, fontsize=11)
     if note:
         fig.text(0.01, 0.005, note, fontsize=7, color="gray")
-    fig.tight_layout()
+    top = 1.0 - 0.45 / fig.get_figheight() if title else 1.0
+    fig.tight_layout(rect=(0.0, 0.012 if note else 0.0, 1.0, top))
     try:
         return atomic_savefig(fig, path)
     finally:
