@@ -176,36 +176,90 @@ class MA3000Arm(Core):
         return G * ((self.m2 * self.lc2 + self.m3 * self.l2) * math.sin(q[1])
                     + self.m3 * self.lc3 * math.sin(q[1] + q[2]))
 
-    def rhs(self, x, v):
-        """dx/dt for state ``x`` (9) and held armature voltages ``v`` (3)."""
-        q = x[0:3].tolist()
-        w = x[3:6].tolist()
-        cur = x[6:9].tolist()
-        R, L, Kt, Ke, eta = self.R, self.L, self.K_t, self.K_e, self.eta
-        N = self.N
-        tg = self.gravity(q)
-        h = self.coriolis(q, w)
-        tau = [0.0, 0.0, 0.0]
-        di = [0.0, 0.0, 0.0]
-        lim = self.lim
+    def rhs_reference(self, x, v):
+        """dx/dt assembled from :meth:`mass_matrix`, :meth:`coriolis`, :meth:`gravity` (slow; for tests)."""
+        q, w, cur = x[0:3].tolist(), x[3:6].tolist(), x[6:9].tolist()
+        tg, h = self.gravity(q), self.coriolis(q, w)
+        tau = np.zeros(3)
+        di = np.zeros(3)
         for j in range(3):
-            tj = eta * N[j] * Kt * cur[j] - self.Bv[j] * w[j] - tg[j] - h[j]
-            tj -= self.tau_f[j] * math.tanh(w[j] / self.omega_s)
-            dev = q[j] - self.theta0[j]
-            if dev > lim:
-                tj += min(0.0, -self.k_stop * (dev - lim) - self.c_stop * w[j])
-            elif dev < -lim:
-                tj += max(0.0, -self.k_stop * (dev + lim) - self.c_stop * w[j])
-            tau[j] = tj
-            di[j] = (v[j] - R * cur[j] - Ke * N[j] * w[j]) / L
-        M = self.mass_matrix(q)
-        # M = [[M11, 0, 0], [0, M22, M23], [0, M23, M33]]: waist alone, 2x2 block for shoulder/elbow
-        M22, M23, M33 = M[1][1], M[1][2], M[2][2]
-        det = M22 * M33 - M23 * M23
-        a1 = tau[0] / M[0][0]
-        a2 = (M33 * tau[1] - M23 * tau[2]) / det
-        a3 = (M22 * tau[2] - M23 * tau[1]) / det
-        return np.array([w[0], w[1], w[2], a1, a2, a3, di[0], di[1], di[2]])
+            tau[j] = (self.eta * self.N[j] * self.K_t * cur[j] - self.Bv[j] * w[j] - tg[j] - h[j]
+                      - self.tau_f[j] * math.tanh(w[j] / self.omega_s) + self._stop(j, q[j], w[j]))
+            di[j] = (v[j] - self.R * cur[j] - self.K_e * self.N[j] * w[j]) / self.L
+        acc = np.linalg.solve(np.array(self.mass_matrix(q)), tau)
+        return np.concatenate([w, acc, di])
+
+    def _stop(self, j, qj, wj):
+        dev = qj - self.theta0[j]
+        if dev > self.lim:
+            return min(0.0, -self.k_stop * (dev - self.lim) - self.c_stop * wj)
+        if dev < -self.lim:
+            return max(0.0, -self.k_stop * (dev + self.lim) - self.c_stop * wj)
+        return 0.0
+
+    def rhs(self, x, v):
+        """dx/dt for state ``x`` (9) and held armature voltages ``v`` (3).
+
+        The same equations as :meth:`rhs_reference`, fused so that each trigonometric function is
+        evaluated once and M's structure (waist decoupled from the shoulder/elbow 2x2 block, since
+        M12 = M13 = 0) is solved in closed form; a test checks that the two agree.
+        """
+        q1, q2, q3, w1, w2, w3, i1, i2, i3 = x.tolist()
+        N1, N2, N3 = self.N
+        Ke, R, L = self.K_e, self.R, self.L
+        kt = self.eta * self.K_t
+        Bv = self.Bv
+        tf = self.tau_f
+        ws = self.omega_s
+        tanh = math.tanh
+        tau1 = kt * N1 * i1 - Bv[0] * w1 - tf[0] * tanh(w1 / ws)
+        tau2 = kt * N2 * i2 - Bv[1] * w2 - tf[1] * tanh(w2 / ws)
+        tau3 = kt * N3 * i3 - Bv[2] * w3 - tf[2] * tanh(w3 / ws)
+        t0, lim = self.theta0, self.lim
+        if abs(q1 - t0[0]) > lim:
+            tau1 += self._stop(0, q1, w1)
+        if abs(q2 - t0[1]) > lim:
+            tau2 += self._stop(1, q2, w2)
+        if abs(q3 - t0[2]) > lim:
+            tau3 += self._stop(2, q3, w3)
+        m3lc3g = G * self.m3 * self.lc3
+        if self.coupling:
+            m2, l2, lc2, I2, m3, lc3, I3 = self.m2, self.l2, self.lc2, self.I2, self.m3, self.lc3, self.I3
+            s2, c2 = math.sin(q2), math.cos(q2)
+            s23, c23 = math.sin(q2 + q3), math.cos(q2 + q3)
+            s3, c3 = math.sin(q3), math.cos(q3)
+            r3 = l2 * c2 + lc3 * c23
+            A2 = m2 * lc2 * lc2 + I2
+            # gravity
+            tau2 -= G * (m2 * lc2 + m3 * l2) * c2 + m3lc3g * c23
+            tau3 -= m3lc3g * c23
+            # Coriolis / centrifugal (see coriolis())
+            a = -2.0 * A2 * c2 * s2 - 2.0 * m3 * r3 * (l2 * s2 + lc3 * s23) - 2.0 * I3 * c23 * s23
+            b = -2.0 * m3 * r3 * lc3 * s23 - 2.0 * I3 * c23 * s23
+            d23 = -m3 * l2 * lc3 * s3
+            d22 = 2.0 * d23
+            tau1 -= (a * w2 + b * w3) * w1
+            tau2 -= d22 * w2 * w3 + d23 * w3 * w3 - 0.5 * a * w1 * w1
+            tau3 -= -0.5 * b * w1 * w1 - 0.5 * d22 * w2 * w2
+            # mass matrix (see mass_matrix())
+            M11 = self.Iw + A2 * c2 * c2 + m3 * r3 * r3 + I3 * c23 * c23 + self.Jr[0]
+            M22 = A2 + m3 * (l2 * l2 + lc3 * lc3 + 2.0 * l2 * lc3 * c3) + I3 + self.Jr[1]
+            M23 = m3 * (lc3 * lc3 + l2 * lc3 * c3) + I3
+            M33 = m3 * lc3 * lc3 + I3 + self.Jr[2]
+            det = M22 * M33 - M23 * M23
+            a1 = tau1 / M11
+            a2 = (M33 * tau2 - M23 * tau3) / det
+            a3 = (M22 * tau3 - M23 * tau2) / det
+        else:
+            tau2 -= (G * (self.m2 * self.lc2 + self.m3 * self.l2) * math.cos(q2)
+                     + m3lc3g * math.cos(q2 + t0[2]))
+            tau3 -= m3lc3g * math.cos(t0[1] + q3)
+            d = self.Mdiag0
+            a1, a2, a3 = tau1 / d[0], tau2 / d[1], tau3 / d[2]
+        return np.array([w1, w2, w3, a1, a2, a3,
+                         (v[0] - R * i1 - Ke * N1 * w1) / L,
+                         (v[1] - R * i2 - Ke * N2 * w2) / L,
+                         (v[2] - R * i3 - Ke * N3 * w3) / L])
 
     # ------------------------------------------------------------- stepping
     def step(self, v, h: float) -> None:

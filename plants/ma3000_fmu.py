@@ -3,7 +3,8 @@
 [LNT] Aftab & Shafiq 2015, Sec. 6 and Table 1; numbers of ``plant_models.md`` 4.4.  Per-joint
 parameters are vectors in the order 1 = waist, 2 = shoulder, 3 = elbow; signals are named per
 joint.  Every output is a function of the state (``dependencies=""``): after ``doStep(t, h)`` it
-is the value at ``t + h``.
+is the value at ``t + h``.  Angles are given in rad (``theta_*``, what the potentiometers read) and,
+for plots and diagnosis, in degrees (``angle_*``).
 """
 import math
 
@@ -65,6 +66,9 @@ class MA3000Arm(AicoSlave):
             self.output(f"omega_{j}", "rad/s", f"{j} joint angular velocity", depends=())
         for j in JOINTS:
             self.output(f"current_{j}", "A", f"{j} motor armature current", depends=())
+        for j in JOINTS:
+            self.output(f"angle_{j}", "deg", f"{j} joint angle in degrees (the paper's plots; diagnosis)",
+                        depends=())
 
     def validate(self):
         p = []
@@ -82,6 +86,7 @@ class MA3000Arm(AicoSlave):
             setattr(self, f"theta_{name}", float(m.x[j]))
             setattr(self, f"omega_{name}", float(m.x[3 + j]))
             setattr(self, f"current_{name}", float(m.x[6 + j]))
+            setattr(self, f"angle_{name}", math.degrees(m.x[j]))
 
     def setup(self):
         self.model = Core(

@@ -99,12 +99,40 @@ def test_free_arm_conserves_energy():
     E = np.array([energy(sol.sol(t)) for t in np.linspace(0.0, 1.0, 51)])
     assert np.ptp(np.degrees(sol.y[1])) > 20.0           # the arm really swung
     assert np.ptp(E) / abs(E[0]) < 1e-8                   # measured 3e-11
-    # a wrong Coriolis sign breaks it
+    # the check has teeth: a wrong Coriolis sign (in the reference assembly) breaks it
     arm.coriolis = lambda q, w, f=arm.coriolis: tuple(-c for c in f(q, w))
-    sol = solve_ivp(lambda t, y: arm.rhs(y, (0.0, 0.0, 0.0)), (0.0, 1.0), x0, method="DOP853",
+    sol = solve_ivp(lambda t, y: arm.rhs_reference(y, (0.0, 0.0, 0.0)), (0.0, 1.0), x0, method="DOP853",
                     rtol=1e-11, atol=1e-12, dense_output=True)
     E = np.array([energy(sol.sol(t)) for t in np.linspace(0.0, 1.0, 51)])
     assert np.ptp(E) / abs(E[0]) > 1e-3
+
+
+@pytest.mark.parametrize("coupling", [True, False])
+def test_fused_rhs_equals_the_assembled_equations(coupling):
+    """rhs() (fused for speed) against rhs_reference() (mass_matrix, coriolis, gravity, numpy solve)."""
+    arm = MA3000Arm(coupling=coupling)
+    rng = np.random.default_rng(1)
+    for _ in range(200):            # angles beyond the limits too: the end stops are included
+        x = np.concatenate([rng.uniform(-3.0, 6.0, 3), rng.uniform(-1.0, 1.0, 3), rng.uniform(-10.0, 10.0, 3)])
+        v = rng.uniform(-24.0, 24.0, 3)
+        np.testing.assert_allclose(arm.rhs(x, v), arm.rhs_reference(x, v), rtol=1e-12, atol=1e-12)
+
+
+def test_coupling_is_real_in_the_plant():
+    """Shoulder driven, elbow motor at 0 V: with coupling the elbow feels the shoulder's motion
+    (gravity of the forearm at q2 + q3, reaction torque M23 * shoulder acceleration); decoupled it does not."""
+    runs = {}
+    for c in (True, False):
+        arm = MA3000Arm(coupling=c)
+        el = []
+        for k in range(3000):
+            arm.step((0.0, 24.0 if k < 1500 else -24.0, 0.0), 1e-3)
+            el.append(arm.theta[2])
+        runs[c] = np.degrees(np.array(el))
+    diff = np.max(np.abs(runs[True] - runs[False]))
+    # measured 0.079 deg: the elbow droops differently as the shoulder swings through 34 deg; small,
+    # because N = 750 reflects 34 kg.m2 of rotor inertia onto each joint against ~1.3 kg.m2 of links
+    assert 0.04 < diff < 0.2
 
 
 def _slew(**params):
