@@ -286,6 +286,7 @@ class HONNUModelIMC(Core):
         self.n_u, self.n_y, self.d = int(n_u), int(n_y), int(delay)
         self.honn = HONN(self.n_u + self.n_y, order, eta, seed, w_low, w_high)
         self.u_scale, self.y_scale = float(u_scale), float(y_scale)
+        self.u_min, self.u_max = float(u_min), float(u_max)
         self.lo, self.hi = u_min / self.u_scale, u_max / self.u_scale
         self.nr = dict(mu=mu, delta=delta, deriv_tol=deriv_tol, tol=tol, max_iter=max_iter)
         # histories, newest first, scaled: uh[j] = u(k-1-j) before step k; yh[j] = y(k-1-j)
@@ -295,7 +296,7 @@ class HONNUModelIMC(Core):
         if order % 2 == 0:
             self.warn(f"HONN order {order} is even: the U-model polynomial may have no real root "
                       "([SB11] Sec. 3.3 asks for an odd order)")
-        self.u = us * self.u_scale
+        self.u = min(max(us * self.u_scale, self.u_min), self.u_max)
         self.eps = 0.0
         self.U = 0.0
         self.result: NewtonResult | None = None
@@ -303,16 +304,23 @@ class HONNUModelIMC(Core):
         self.alpha = self.honn.regroup(self._x_now())
         self.y_M = self.honn.output(self._x_now()) * self.y_scale
 
-    # x for the sample k+1 given u_k (history as after step k)
-    def _x_next(self, u_k: float, uh=None, yh=None) -> np.ndarray:
-        uh = self.uh if uh is None else uh
-        yh = self.yh if yh is None else yh
-        # u(k+1-d-i) for i = 0..n_u-1: u_k is index -1 in "newest first" with u_k prepended
-        u_all = [u_k] + uh
-        xs = u_all[self.d - 1:self.d - 1 + self.n_u]
-        # y(k+1-d-i): y_k is yh[0] after the step's shift
-        xs += yh[self.d - 1:self.d - 1 + self.n_y]
-        return np.array(xs, dtype=float)
+    # Input vectors, from the histories (newest first, scaled): before step k, uh[j] = u(k-1-j) and
+    # yh[j] = y(k-1-j); inside step k, after the output shift, yh[j] = y(k-j).
+    def _x_now(self) -> np.ndarray:
+        """x_k = [u(k-d-i)..., y(k-d-i)...], the input vector of the sample k just read (before step k)."""
+        d = self.d
+        return np.array(self.uh[d - 1:d - 1 + self.n_u] + self.yh[d - 1:d - 1 + self.n_y], dtype=float)
+
+    def _x_next(self, u_k: float) -> np.ndarray:
+        """x_{k+1} given u_k (inside step k, after the output shift): the vector of the published y_M."""
+        d = self.d
+        u_all = [u_k] + self.uh                     # u_all[j] = u(k-j)
+        return np.array(u_all[d - 1:d - 1 + self.n_u] + self.yh[d - 1:d - 1 + self.n_y], dtype=float)
+
+    def _x_ahead(self, u_k: float) -> np.ndarray:
+        """x_{k+d} = [u_k, u_{k-1}, ..., y_k, y_{k-1}, ...]: the first sample whose model output u_k sets."""
+        u_all = [u_k] + self.uh
+        return np.array(u_all[:self.n_u] + self.yh[:self.n_y], dtype=float)
 
     def model_output(self, x) -> float:
         """HONN output in plant units for a scaled input vector."""
@@ -336,7 +344,7 @@ class HONNUModelIMC(Core):
         # 4. shift the output history (y_k is now known), regroup, solve (eq. 17)
         if self.yh:
             self.yh = [ys] + self.yh[:-1]
-        self.alpha = self.honn.regroup(self._x_next(0.0))
+        self.alpha = self.honn.regroup(self._x_ahead(0.0))
         res = newton_umodel(self.alpha, self.U / self.y_scale, self.uh[0],   # warm start: u_{k-1}
                             u_min=self.lo, u_max=self.hi, **self.nr)
         self.result = res
@@ -349,14 +357,10 @@ class HONNUModelIMC(Core):
         if res.flat_steps:
             self.counts["flat_derivative"] = self.counts.get("flat_derivative", 0) + res.flat_steps
         u_k = res.u
-        # 5. model output for t_{k+1}, then shift the input history
+        # 5. model output for t_{k+1} (= U_k for d = 1 when converged), then shift the input history
         self.y_M = self.honn.output(self._x_next(u_k)) * self.y_scale
         self.uh = [u_k] + self.uh[:-1]
-        self.u = u_k * self.u_scale
+        # (in plant units the limits hold exactly, not only up to the rounding of the scaling)
+        self.u = min(max(u_k * self.u_scale, self.u_min), self.u_max)
         return self.u
 
-    def _x_now(self) -> np.ndarray:
-        """x_k (input vector for the sample k just read), from the histories before step k."""
-        # u(k-d-i) = uh[d-1+i]; y(k-d-i) = yh[d-1+i] where yh[0] = y(k-1)
-        xs = self.uh[self.d - 1:self.d - 1 + self.n_u] + self.yh[self.d - 1:self.d - 1 + self.n_y]
-        return np.array(xs, dtype=float)

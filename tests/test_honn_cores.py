@@ -1,0 +1,334 @@
+"""Shafiq & Butt 2011 [SB11]: the algorithm cores, without FMI.
+
+HONN (eqs. 1-8), the U-model regrouping (eqs. 13-16, 19-20), the safeguarded
+Newton-Raphson inverse (eqs. 17, 21-24), the IMC's timing (Figs. 1, 3), the
+backstepping baseline (eqs. 35-37) and the three plants (eqs. 32-34, 38), each
+against an independent computation (numpy/scipy) or a closed-form property.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from scipy.integrate import solve_ivp
+from scipy.optimize import brentq
+
+from aicosim.core import ModelError
+from controllers.honn_backstepping import AdaptiveBackstepping, phi_eq38
+from controllers.honn_umodel import HONN, HONNUModelIMC, honn_terms, newton_umodel
+from plants.honn_plants import (DCMotorSpeed, Hammerstein, ScalarNonlinear, dc_motor_coefficients,
+                                dc_motor_coefficients_as_printed, hammerstein_x, scalar_rhs)
+
+MOTOR = dict(Ra=7.56, La=0.055, J=0.068, D=0.03475, K=3.475, xi=0.0039)   # plant_models.md 5.2 candidate set
+
+
+# ----------------------------------------------------------------------------- HONN and U-model
+def test_honn_terms_are_the_20_terms_of_eq18_in_its_order():
+    E = honn_terms(3, 3)
+    names = ["".join(str(i + 1) * e for i, e in enumerate(row)) or "0" for row in E]
+    assert names == ["0", "1", "2", "3", "11", "12", "13", "22", "23", "33",
+                     "111", "112", "113", "122", "123", "133", "222", "223", "233", "333"]
+    h = HONN(3, 3, seed=4)
+    x = np.array([0.3, -0.7, 1.1])
+    v = h.features(x)
+    expect = [math.prod(x[int(c) - 1] for c in n) if n != "0" else 1.0 for n in names]
+    np.testing.assert_allclose(v, expect, rtol=1e-15)
+    assert 0.0 <= h.w.min() and h.w.max() <= 1.0          # U(0, 1), Sec. 4.1
+    assert np.array_equal(HONN(3, 3, seed=4).w, h.w)      # the seed decides
+    assert not np.array_equal(HONN(3, 3, seed=5).w, h.w)
+
+
+@pytest.mark.parametrize("n, order", [(1, 1), (1, 4), (2, 2), (3, 3), (4, 3), (3, 5), (2, 7), (5, 4)])
+def test_regrouping_reproduces_the_honn_output_exactly(n, order):
+    """sum_j alpha_j(x_2..x_n) x_1^j == HONN(x), for any order and input count (eqs. 13-16)."""
+    rng = np.random.default_rng(10 * n + order)
+    h = HONN(n, order, seed=n + order)
+    h.w = rng.normal(size=h.n_terms)
+    worst = 0.0
+    for _ in range(50):
+        x = rng.uniform(-1.5, 1.5, size=n)
+        alpha = h.regroup(x)
+        assert alpha.shape == (order + 1,)
+        poly = sum(alpha[j] * x[0] ** j for j in range(order + 1))
+        ref = h.output(x)
+        worst = max(worst, abs(poly - ref) / max(1.0, abs(ref)))
+        # alpha does not depend on x_1
+        x2 = x.copy()
+        x2[0] = rng.uniform(-2, 2)
+        np.testing.assert_array_equal(h.regroup(x2), alpha)
+    assert worst <= 1e-12
+
+
+def test_regrouping_for_n3_order3_matches_eq20_written_out():
+    """Eq. (20) with the weight indices the printed version shifts (see the module docstring)."""
+    h = HONN(3, 3, seed=2)
+    names = ["0", "1", "2", "3", "11", "12", "13", "22", "23", "33",
+             "111", "112", "113", "122", "123", "133", "222", "223", "233", "333"]
+    w = dict(zip(names, h.w))
+    u2, u3 = 0.4, -0.9                                  # u(t-2), u(t-3)
+    a = h.regroup(np.array([123.0, u2, u3]))
+    a0 = (w["0"] + w["2"] * u2 + w["3"] * u3 + w["22"] * u2 ** 2 + w["23"] * u2 * u3 + w["33"] * u3 ** 2
+          + w["222"] * u2 ** 3 + w["223"] * u2 ** 2 * u3 + w["233"] * u2 * u3 ** 2 + w["333"] * u3 ** 3)
+    a1 = (w["1"] + w["12"] * u2 + w["13"] * u3 + w["122"] * u2 ** 2 + w["123"] * u2 * u3
+          + w["133"] * u3 ** 2)
+    a2 = w["11"] + w["112"] * u2 + w["113"] * u3
+    a3 = w["111"]
+    np.testing.assert_allclose(a, [a0, a1, a2, a3], rtol=1e-14)
+
+
+def test_gradient_rule_eqs4_5_and_its_contraction_factor():
+    """w <- w + eta (y - y_M) v; the error on the same pair shrinks by (1 - eta |v|^2)."""
+    h = HONN(3, 3, eta=0.3, seed=7)
+    x = np.array([0.2, -0.1, 0.3])
+    v = h.features(x)
+    w0 = h.w.copy()
+    y = 1.7
+    e_prior = h.learn(x, y)
+    np.testing.assert_allclose(h.w, w0 + 0.3 * (y - w0 @ v) * v, rtol=1e-15)
+    e_post = y - h.output(x)
+    np.testing.assert_allclose(e_post, (1 - 0.3 * (v @ v)) * e_prior, rtol=1e-12)
+    assert h.last_gain == pytest.approx(0.3 * (v @ v))
+
+
+# ----------------------------------------------------------------------------- Newton-Raphson
+def _g(alpha, u, U):
+    return sum(a * u ** j for j, a in enumerate(alpha)) - U
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_newton_finds_a_root_of_the_cubic_within_tolerance(seed):
+    rng = np.random.default_rng(seed)
+    alpha = rng.uniform(-1, 1, size=4)
+    alpha[3] = rng.uniform(0.2, 1.0)                    # odd order, alpha_N != 0: a real root exists
+    U = rng.uniform(-2, 2)
+    res = newton_umodel(alpha, U, 0.0, mu=0.8, tol=1e-12, max_iter=200)
+    assert res.converged and not res.limited
+    assert abs(res.residual) <= 1e-12 and abs(_g(alpha, res.u, U)) <= 1e-12
+    a = alpha.copy()
+    a[0] -= U
+    real = [z.real for z in np.roots(a[::-1]) if abs(z.imag) < 1e-9]
+    assert min(abs(res.u - z) for z in real) < 1e-9     # it is one of numpy's roots
+
+
+def test_newton_damping_mu_slows_convergence_and_mu1_is_plain_newton():
+    alpha, U = [0.3, 1.2, -0.4, 0.5], 1.0
+    fast = newton_umodel(alpha, U, 0.0, mu=1.0, tol=1e-12)
+    slow = newton_umodel(alpha, U, 0.0, mu=0.5, tol=1e-12, max_iter=200)
+    assert fast.converged and slow.converged
+    assert fast.u == pytest.approx(slow.u, abs=1e-10)
+    assert fast.iterations <= 6 < 20 < slow.iterations  # quadratic vs linear (factor 1 - mu)
+
+
+def test_newton_steps_by_delta_where_the_derivative_vanishes_eq21():
+    # g(u) = u^3 - 1e-3 has g'(0) = 0: plain Newton would divide by zero at the start
+    res = newton_umodel([0.0, 0.0, 0.0, 1.0], 1e-3, 0.0, mu=0.8, delta=1e-2, tol=1e-14, max_iter=200)
+    assert res.flat_steps >= 1 and res.converged
+    assert res.u == pytest.approx(0.1, rel=1e-10)
+
+
+def test_newton_applies_the_input_limit_when_the_root_is_outside():
+    # monotone cubic, root at u = 2: outside [-1, 1] -> the upper limit, flagged
+    alpha = [0.0, 1.0, 0.0, 0.5]                         # u + 0.5 u^3 = 6 at u = 2
+    res = newton_umodel(alpha, 6.0, 0.0, u_min=-1.0, u_max=1.0)
+    assert res.limited and not res.converged and res.u == 1.0
+    assert res.residual == pytest.approx(_g(alpha, 1.0, 6.0))
+    low = newton_umodel(alpha, -6.0, 0.5, u_min=-1.0, u_max=1.0)
+    assert low.limited and low.u == -1.0
+    inside = newton_umodel(alpha, 6.0, 0.0, u_min=-3.0, u_max=3.0)
+    assert inside.converged and inside.u == pytest.approx(2.0, abs=1e-10)
+
+
+def test_newton_without_a_real_root_returns_its_best_iterate():
+    # even order: 1 + u^2 = 0 has no real root; best |g| found is returned, not converged
+    res = newton_umodel([1.0, 0.0, 1.0], 0.0, 0.3, max_iter=40)
+    assert not res.converged and not res.limited and res.iterations == 40
+    assert abs(res.residual) >= 1.0 and res.residual == pytest.approx(1.0 + res.u ** 2)
+    # and it is the best of the iterates: the plain iteration from 0.3 never gets |g| lower
+    u, best = 0.3, math.inf
+    for _ in range(41):
+        best = min(best, 1 + u * u)
+        d = 2 * u
+        u = u + 1e-3 if abs(d) < 1e-9 else u - 0.8 * (1 + u * u) / d
+    assert abs(res.residual) == pytest.approx(best, rel=1e-12)
+
+
+# ----------------------------------------------------------------------------- IMC timing
+class _ExactPlant:
+    """y(t) = 0.5 + 0.8 u(t-1) + 0.1 u(t-1)^3 + 0.2 u(t-2): inside the HONN's span (x = [u(t-1), u(t-2), u(t-3)])."""
+
+    def __init__(self, slip: bool):
+        self.slip = slip
+        self.u = [0.0, 0.0, 0.0]                        # u(k), u(k-1), u(k-2) as seen by the plant
+
+    def step(self, u):
+        self.u = [u] + self.u[:-1]
+        a, b = (self.u[1], self.u[2]) if self.slip else (self.u[0], self.u[1])
+        return 0.5 + 0.8 * a + 0.1 * a ** 3 + 0.2 * b
+
+
+def _imc_run(slip: bool, delay: int, n: int = 3000):
+    c = HONNUModelIMC(delay=delay, seed=3, u_min=-1.0, u_max=1.0)
+    p = _ExactPlant(slip)
+    y = 0.5
+    r = [0.6 + 0.3 * math.sin(2 * math.pi * k / 500) for k in range(n + 1)]
+    ys, eps, pred = [], [], []
+    for k in range(n):
+        c.step(r[k], y)
+        pred.append(c.y_M)
+        y = p.step(c.u)
+        ys.append(y)                                    # ys[k] = y(k+1)
+        eps.append(c.eps)
+    return np.array(r[:n]), np.array(ys), np.array(eps), np.array(pred)
+
+
+def test_imc_with_the_right_delay_makes_y_of_t_plus_1_equal_r_of_t():
+    """Eq. (31) with L = 1 and a plant inside the HONN's span: y(k+1) -> r(k)."""
+    r, y, eps, pred = _imc_run(slip=False, delay=1)
+    late = slice(2000, None)
+    assert np.mean((y[late] - r[late]) ** 2) < 2e-7          # measured 4.8e-8
+    assert np.sqrt(np.mean(eps[late] ** 2)) < 0.03            # measured 0.013 (IMC absorbs the rest)
+    # the published y_M is the model's output for the next sample: y - y_M there is the next eps
+    np.testing.assert_allclose(y[:-1] - pred[:-1], eps[1:], atol=1e-12)
+
+
+def test_imc_one_sample_slip_breaks_it_and_delay2_repairs_it():
+    """The plant sees u one sample late (what a Jacobi master does to the u connection)."""
+    late = slice(2000, None)
+    r, y, _, _ = _imc_run(slip=True, delay=1)
+    slipped = np.mean((y[late] - r[late]) ** 2)
+    r2, y2, _, _ = _imc_run(slip=True, delay=2)
+    repaired = np.mean((y2[late][1:] - r2[late][:-1]) ** 2)  # now y(k+2) -> r(k)
+    assert slipped > 0.1                                      # measured 0.42
+    assert repaired < 1e-4                                    # measured 1.6e-5
+
+
+# ----------------------------------------------------------------------------- plants
+def test_hammerstein_against_the_recurrence_and_its_static_map():
+    rng = np.random.default_rng(1)
+    u = rng.uniform(-1, 1, size=200)
+    p = Hammerstein(y0=0.3, u0=0.2)
+    y = [p.step(v) for v in u]
+    x = lambda v: 1 + v - v ** 2 + 0.2 * v ** 3          # noqa: E731 - eq. (33), cubic reading
+    ref, yp, xp = [], 0.3, x(0.2)
+    for v in u:
+        yp = 0.5 * yp + x(v) + 0.1 * xp
+        xp = x(v)
+        ref.append(yp)
+    np.testing.assert_allclose(y, ref, rtol=1e-14)
+    # plant_models.md 5.1: local max 1.283 at u = 0.613, steady state y = 2.2 x
+    um = brentq(lambda v: 1 - 2 * v + 0.6 * v * v, 0.0, 1.0)
+    assert um == pytest.approx(0.613, abs=1e-3) and hammerstein_x(um) == pytest.approx(1.283, abs=1e-3)
+    q = Hammerstein()
+    for _ in range(200):
+        ys = q.step(0.3)
+    assert ys == pytest.approx(2.2 * hammerstein_x(0.3), rel=1e-12)
+
+
+def test_dc_motor_coefficients_poles_and_steady_state():
+    k10 = dc_motor_coefficients(**MOTOR, Ts=0.01)
+    np.testing.assert_allclose(k10, [1.2816, -0.42023, -5.72e-4, 2.41e-4, 0.039045], rtol=2e-3)
+    poles = np.roots([1.0, -k10[0], -k10[1]])
+    np.testing.assert_allclose(sorted(poles, key=lambda z: z.imag), [0.641 - 0.098j, 0.641 + 0.098j], atol=1e-3)
+    np.testing.assert_allclose(dc_motor_coefficients(**MOTOR, Ts=0.04),
+                               [0.3437, -0.1534, -2.29e-3, 3.52e-4, 0.2281], rtol=2e-3)
+    # the printed formulas: an unstable pole of 1.23 at Ts = 10 ms
+    kp = dc_motor_coefficients_as_printed(**MOTOR, Ts=0.01)
+    assert max(abs(np.roots([1.0, -kp[0], -kp[1]]))) == pytest.approx(1.229, abs=2e-3)
+    # exact steady state (Ra D + K^2) w = K v - Ra xi w^2 (plant_models.md: 54.8 rad/s at 220 V)
+    m = DCMotorSpeed(k10)
+    for _ in range(3000):
+        w = m.step(220.0)
+    a, b, c = MOTOR["Ra"] * MOTOR["xi"], MOTOR["Ra"] * MOTOR["D"] + MOTOR["K"] ** 2, -MOTOR["K"] * 220.0
+    w_ss = (-b + math.sqrt(b * b - 4 * a * c)) / (2 * a)
+    assert w == pytest.approx(w_ss, rel=1e-10) and w_ss == pytest.approx(54.79, abs=0.01)
+
+
+def test_dc_motor_discretisation_converges_to_the_continuous_motor():
+    """Eq. (34) with the rebuilt K1..K5 against the continuous model it discretises (solve_ivp)."""
+    Ra, La, J, D, K, xi = (MOTOR[k] for k in ("Ra", "La", "J", "D", "K", "xi"))
+
+    def f(t, s, v):
+        i, w = s
+        return [(v - Ra * i - K * w) / La, (K * i - D * w - xi * w * abs(w)) / J]
+
+    T, v = 0.4, 150.0
+    sol = solve_ivp(f, (0, T), [0.0, 0.0], args=(v,), rtol=1e-11, atol=1e-11, dense_output=True)
+    errs = {}
+    for Ts in (0.01, 0.001):
+        m = DCMotorSpeed(dc_motor_coefficients(Ra, La, J, D, K, xi, Ts))
+        n = int(round(T / Ts))
+        w = np.array([m.step(v) for _ in range(n)])
+        # the difference equation lags one sample (w(n+1) from v(n) via the backward differences)
+        t = (np.arange(n) + 1) * Ts
+        errs[Ts] = np.max(np.abs(w - sol.sol(t)[1])) / 40.0
+    assert errs[0.01] < 0.06            # measured 0.044 (relative to 40 rad/s)
+    assert errs[0.001] < 0.007          # measured 0.0049: first order, error ~ Ts
+    assert errs[0.001] < errs[0.01] / 5
+
+
+def test_scalar_plant_rk4_matches_solve_ivp_with_held_input():
+    rng = np.random.default_rng(2)
+    h, n = 1e-3, 400
+    u = rng.uniform(-0.3, 0.6, size=n)
+    p = ScalarNonlinear(y0=0.4, substeps=2)
+    y = np.array([p.step(v, h) for v in u])
+    ref, yk = [], 0.4
+    for v in u:
+        s = solve_ivp(lambda t, x: [scalar_rhs(x[0], v)], (0, h), [yk], rtol=1e-12, atol=1e-14, method="DOP853")
+        yk = float(s.y[0, -1])
+        ref.append(yk)
+    assert np.max(np.abs(y - np.array(ref))) < 1e-12    # measured ~1e-16 (RK4 error O(h^5) per step)
+    # equilibria for u = 0 (plant_models.md 5.3): +0.599 stable, -0.599 unstable, y'(0) = 0.230
+    assert scalar_rhs(0.0, 0.0) == pytest.approx(0.2303, abs=1e-4)
+    eq = brentq(lambda z: scalar_rhs(z, 0.0), 0.3, 1.0)
+    assert eq == pytest.approx(0.599, abs=1e-3)
+    assert brentq(lambda z: scalar_rhs(z, 0.0), -1.0, -0.3) == pytest.approx(-eq, abs=1e-12)
+
+
+def test_scalar_plant_finite_escape_is_a_model_error_at_the_right_time():
+    # held u = 0 from y(0) = -0.7, just below the unstable equilibrium: escape in finite time
+    h, limit = 0.01, 1e3
+
+    def escape(t, x):
+        return x[0] + limit
+    escape.terminal = True
+    sol = solve_ivp(lambda t, x: [scalar_rhs(x[0], 0.0)], (0, 500), [-0.7], events=escape,
+                    rtol=1e-10, atol=1e-12)
+    t_esc = float(sol.t_events[0][0])
+    p = ScalarNonlinear(y0=-0.7, substeps=20, y_limit=limit)
+    with pytest.raises(ModelError, match="finite escape") as info:
+        for _ in range(100000):
+            p.step(0.0, h)
+    assert p.t == pytest.approx(t_esc, abs=2 * h)       # it stops in the step that crosses -1e3
+    assert "unstable equilibrium" in str(info.value)
+    assert np.isfinite(p.y).all()
+
+
+# ----------------------------------------------------------------------------- backstepping
+def test_backstepping_law_and_lyapunov_decrease():
+    """u = -c e + yd' - phi(y)'theta_hat; V = e^2/2 + theta~' Gamma^-1 theta~/2 does not grow."""
+    c, G = 2.0, np.diag([0.5, 2.0])
+    bs = AdaptiveBackstepping(c, G, (0.0, 0.0))
+    u = bs.step(1.0, 0.1, 0.4, 1e-3)
+    e = 0.4 - 1.0
+    assert u == pytest.approx(-c * e + 0.1)              # theta_hat = 0
+    np.testing.assert_allclose(bs.theta, 1e-3 * (G @ phi_eq38(0.4)) * e, rtol=1e-14)
+
+    theta = np.array([-0.1, -0.1])
+    bs = AdaptiveBackstepping(c, G, (0.0, 0.0))
+    p = ScalarNonlinear(y0=0.2, substeps=1)
+    h, y = 1e-3, 0.2
+    Gi = np.linalg.inv(G)
+    V = []
+    for k in range(20000):
+        t = k * h
+        yd, dyd = 1 + 0.5 * math.sin(0.3 * t), 0.15 * math.cos(0.3 * t)
+        th = theta - bs.theta
+        V.append(0.5 * (y - yd) ** 2 + 0.5 * th @ Gi @ th)
+        bs.step(yd, dyd, y, h)
+        y = p.step(bs.u, h)
+    V = np.array(V)
+    assert np.max(np.diff(V)) < 1e-7                     # discrete O(h^2) effects only; measured 2.6e-8
+    assert V[-1] < 0.1 * V[0]                            # measured 0.072 (theta~ need not vanish:
+    #                                                      the reference is not persistently exciting)
