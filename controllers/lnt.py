@@ -170,7 +170,8 @@ class LyapunovNetwork:
         self.xin = np.full(self.m, float(x))
         # 1 / (alpha m x_N(k-i+1)): eq. (6) with phi^-1(v) = atanh(v)/alpha
         self.inv_amx = 1.0 / (self.alpha * self.m * self.xin)
-        # preallocated work arrays (no allocation in update())
+        # preallocated work arrays (no allocation in update()); no views are kept, so that
+        # copy.deepcopy (FMU state save/restore) gives an independent, working copy
         self.S = np.empty(self.n)
         self.z = np.empty(self.n)
         self.ratio = np.zeros(self.n)
@@ -178,8 +179,6 @@ class LyapunovNetwork:
         self.at = np.empty(self.n)
         self.wabs = np.empty((self.n, self.m))
         self.axin = self.alpha * self.xin         # alpha x_N: eq. (3) as tanh(sum_i w1_ji (alpha x_i))
-        self._at_col = self.at[:, None]           # views, made once
-        self._inv_row = self.inv_amx[None, :]
         self._forward()
         self.S0 = self.S.copy()
         self.u = float(self.w2 @ self.S)          # output of the initial weights, u_N(-1)
@@ -210,7 +209,7 @@ class LyapunovNetwork:
             np.divide(dn, S, out=self.w2)                    # eq. (5): delta / (n S_j(k-1))
             np.divide(dn, self.w2, out=self.ratio)           # eq. (6): delta / (n w2_1j(k))
             np.arctanh(self.ratio, out=self.at)              #          phi^-1 = atanh / alpha
-            np.multiply(self._at_col, self._inv_row, out=self.w1)   # / (alpha m x_N(k-i+1))
+            np.outer(self.at, self.inv_amx, out=self.w1)     #          / (alpha m x_N(k-i+1))
         # eqs. (3), (2): forward pass with the new weights
         self._forward()
         u = float(np.dot(self.w2, S))

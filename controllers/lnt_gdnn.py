@@ -70,12 +70,9 @@ class GDNN(Core):
         if not self.bias:
             self.theta[n_ * m_:n_ * m_ + n_] = 0.0
             self.theta[-1] = 0.0
-        self.W1, self.b1, self.w2, self.b2 = self._views(self.theta)
         # gradient of u with respect to theta, and a ring of the last `delay` of them
         self.g = np.zeros(self.nw)
-        self.gW1, self.gb1, self.gw2, self.gb2 = self._views(self.g)
         self.ring = np.zeros((self.delay, self.nw))
-        self.rows = [self.ring[i] for i in range(self.delay)]
         self.slot = 0
         self.n_r = m_ - m_ // 2 if self.inputs == 0 else 0
         self.z = np.full(m_, self.x) if self.inputs == 1 else np.zeros(m_)
@@ -84,10 +81,25 @@ class GDNN(Core):
         self.tmp = np.empty(n_)
         self.absw = np.empty(self.nw)
         self.step_w = np.empty(self.nw)
-        self._gb1_col = self.gb1[:, None]
-        self._z_row = self.z[None, :]
         self.u = 0.0
         self.k = -1
+        self._bind()
+
+    # Views into theta, g and ring are rebuilt after a copy: copy.deepcopy (FMU state
+    # save/restore) copies a view as an independent array, which would cut it off its base.
+    _VIEWS = ("W1", "b1", "w2", "b2", "gW1", "gb1", "gw2", "gb2", "rows")
+
+    def _bind(self) -> None:
+        self.W1, self.b1, self.w2, self.b2 = self._views(self.theta)
+        self.gW1, self.gb1, self.gw2, self.gb2 = self._views(self.g)
+        self.rows = [self.ring[i] for i in range(self.delay)]
+
+    def __getstate__(self):
+        return {k: v for k, v in self.__dict__.items() if k not in self._VIEWS}
+
+    def __setstate__(self, state):
+        self.__dict__.update(state)
+        self._bind()
 
     def _views(self, vec):
         n_, m_ = self.n, self.m
@@ -131,7 +143,7 @@ class GDNN(Core):
         np.subtract(1.0, self.tmp, out=self.tmp)
         np.multiply(self.tmp, self.w2, out=self.gb1)
         self.gb1 *= self.alpha
-        np.multiply(self._gb1_col, self._z_row, out=self.gW1)
+        np.outer(self.gb1, self.z, out=self.gW1)
         if self.bias:
             self.gb2[0] = 1.0
         else:

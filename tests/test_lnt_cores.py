@@ -1,0 +1,318 @@
+"""LNT family cores (Aftab & Shafiq 2015), tested directly (no FMI): networks, guards, GDNN, plants.
+
+Loop-level claims (on the built FMUs and SSPs) are in ``test_lnt_loops.py``.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from scipy.integrate import solve_ivp
+from scipy.signal import lsim, tf2ss
+
+from aicosim.core import Core, ModelError
+from controllers.lnt import ATANH_MAX, LNT, S_MIN, LinearAdaptiveFilter, LyapunovNetwork
+from controllers.lnt_gdnn import GDNN
+from plants.lnt_plants import NoisyNonlinearMap, SingleLinkArm, TransferFunction
+
+
+def _net(beta=0.5, x=0.5, alpha=1.0, m=4, n=4, seed=3, w_init=1.0):
+    owner = Core()
+    return LyapunovNetwork(m, n, alpha, x, w_init, np.random.default_rng(seed), owner, "NN"), owner
+
+
+# ----------------------------------------------------------------- the network (Sec. 3)
+@pytest.mark.parametrize("beta", [0.2, 0.75, 0.985])
+def test_lemma1_standalone_network_tracks_any_desired_response(beta):
+    """Fig. 1 network alone, d_N(k) an arbitrary sequence, e_N = u_N - d_N fed back (eqs. 4-6).
+
+    Lemma 1: u_N(k) = delta(k) and e_N(k) = sqrt(beta) e_N(k-1); Theorem 1 / eq. (7):
+    V(k) - V(k-1) = (beta - 1) e_N(k-1)^2 < 0.
+    """
+    net, owner = _net(beta)
+    rng = np.random.default_rng(11)
+    d = np.cumsum(rng.normal(0, 0.3, 400)) + 2.0 * np.sin(np.arange(400) / 17.0)
+    e_prev = net.u - d[0]            # error of the initial weights
+    es = [e_prev]
+    for k in range(400):
+        delta = math.sqrt(beta) * e_prev + d[k]
+        u = net.update(delta)
+        assert u == pytest.approx(delta, rel=1e-12, abs=1e-12)       # Lemma 1
+        e = u - d[k]
+        # e = u - d loses about |d| eps to cancellation: tolerances are absolute, scaled by |d|
+        tol = 1e-14 * (1.0 + abs(d[k]))
+        assert e == pytest.approx(math.sqrt(beta) * e_prev, abs=tol)              # eq. (8)
+        dV = e * e - e_prev * e_prev
+        assert dV == pytest.approx((beta - 1.0) * e_prev ** 2, abs=4 * tol * abs(e_prev) + tol ** 2)  # eq. (7)
+        es.append(e)
+        e_prev = e
+    V = np.square(es)
+    assert np.all(np.diff(V[V > 1e-20]) < 0)           # the Lyapunov function decreases
+    assert owner.warnings == []
+
+
+def test_hidden_layer_never_changes_under_rules_5_6():
+    """Finding 1 of the independent reimplementation: S_j(k) = S_j(k-1) for every k (to rounding)."""
+    net, _ = _net(0.75)
+    S0 = net.S.copy()
+    rng = np.random.default_rng(5)
+    for delta in rng.normal(0, 3.0, 2000):
+        net.update(float(delta))
+    # measured drift after 2000 samples: 2.2e-15 (rounding only)
+    assert np.max(np.abs(net.S - S0)) < 1e-12
+    assert net.hidden_drift() < 1e-12
+    # while the weights themselves move with delta: w2_1j = delta / (n S_j)
+    np.testing.assert_allclose(net.w2, net.delta / (net.n * S0), rtol=1e-12)
+
+
+def test_x_alpha_and_initial_weights_cancel_out_of_the_output():
+    """Finding 3 at network level: the output is delta whatever x, alpha, w_init and seed are."""
+    deltas = np.random.default_rng(2).normal(0, 1.0, 300)
+    outs = []
+    for x, alpha, w, seed in [(0.01, 1.0, 1.0, 1), (0.5, 1.0, 1.0, 1), (10.0, 1.0, 1.0, 1), (0.5, 0.1, 1.0, 1),
+                              (0.5, 5.0, 1.0, 9), (0.5, 1.0, 0.2, 4)]:
+        net, _ = _net(x=x, alpha=alpha, w_init=w, seed=seed)
+        outs.append([net.update(float(d)) for d in deltas])
+    outs = np.array(outs)
+    np.testing.assert_allclose(outs, np.broadcast_to(deltas, outs.shape), rtol=1e-12, atol=1e-14)
+
+
+def test_guard_vanishing_hidden_output_is_replaced_and_reported_once():
+    net, owner = _net(x=1e-14)           # S_j(-1) = tanh(alpha sum w1 x) ~ 1e-14 < S_MIN
+    assert np.max(np.abs(net.S)) < S_MIN
+    outs = [net.update(d) for d in (0.3, -0.2, 0.7)]
+    np.testing.assert_allclose(outs, [0.3, -0.2, 0.7], rtol=1e-12)
+    assert np.all(np.isfinite(net.w2)) and np.max(np.abs(net.w2)) <= 0.7 / (4 * S_MIN) * (1 + 1e-12)
+    assert len(owner.warnings) == 1 and "fell below" in owner.warnings[0]
+    assert owner.counts["NN.small_S"] >= 1
+
+
+def test_guard_saturated_neuron_clips_atanh_and_keeps_the_output():
+    net, owner = _net(x=100.0)           # |alpha sum w1 x| up to 400: tanh = +-1.0 exactly
+    assert np.any(np.abs(net.S) == 1.0)
+    outs = [net.update(d) for d in (0.3, -1.2, 2.5)]
+    np.testing.assert_allclose(outs, [0.3, -1.2, 2.5], rtol=1e-12)
+    assert np.all(np.isfinite(net.w1)) and np.max(np.abs(net.ratio)) <= ATANH_MAX
+    assert any("atanh" in w for w in owner.warnings)
+
+
+def test_guard_zero_delta_holds_w1_and_nonfinite_delta_stops():
+    net, owner = _net()
+    w1 = net.w1.copy()
+    assert net.update(0.0) == 0.0
+    np.testing.assert_array_equal(net.w1, w1)               # eq. (6) is 0/0: row held
+    assert any("held" in w for w in owner.warnings)
+    assert net.update(0.4) == pytest.approx(0.4, rel=1e-12)  # and it learns again
+    with pytest.raises(ModelError, match="diverged"):
+        net.update(math.inf)
+
+
+# -------------------------------------------------------------- the coupled controller (Sec. 4)
+def _closed_form(e_prev_seq, ordering, sC, sE, uC, uE):
+    """Eqs. (9), (11) with the chosen ordering (an independent recursion)."""
+    eE = uE - uC
+    out = []
+    for e in e_prev_seq:
+        if ordering == 0:
+            uE = sE * eE + uC
+            uC = sC * e + uE
+        elif ordering == 1:
+            uC = sC * e + uE
+            uE = sE * eE + uC
+        else:
+            uE, uC = sE * eE + uC, sC * e + uE
+        eE = uE - uC
+        out.append((uC, uE, eE))
+    return np.array(out)
+
+
+@pytest.mark.parametrize("ordering", [0, 1, 2])
+def test_lnt_networks_equal_closed_form_9_11(ordering):
+    """Finding 2: the two networks reproduce eqs. (9), (11) (same ordering) to machine precision."""
+    c = LNT(beta_C=2.8, beta_E=0.985, ordering=ordering, seed=4)
+    uC0, uE0 = c.initial_outputs
+    errs = np.random.default_rng(8).normal(0, 0.5, 3000)
+    errs[0] = 0.0
+    got = np.array([(c.sample(float(e)), c.u_E, c.e_E) for e in errs])
+    ref = _closed_form(errs, ordering, math.sqrt(2.8), math.sqrt(0.985), uC0, uE0)
+    scale = np.max(np.abs(ref))
+    assert np.max(np.abs(got - ref)) / scale < 1e-12          # measured 7e-16 (orderings 0, 2), 1.2e-13 (1)
+    laf = LinearAdaptiveFilter(2.8, 0.985, ordering, uC0, uE0)
+    np.testing.assert_allclose([laf.sample(float(e)) for e in errs], got[:, 0], rtol=0, atol=1e-12 * scale)
+    assert c.hidden_drift() < 1e-12
+
+
+def test_ordering_identities_eq10_and_eq12():
+    """Estimator first gives eq. (12), e_E(k) = -sqrt(beta_C) e_C(k-1); controller first gives eq. (10)."""
+    errs = np.random.default_rng(1).normal(0, 1.0, 500)
+    c0 = LNT(beta_C=0.65, beta_E=0.985, ordering=0)
+    e0 = [(c0.sample(float(e)), c0.e_E)[1] for e in errs]
+    np.testing.assert_allclose(e0, -math.sqrt(0.65) * errs, rtol=1e-9, atol=1e-13)
+    c1 = LNT(beta_C=0.65, beta_E=0.985, ordering=1)
+    eE_init = c1.e_E
+    e1 = [(c1.sample(float(e)), c1.e_E)[1] for e in errs]
+    np.testing.assert_allclose(e1, eE_init * math.sqrt(0.985) ** np.arange(1, 501), rtol=1e-9, atol=1e-15)
+
+
+def test_lnt_same_seed_same_result_other_seed_other_start():
+    a = LNT(seed=5)
+    b = LNT(seed=5)
+    c = LNT(seed=6)
+    seq = np.linspace(-1, 1, 50)
+    ua = [a.sample(float(e)) for e in seq]
+    assert ua == [b.sample(float(e)) for e in seq]
+    assert c.initial_outputs != a.initial_outputs
+
+
+# ---------------------------------------------------------------------------------- GDNN
+def test_gdnn_stored_gradient_matches_finite_differences_and_update_rule():
+    g = GDNN(m=4, n=3, alpha=0.7, eta=0.01, seed=2, delay=1)
+    g.sample(0.3, 0.1)
+    grad = g.rows[0].copy()                # du(0)/dtheta, stored for the next update
+    theta = g.theta.copy()
+    z = g.z.copy()
+
+    def out(th):
+        nm = g.n * g.m
+        W1, b1, w2, b2 = th[:nm].reshape(g.n, g.m), th[nm:nm + g.n], th[nm + g.n:nm + 2 * g.n], th[-1]
+        return float(w2 @ np.tanh(g.alpha * (W1 @ z + b1)) + b2)
+
+    fd = np.array([(out(theta + h) - out(theta - h)) / 2e-6 for h in np.eye(theta.size) * 1e-6])
+    np.testing.assert_allclose(grad, fd, rtol=1e-6, atol=1e-9)
+    # specialised learning: theta(k+1) = theta(k) + eta e(k) sgn(J) du(k-1)/dtheta
+    g.sample(0.5, 0.2)
+    np.testing.assert_allclose(g.theta, theta + 0.01 * (0.5 - 0.2) * grad, rtol=1e-14, atol=1e-16)
+
+
+def test_gdnn_credit_delay_uses_the_gradient_of_u_k_minus_d():
+    g = GDNN(eta=0.1, delay=3, seed=1)
+    thetas = [g.theta.copy()]
+    grads = []
+    for k in range(6):
+        g.sample(0.1 * k, 0.0)
+        thetas.append(g.theta.copy())
+        grads.append(g.rows[k % 3].copy())
+    # no learning for the first d samples, then the gradient of u(k-3)
+    np.testing.assert_array_equal(thetas[1], thetas[0])
+    np.testing.assert_array_equal(thetas[3], thetas[0])
+    np.testing.assert_allclose(thetas[4] - thetas[3], 0.1 * 0.3 * grads[0], rtol=1e-13)
+
+
+def test_gdnn_constant_inputs_and_taps():
+    g = GDNN(inputs=1, x=0.5)
+    g.sample(1.0, 0.0)
+    np.testing.assert_array_equal(g.z, 0.5)
+    g = GDNN(inputs=0, scale=2.0)
+    g.sample(1.0, 0.4)
+    g.sample(2.0, 0.8)
+    np.testing.assert_allclose(g.z, [1.0, 0.5, 0.4, 0.2])      # r(k), r(k-1), y(k), y(k-1), / scale
+
+
+# -------------------------------------------------------------------------------- plants
+def test_arm_rk4_matches_solve_ivp_with_held_inputs():
+    """Eq. (19) with the K = 3 feedback, RK4 over each 1 ms step vs solve_ivp (rtol 1e-12) per interval."""
+    h, n = 1e-3, 3000
+    rng = np.random.default_rng(0)
+    arm = SingleLinkArm(substeps=1)
+    x = np.array([0.0, 0.0])
+    worst = 0.0
+    for k in range(n):
+        r = 2.0 * math.sin(2 * math.pi * k * h / 2.0) + rng.normal(0, 0.5)
+        u_arm = r - 3.0 * arm.y                      # held over the interval (zero-order hold)
+        y, dy = arm.step(u_arm, h)
+        sol = solve_ivp(lambda t, s: [s[1], u_arm - s[1] - math.sin(s[0])], (0, h), x,
+                        method="DOP853", rtol=1e-13, atol=1e-15)
+        x = sol.y[:, -1]
+        worst = max(worst, abs(y - x[0]), abs(dy - x[1]))
+        x = np.array([y, dy])                        # compare the step map, interval by interval
+    assert worst < 1e-12                               # measured 2.2e-16 per 1 ms step
+    # and over a whole 3 s trajectory without resetting to the RK4 state (global error)
+    arm = SingleLinkArm(substeps=1)
+    ys, us = [], []
+    for k in range(n):
+        u = 1.0 + 0.5 * math.sin(k * h * 3.0)
+        us.append(u)
+        ys.append(arm.step(u, h)[0])
+    x = np.array([0.0, 0.0])
+    ref = []
+    for u in us:
+        x = solve_ivp(lambda t, s: [s[1], u - s[1] - math.sin(s[0])], (0, h), x, method="DOP853",
+                      rtol=1e-13, atol=1e-15).y[:, -1]
+        ref.append(x[0])
+    assert np.max(np.abs(np.array(ys) - ref)) < 1e-11    # measured 5.8e-15
+
+
+def test_arm_divergence_bound():
+    arm = SingleLinkArm(y_max=1.0)
+    with pytest.raises(ModelError, match=r"y \(arm angle, rad\) = .* divergence bound"):
+        for _ in range(10000):
+            arm.step(50.0, 1e-3)
+
+
+def test_map_matches_eq21_and_noise_is_seeded_uniform():
+    p = NoisyNonlinearMap(noise=0.0)
+    rhos = [p.rho] + [p.step(1.0)[1] for _ in range(60)]
+    # independent recurrence, and the step response of plant_models.md 2.2
+    r, ref = 0.0, [0.0]
+    for _ in range(60):
+        r = math.sin(r) + 1.0 * (5.0 + math.cos(r * 1.0))
+        ref.append(r)
+    np.testing.assert_allclose(rhos, ref, rtol=1e-15)
+    np.testing.assert_allclose(rhos[1:5], [6.0, 5.68, 5.26, 4.66], atol=0.01)
+    assert rhos[-1] == pytest.approx(3.6426, abs=1e-4)
+    a, b, c = (NoisyNonlinearMap(noise=0.1, seed=s) for s in (3, 3, 4))
+    za = np.array([a.step(0.1)[0] - a.rho for _ in range(20000)])
+    zb = np.array([b.step(0.1)[0] - b.rho for _ in range(20000)])
+    zc = np.array([c.step(0.1)[0] - c.rho for _ in range(20000)])
+    np.testing.assert_array_equal(za, zb)
+    assert not np.array_equal(za, zc)
+    assert np.max(np.abs(za)) <= 0.1 and np.max(np.abs(za)) > 0.0999
+    assert abs(za.mean()) < 0.002 and za.std() == pytest.approx(0.1 / math.sqrt(3), rel=0.02)
+
+
+def test_transfer_function_exact_zoh_against_scipy_and_solve_ivp():
+    b, a = [5, 10, 10, 1], [2, 5, 25, 15, 1]
+    tf = TransferFunction(b, a)
+    assert tf.dc_gain() == 2.5
+    h = 1e-3
+    Ad, _ = tf.discretise(h)
+    poles = np.roots([1, 15, 25, 5, 2])
+    np.testing.assert_allclose(np.sort_complex(np.linalg.eigvals(Ad)), np.sort_complex(np.exp(poles * h)),
+                               rtol=1e-12)
+    # against scipy.signal.lsim with a piecewise-constant (held) input
+    u = np.random.default_rng(3).normal(size=2000)
+    y = np.array([tf.step(float(v), h) for v in u])
+    _, yl, _ = lsim(([1, 10, 10, 5], [1, 15, 25, 5, 2]), u, np.arange(u.size) * h, interp=False)
+    # tf.step returns y(k+1) (the state after the step with u(k) held)
+    np.testing.assert_allclose(y[:-1], yl[1:], rtol=0, atol=1e-10 * np.max(np.abs(yl)))
+    # against solve_ivp with the input held over each step
+    A, B, C, D = tf2ss([1, 10, 10, 5], [1, 15, 25, 5, 2])
+    tf2 = TransferFunction(b, a)
+    x = np.zeros(4)
+    worst = 0.0
+    for v in u[:300]:
+        x = solve_ivp(lambda t, s: A @ s + B[:, 0] * v, (0, h), x, method="DOP853", rtol=1e-13,
+                      atol=1e-15).y[:, -1]
+        worst = max(worst, abs(tf2.step(float(v), h) - float(C[0] @ x)))
+    assert worst < 1e-11                                # measured 7.8e-18
+
+
+def test_transfer_function_refuses_improper():
+    with pytest.raises(ValueError, match="strictly proper"):
+        TransferFunction([1, 1], [1, 1])
+
+
+def test_deep_copies_continue_exactly():
+    """FMU state save/restore deep-copies the core: the copy must keep working on its own arrays."""
+    import copy
+
+    for make, feed in [(lambda: LNT(beta_C=0.65, beta_E=0.985), lambda c, k: c.sample(0.01 * k)),
+                       (lambda: GDNN(delay=3, eta=0.05), lambda c, k: c.sample(0.1 * k, 0.02 * k))]:
+        a = make()
+        for k in range(10):
+            feed(a, k)
+        b = copy.deepcopy(a)
+        ua = [feed(a, k) for k in range(10, 40)]
+        ub = [feed(b, k) for k in range(10, 40)]
+        assert ua == ub
