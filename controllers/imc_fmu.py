@@ -36,6 +36,8 @@ class AdaptiveIMCController(AicoSlave):
     * ``u_min``, ``u_max``: actuator range (the clipped control enters the model);
     * ``seed``, ``init_scale``: random initial estimates and taps, uniform in
       ``[-init_scale, init_scale]`` ([S05] Sec. 5/6: "initial parameters are chosen randomly");
+      ``init_gain`` is added to ``q_0`` (a prior static inverse gain: a plant with a dead zone,
+      the pump, never leaves it when the random taps happen to give a small or negative gain);
     * diagnosis: ``plant_known`` with ``plant_a``, ``plant_b``, ``plant_d`` (the true plant,
       used only for the closed-loop polynomial ``D(z)`` of [S05] Sec. 4 and eq. 7;
       never for control), ``diag_every`` (samples between evaluations, 0 = never).
@@ -83,6 +85,8 @@ class AdaptiveIMCController(AicoSlave):
         self.parameter("u_max", 1e9, "1", "upper end of the actuator range")
         self.parameter("seed", 1, "1", "seed of the random initial estimates and taps", low=0)
         self.parameter("init_scale", 0.1, "1", "initial estimates and taps uniform in +-init_scale", low=0.0)
+        self.parameter("init_gain", 0.0, "1", "added to the initial tap q_0 (prior static inverse gain; "
+                       "0: the paper's purely random start)")
         self.parameter("adapt_model", True, None, "adapt the internal model (RLS on)")
         self.parameter("adapt_inverse", True, None, "adapt the inverse (NLMS on)")
         self.parameter("plant_known", False, None,
@@ -135,6 +139,7 @@ class AdaptiveIMCController(AicoSlave):
         npar = self.n + self.m + 1
         alpha0 = rng.uniform(-s, s, npar)
         w0 = rng.uniform(-s, s, self.p + 1)
+        w0[0] += self.init_gain
         D = np.trim_zeros(np.array(self.filter_D, dtype=float), "b")
         F = np.trim_zeros(np.concatenate(([1.0], self.filter_F)), "b")
         self.model = AdaptiveIMC(

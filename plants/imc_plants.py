@@ -262,7 +262,7 @@ class CrouzetDCMotor(Core):
     """
 
     def __init__(self, Ke=0.052, R=3.4, J=1.7e-5, B=6e-6, Tc=3e-3, w_c=1.0, T_load=0.0,
-                 volts_per_rpm=10.0 / 3200.0, tau_t=0.005, substeps=10, noise_std=0.0, seed=0):
+                 volts_per_rpm=10.0 / 3200.0, tau_t=0.005, substeps=20, noise_std=0.0, seed=0):
         super().__init__()
         self.Ke, self.R, self.J, self.B = float(Ke), float(R), float(J), float(B)
         self.Tc, self.w_c, self.T_load = float(Tc), float(w_c), float(T_load)
@@ -275,24 +275,35 @@ class CrouzetDCMotor(Core):
         self.rng = np.random.default_rng(seed)
 
     def rhs(self, x: np.ndarray, v: float) -> np.ndarray:
-        w = x[0]
+        """Right-hand side as an array (for checks against ``solve_ivp``)."""
+        return np.array(self._f(float(x[0]), float(x[1]), v))
+
+    def _f(self, w: float, vt: float, v: float) -> tuple[float, float]:
         i = (v - self.Ke * w) / self.R
         dw = (self.Ke * i - self.B * w - self.Tc * math.tanh(w / self.w_c) - self.T_load) / self.J
-        if self.tau_t > 0:
-            dv = (-x[1] + self.kt * w) / self.tau_t
-        else:
-            dv = 0.0
-        return np.array([dw, dv])
+        dv = (-vt + self.kt * w) / self.tau_t if self.tau_t > 0 else 0.0
+        return dw, dv
 
     def step(self, v: float, h: float) -> None:
+        """Classical RK4, ``substeps`` per step, voltage held (scalar arithmetic: the state is tiny)."""
         if not math.isfinite(v):
             raise ModelError(f"non-finite armature voltage v = {v}")
-        self.v = float(v)
-        self.x = rk4_substeps(self.rhs, self.x, self.v, h, self.substeps)
+        self.v = v = float(v)
+        w, vt = float(self.x[0]), float(self.x[1])
+        dt = h / self.substeps
+        f = self._f
+        for _ in range(self.substeps):
+            k1w, k1v = f(w, vt, v)
+            k2w, k2v = f(w + 0.5 * dt * k1w, vt + 0.5 * dt * k1v, v)
+            k3w, k3v = f(w + 0.5 * dt * k2w, vt + 0.5 * dt * k2v, v)
+            k4w, k4v = f(w + dt * k3w, vt + dt * k3v, v)
+            w += dt / 6.0 * (k1w + 2.0 * k2w + 2.0 * k3w + k4w)
+            vt += dt / 6.0 * (k1v + 2.0 * k2v + 2.0 * k3v + k4v)
         if self.tau_t <= 0:
-            self.x[1] = self.kt * self.x[0]
-        if not np.all(np.isfinite(self.x)):
+            vt = self.kt * w
+        if not (math.isfinite(w) and math.isfinite(vt)):
             raise ModelError("motor state became non-finite")
+        self.x = np.array([w, vt])
 
     def outputs(self) -> tuple[float, float, float]:
         w, vt = float(self.x[0]), float(self.x[1])
@@ -316,18 +327,22 @@ class PumpFlow(Core):
 
     ``f_r`` is the pulsation frequency at ``Q_max`` (three pulses per motor
     revolution).  Nonlinear: RK4 with ``substeps`` per step (the pulsation needs
-    a fine substep), pieces split at the delayed-input switch.
+    a fine substep), pieces split at the delayed-input switch.  The phase is kept
+    unwrapped (reducing it modulo 2 pi would change the rounding of ``sin`` and
+    the trajectory by a few ulp, nothing else).
     """
 
     def __init__(self, Q_max=5.0, v_dz=3.0, v_max=24.0, tau_p=0.15, theta=0.02, Q_min=0.25,
-                 Q_fs=6.5, tau_fv=0.1, ripple=0.03, f_r=125.0, substeps=40, noise_std=0.0, seed=0):
+                 Q_fs=6.5, tau_fv=0.1, ripple=0.03, f_r=125.0, substeps=20, noise_std=0.0, seed=0):
         super().__init__()
         self.Q_max, self.v_dz, self.v_max = float(Q_max), float(v_dz), float(v_max)
         self.tau_p, self.Q_min, self.Q_fs, self.tau_fv = float(tau_p), float(Q_min), float(Q_fs), float(tau_fv)
         self.ripple, self.f_r = float(ripple), float(f_r)
         self.substeps = int(substeps)
+        self.k_fv = 10.0 / self.Q_fs                              # V per L/min
+        self.w_r = 2.0 * math.pi * self.f_r / self.Q_max          # phase rate per L/min
         self.delay = DelayedHold(theta, 0.0)
-        self.x = np.zeros(3)            # Q (L/min), y (V), phase (rad)
+        self.x = np.zeros(3)            # Q (L/min), y (V), phase (rad, unwrapped)
         self.noise_std = float(noise_std)
         self.rng = np.random.default_rng(seed)
 
@@ -335,23 +350,35 @@ class PumpFlow(Core):
         return self.Q_max * min(1.0, max(0.0, (v - self.v_dz) / (self.v_max - self.v_dz)))
 
     def rhs(self, x: np.ndarray, qss: float) -> np.ndarray:
-        Q, y, ph = x
+        """Right-hand side as an array (for checks against ``solve_ivp``)."""
+        return np.array(self._f(float(x[0]), float(x[1]), float(x[2]), qss))
+
+    def _f(self, Q: float, y: float, ph: float, qss: float) -> tuple[float, float, float]:
         Qi = Q * (1.0 + self.ripple * math.sin(ph))
-        sensed = (10.0 / self.Q_fs) * Qi if Qi >= self.Q_min else 0.0
-        return np.array([(qss - Q) / self.tau_p, (sensed - y) / self.tau_fv,
-                         2.0 * math.pi * self.f_r * Q / self.Q_max])
+        sensed = self.k_fv * Qi if Qi >= self.Q_min else 0.0
+        return (qss - Q) / self.tau_p, (sensed - y) / self.tau_fv, self.w_r * Q
 
     def step(self, v: float, h: float) -> None:
+        """Classical RK4 (scalar arithmetic), pieces split where the delayed input switches."""
         if not math.isfinite(v):
             raise ModelError(f"non-finite pump voltage v = {v}")
-        x = self.x
-        for dt, vd in self.delay.segments(v, h):
-            n = max(1, int(math.ceil(self.substeps * dt / h)))
-            x = rk4_substeps(self.rhs, x, self.q_static(vd), dt, n)
-        x[2] = math.fmod(x[2], 2.0 * math.pi)
-        if not np.all(np.isfinite(x)):
+        Q, y, ph = (float(c) for c in self.x)
+        f = self._f
+        for span, vd in self.delay.segments(v, h):
+            qss = self.q_static(vd)
+            n = max(1, int(math.ceil(self.substeps * span / h - 1e-9)))
+            dt = span / n
+            for _ in range(n):
+                a1, b1, c1 = f(Q, y, ph, qss)
+                a2, b2, c2 = f(Q + 0.5 * dt * a1, y + 0.5 * dt * b1, ph + 0.5 * dt * c1, qss)
+                a3, b3, c3 = f(Q + 0.5 * dt * a2, y + 0.5 * dt * b2, ph + 0.5 * dt * c2, qss)
+                a4, b4, c4 = f(Q + dt * a3, y + dt * b3, ph + dt * c3, qss)
+                Q += dt / 6.0 * (a1 + 2.0 * a2 + 2.0 * a3 + a4)
+                y += dt / 6.0 * (b1 + 2.0 * b2 + 2.0 * b3 + b4)
+                ph += dt / 6.0 * (c1 + 2.0 * c2 + 2.0 * c3 + c4)
+        if not (math.isfinite(Q) and math.isfinite(y) and math.isfinite(ph)):
             raise ModelError("pump state became non-finite")
-        self.x = x
+        self.x = np.array([Q, y, ph])
 
     def outputs(self) -> tuple[float, float]:
         y = float(self.x[1])

@@ -125,7 +125,7 @@ class CrouzetDCMotor(AicoSlave):
         self.parameter("volts_per_rpm", 10.0 / 3200.0, "V", "tachometer scaling (unit: V/rpm)",
                        low=0.0, low_open=True)
         self.parameter("tau_t", 0.005, "s", "tachometer filter time constant (0: none)", low=0.0)
-        self.parameter("substeps", 10, "1", "RK4 substeps per step", low=1, high=10000)
+        self.parameter("substeps", 20, "1", "RK4 substeps per step", low=1, high=10000)
         self.parameter("noise_std", 0.0, "V", "tachometer noise standard deviation", low=0.0)
         self.parameter("seed", 1, "1", "noise seed", low=0)
         self.input("v_a", 0.0, "V", "armature voltage (from the servo amplifier)")
@@ -162,7 +162,8 @@ class PumpFlow(AicoSlave):
         self.parameter("tau_fv", 0.1, "s", "F/V converter filter time constant", low=0.0, low_open=True)
         self.parameter("ripple", 0.03, "1", "relative flow pulsation amplitude", low=0.0, high=1.0)
         self.parameter("f_r", 125.0, "Hz", "pulsation frequency at Q_max (3 per motor revolution)", low=0.0)
-        self.parameter("substeps", 40, "1", "RK4 substeps per step", low=1, high=10000)
+        self.parameter("substeps", 20, "1", "RK4 substeps per step (16 per pulsation period at Q_max)",
+                       low=1, high=10000)
         self.parameter("noise_std", 0.0, "V", "F/V output noise standard deviation", low=0.0)
         self.parameter("seed", 1, "1", "noise seed", low=0)
         self.input("v", 0.0, "V", "pump motor voltage (from the servo amplifier)")

@@ -1,0 +1,260 @@
+"""Shafiq 2005 adaptive IMC: the cores, against independent computations (no FMI).
+
+* the disturbance filter of App. A against ``scipy.signal.lfilter``; RLS with the filter
+  on noise-free data converges to the same parameters;
+* ``D(z)`` of Sec. 4 against the eigenvalues of the frozen closed loop built from the
+  controller and plant code itself; eq. (7) against a dense polyval grid;
+* the tracking floor the zero at -1.2 imposes: the least-squares order-p inverse
+  against the closed form ``|z0|^-(L-d) sqrt(1 - |z0|^-2)`` for a white reference;
+* the plants: PT326 ZOH model against plant_models.md 7.2 and cont2discrete, every
+  continuous plant against ``solve_ivp`` at tight tolerance, the delayed hold.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from scipy.integrate import solve_ivp
+from scipy.signal import butter, cont2discrete, lfilter
+
+from controllers.imc import (AdaptiveIMC, DisturbanceFilter, RobustRLS, closed_loop_polynomial,
+                             condition7_margin, max_root_modulus)
+from plants.imc_plants import (ARMAPlant, CrouzetDCMotor, DelayedHold, HeatingProcess, PumpFlow, Setpoints,
+                               pt326_discrete)
+
+A_TRUE = np.array([1.0, 0.5, 0.1])      # [S05] eq. (8)
+B_TRUE = np.array([1.0, 1.2])           # [S05] eq. (9)
+
+
+def test_disturbance_filter_is_lfilter():
+    b, a = butter(2, 0.3)
+    x = np.random.default_rng(0).standard_normal(300)
+    f = DisturbanceFilter(b, a)
+    np.testing.assert_allclose([f(v) for v in x], lfilter(b, a, x), rtol=1e-12, atol=1e-14)
+
+
+def test_rls_with_the_filter_on_noise_free_data_converges_to_the_plant():
+    # A(q) y_f = B(q) u_f(k-d) holds for filtered signals when it holds for raw ones (LTI filters
+    # commute), so the filtered regression of eq. (A3) must find the same parameters.
+    rng = np.random.default_rng(1)
+    u = rng.uniform(-1, 1, 4000)
+    y = lfilter([0.0, 1.0, 1.2], A_TRUE, u)
+    b, a = butter(2, 0.5)
+    rls = RobustRLS(2, 1, 1, filter_D=b, filter_F=a, delta=1e4, cov_max=1e8)
+    for k in range(u.size):
+        rls.update(y[k], u[k - 1] if k else 0.0)
+    np.testing.assert_allclose(rls.alpha, [0.5, 0.1, 1.0, 1.2], atol=1e-4)   # measured 1.1e-5
+
+
+def test_rls_forgetting_and_covariance_bound():
+    # lambda < 1 with no excitation winds the covariance up; the trace bound holds it at cov_max
+    rls = RobustRLS(2, 1, 1, lam=0.9, delta=10.0, cov_max=100.0)
+    for _ in range(200):
+        rls.update(0.0, 0.0)
+    assert np.trace(rls.Gamma) == pytest.approx(100.0, rel=1e-12)
+    assert rls.counts["covariance bound"] > 150
+    rls2 = RobustRLS(2, 1, 1, lam=0.9, delta=10.0, cov_max=1e9, reset_every=50)
+    for _ in range(100):
+        rls2.update(0.0, 0.0)
+    np.testing.assert_array_equal(rls2.Gamma, 10.0 * np.eye(4))              # reset at k = 100
+
+
+def _frozen_loop_matrix(c: AdaptiveIMC, plant: ARMAPlant) -> np.ndarray:
+    """Transition matrix of the frozen (non-adapting) loop, from the controller and plant code."""
+    def get():
+        return np.concatenate((c.uh, c.yh, c.v, plant.y_hist, plant.u_hist))
+
+    def put(x):
+        i = 0
+        for arr in (c.uh, c.yh, c.v, plant.y_hist, plant.u_hist):
+            arr[:] = x[i:i + arr.size]
+            i += arr.size
+
+    n = get().size
+    M = np.zeros((n, n))
+    for j in range(n):
+        x = np.zeros(n)
+        x[j] = 1.0
+        put(x)
+        c.step(0.0, plant.y_hist[0])
+        plant.step(c.u)
+        M[:, j] = get()
+    return M
+
+
+def test_closed_loop_polynomial_roots_are_the_frozen_loop_eigenvalues():
+    rng = np.random.default_rng(4)
+    ahat = np.array([0.45, 0.13])
+    bhat = np.array([0.9, 1.3])
+    W = rng.uniform(-0.4, 0.4, 7)
+    c = AdaptiveIMC(2, 1, 1, 6, 3, alpha0=np.concatenate((ahat, bhat)), w0=W,
+                    adapt_model=False, adapt_inverse=False)
+    plant = ARMAPlant(A_TRUE[1:], B_TRUE, 1)
+    eig = np.linalg.eigvals(_frozen_loop_matrix(c, plant))
+    Dz = closed_loop_polynomial(A_TRUE, B_TRUE, 1, np.r_[1.0, ahat], bhat, 1, W)
+    roots = np.roots(Dz)
+    # every root of D(z) is an eigenvalue of the loop; the other eigenvalues are 0 (delay lines)
+    for z in roots:
+        assert np.min(np.abs(eig - z)) < 1e-8
+    assert max_root_modulus(Dz) == pytest.approx(np.max(np.abs(eig)), rel=1e-9)
+    assert np.sum(np.abs(eig) > 1e-6) == np.sum(np.abs(roots) > 1e-6)
+
+
+def test_condition7_margin_against_a_dense_grid():
+    rng = np.random.default_rng(5)
+    A, Ah = A_TRUE, np.r_[1.0, 0.4, 0.15]
+    B, Bh = B_TRUE, np.array([1.1, 1.0])
+    Q = rng.uniform(-0.3, 0.3, 11)
+    w = np.linspace(0, math.pi, 20001)
+    zi = np.exp(-1j * w)
+
+    def ev(c):
+        return np.polyval(np.asarray(c)[::-1], zi)
+
+    dense = np.min(np.abs(ev(A) * ev(Ah)) - np.abs(ev(Q) * (ev(Ah) * ev(B) - ev(A) * ev(Bh))))
+    assert condition7_margin(A, B, 1, Ah, Bh, Q) == pytest.approx(dense, abs=2e-4)
+
+
+def ls_tracking_floor(r: np.ndarray, p: int, L: int, A=A_TRUE, B=B_TRUE, d: int = 1, start: int = 200) -> float:
+    """min over FIR Q of order p of rms(r(k-L) - P Q r) / rms(r), P = z^-d B/A (numpy least squares)."""
+    x = lfilter(np.r_[np.zeros(d), B], A, r)
+    N = r.size
+    X = np.column_stack([np.r_[np.zeros(i), x[:N - i]] for i in range(p + 1)])
+    t = np.r_[np.zeros(L), r[:N - L]]
+    q, *_ = np.linalg.lstsq(X[start:], t[start:], rcond=None)
+    e = t[start:] - X[start:] @ q
+    return float(np.sqrt(np.mean(e ** 2)) / np.sqrt(np.mean(r[start:] ** 2)))
+
+
+@pytest.mark.parametrize("L", [1, 4, 8])
+def test_tracking_floor_of_the_zero_at_minus_1_2(L):
+    # E(z) = z^-L - P Q vanishes nowhere it need not, but at the plant zero z0 = -1.2 it must equal
+    # z0^-L, and its first d coefficients are fixed; min ||E||_2 under E(z0) = z0^-L with e_0 = 0 is
+    # |z0|^-(L-d) sqrt(1 - |z0|^-2) (Cauchy-Schwarz), the floor for a white reference and p -> inf.
+    r = np.random.default_rng(7).standard_normal(20000)
+    z0 = 1.2
+    bound = z0 ** -(L - 1) * math.sqrt(1 - z0 ** -2)
+    floor = ls_tracking_floor(r, 30, L)
+    assert floor == pytest.approx(bound, rel=0.03)          # measured +1.2 % (seeds 8, 9: -0.1 %, +2.4 %)
+    assert ls_tracking_floor(r, 4, L) > floor                # a short inverse cannot reach it
+
+
+def test_pt326_discrete_model_matches_plant_models_and_cont2discrete():
+    a, b, d = pt326_discrete(0.85, 0.4, 0.15, 0.2, 0.1)
+    # plant_models.md 7.2: y(k) = 1.29222 y(k-1) - 0.39985 y(k-2) + 0.05267 u(k-3) + 0.03881 u(k-4)
+    np.testing.assert_allclose([-a[0], -a[1], b[0], b[1]], [1.29222, -0.39985, 0.05267, 0.03881], atol=6e-6)
+    assert d == 3
+    num, den, _ = cont2discrete(([0.85], np.polymul([0.4, 1], [0.15, 1])), 0.1, method="zoh")
+    np.testing.assert_allclose(den, [1.0, a[0], a[1]], rtol=1e-12)
+    np.testing.assert_allclose(np.trim_zeros(num[0], "f"), b, rtol=1e-10)
+
+
+def test_delayed_hold_pieces():
+    dh = DelayedHold(0.25, u0=0.0)
+    segs = [dh.segments(float(k + 1), 0.1) for k in range(5)]
+    # theta = 2.5 h: over step k the input is u_{k-3} for the first half, u_{k-2} for the second
+    assert segs[0] == [(pytest.approx(0.05), 0.0), (pytest.approx(0.05), 0.0)]
+    assert segs[3] == [(pytest.approx(0.05), 1.0), (pytest.approx(0.05), 2.0)]
+    assert segs[4] == [(pytest.approx(0.05), 2.0), (pytest.approx(0.05), 3.0)]
+    whole = DelayedHold(0.2)
+    assert [whole.segments(float(k + 1), 0.1) for k in range(4)][3] == [(0.1, 2.0)]
+
+
+def _held_input_reference(rhs, x0, inputs, h, theta, u0=0.0, rtol=1e-11, atol=1e-12, max_step=np.inf):
+    """solve_ivp over a held (and delayed by theta) input sequence; returns the state at every step."""
+    out = []
+    x = np.array(x0, dtype=float)
+    times = np.arange(len(inputs) + 1) * h
+    switch = np.concatenate((times[:-1] + theta, [np.inf]))
+
+    def u_at(t):
+        j = np.searchsorted(switch, t + 1e-13, side="right") - 1
+        return inputs[j] if j >= 0 else u0
+
+    for k in range(len(inputs)):
+        t0, t1 = times[k], times[k + 1]
+        cuts = [t0] + [s for s in switch if t0 < s < t1] + [t1]
+        for a, b in zip(cuts[:-1], cuts[1:]):
+            ua = u_at(0.5 * (a + b))
+            x = solve_ivp(lambda t, z: rhs(z, ua), (a, b), x, method="DOP853", rtol=rtol, atol=atol,
+                          max_step=max_step).y[:, -1]
+        out.append(x.copy())
+    return np.array(out)
+
+
+def test_heating_exact_zoh_with_fractional_delay_and_rk4_with_drift_match_solve_ivp():
+    rng = np.random.default_rng(2)
+    u = rng.uniform(0, 10, 40)
+    for drift in (False, True):
+        plant = HeatingProcess(theta=0.25, drift=drift, substeps=20)
+        got = []
+        for v in u:
+            plant.step(v, 0.1)
+            got.append(plant.x.copy())
+        ref_plant = HeatingProcess(theta=0.25, drift=drift)
+        ref = _held_input_reference(ref_plant.rhs, [0.0, 0.0], u, 0.1, 0.25)
+        err = np.max(np.abs(np.array(got) - ref))
+        assert err < (1e-11 if not drift else 1e-7), (drift, err)   # measured 2e-13 (exact), 2.8e-8 (RK4)
+
+
+def test_heating_step_response_matches_the_derived_times():
+    # plant_models.md 7.2: 10 %, 63 % and 90 % of the final value at 0.33, 0.77 and 1.31 s (theta included)
+    plant = HeatingProcess(K=0.85, theta=0.2, tau1=0.4, tau2=0.15)
+    t = np.arange(1, 401) * 0.005
+    y = np.array([plant.step(1.0, 0.005) for _ in t]) / 0.85
+    for frac, when in ((0.10, 0.33), (0.63, 0.77), (0.90, 1.31)):
+        assert t[np.argmax(y >= frac)] == pytest.approx(when, abs=0.011)
+
+
+def test_dc_motor_rk4_matches_solve_ivp_and_the_derived_constants():
+    rng = np.random.default_rng(3)
+    v = rng.uniform(0, 24, 30)
+    m = CrouzetDCMotor(substeps=20)
+    got = []
+    for x in v:
+        m.step(x, 0.01)
+        got.append(m.x.copy())
+    ref = _held_input_reference(CrouzetDCMotor().rhs, [0.0, 0.0], v, 0.01, 0.0)
+    scale = np.max(np.abs(ref), axis=0)
+    assert np.max(np.abs(np.array(got) - ref) / scale) < 1e-6       # measured 1.1e-7
+    # tau_m = R J / Ke^2 = 21 ms (plant_models.md 7.3): 63 % of the no-friction speed change after ~21 ms
+    m = CrouzetDCMotor(B=0.0, Tc=0.0, tau_t=0.0)
+    t = np.arange(1, 601) * 5e-4
+    w = np.array([(m.step(24.0, 5e-4), m.x[0])[1] for _ in t])
+    assert w[-1] == pytest.approx(24.0 / 0.052, rel=1e-3)            # no-load 4407 rpm at 24 V
+    assert t[np.argmax(w >= 0.632 * 24.0 / 0.052)] == pytest.approx(0.0214, abs=6e-4)
+    assert CrouzetDCMotor().outputs()[0] == 0.0
+
+
+def test_pump_rk4_matches_solve_ivp_and_its_static_map():
+    p = PumpFlow(substeps=20, Q_min=0.0)      # the stall threshold makes the right-hand side discontinuous
+    assert p.q_static(2.0) == 0.0 and p.q_static(30.0) == 5.0          # dead zone and saturation
+    assert p.q_static(13.5) == pytest.approx(2.5)
+    v = np.concatenate((np.full(40, 14.0), np.full(40, 20.0), np.full(20, 9.0)))
+    got = []
+    for x in v:
+        p.step(x, 0.01)
+        got.append(p.x.copy())
+    q = PumpFlow(Q_min=0.0)
+    ref = _held_input_reference(lambda z, vv: q.rhs(z, q.q_static(vv)), [0.0, 0.0, 0.0], v, 0.01, 0.02,
+                                rtol=1e-10, atol=1e-10, max_step=2e-4)
+    got = np.array(got)
+    assert np.max(np.abs(got[:, :2] - ref[:, :2])) < 1e-7               # measured 6e-14 (Q), 9e-9 (y)
+    # below the turbine's minimum flow the F/V output decays to zero
+    p2 = PumpFlow(Q_min=0.25)
+    for _ in range(300):
+        p2.step(3.2, 0.01)                                             # Q_ss = 0.05 L/min < Q_min
+    assert p2.x[0] == pytest.approx(5.0 * 0.2 / 21.0, rel=1e-6) and abs(p2.outputs()[0]) < 1e-6
+
+
+def test_arma_plant_is_lfilter_and_setpoints_cycle():
+    rng = np.random.default_rng(6)
+    u = rng.standard_normal(100)
+    p = ARMAPlant([0.5, 0.1], [1.0, 1.2], 2)
+    y = [p.step(x) for x in u]
+    # step(u(k)) returns y(k+1); with d = 2, y = (q^-2 B / A) u
+    np.testing.assert_allclose(y[:-1], lfilter([0, 0, 1.0, 1.2], A_TRUE, u)[1:], rtol=1e-12, atol=1e-14)
+    s = Setpoints([1.0, -1.0, 3.0], 2.0)
+    assert [s.level(t) for t in (0.0, 1.999, 2.0, 4.0, 6.0 - 1e-12, 6.0)] == [1.0, 1.0, -1.0, 3.0, 1.0, 1.0]
+    assert Setpoints([1.0, 2.0], 1.0, repeat=False).level(10.0) == 2.0
