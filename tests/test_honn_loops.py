@@ -197,6 +197,8 @@ def test_section5_backstepping_against_honn_imc(scalar_pair):
     assert np.max(np.abs(np.diff(bs["bs.u"][window(bs, 1, 100)]))) < 1e-3   # measured 3.4e-4 per ms
     assert np.mean(hn["honn.limited"]) > 0.3                              # measured 0.51
     assert np.all(np.abs(hn["honn.u"]) <= 0.5)
+    # the one-sample-ahead identification error is small all the same (Fig. 1's eps)
+    assert np.sqrt(np.mean(hn["honn.eps"][window(hn, 20, 100)] ** 2)) < 0.01  # measured 0.0046
 
 
 def test_backstepping_tracks_and_estimates(scalar_pair):
