@@ -388,7 +388,7 @@ def cmd_sweep(args) -> int:
     failed = sum(1 for o in raw.values() if o["status"] != "ok")
     print(f"{len(raw)} runs, {failed} failed, {wall:.1f} s wall; rows in {out}")
     if args.plot:
-        plot_sweep(spec, table, Path(args.plot), title=f"{system.name}: sweep")
+        plot_sweep(spec, table, Path(args.plot), title=f"{system.name}: sweep", raw=raw)
         print(f"plot {args.plot}")
     return 0
 

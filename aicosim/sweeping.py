@@ -318,8 +318,13 @@ def format_summary(spec: SweepSpec, table: list[dict]) -> str:
     return "\n".join(lines)
 
 
-def plot_sweep(spec: SweepSpec, table: list[dict], path: Path, title: str = "") -> Path | None:
-    """Metric against the first varied parameter (log axis if the values span > 2 decades)."""
+def plot_sweep(spec: SweepSpec, table: list[dict], path: Path, title: str = "",
+               raw: dict[int, dict] | None = None) -> Path | None:
+    """Metric against the first varied parameter (log axis if the values span > 2 decades).
+
+    Without a varied parameter (a Monte Carlo over seeds only) each metric's
+    distribution over the runs is drawn as a histogram (``raw`` needed).
+    """
     import matplotlib
 
     matplotlib.use("Agg")
@@ -331,6 +336,29 @@ def plot_sweep(spec: SweepSpec, table: list[dict], path: Path, title: str = "") 
     if not cols:
         return None
     fig, axes = plt.subplots(len(cols), 1, figsize=(7, 2.8 * len(cols)), squeeze=False)
+    if not spec.axes and raw is not None:
+        for ax, col in zip(axes[:, 0], cols):
+            vals = np.array([o["metrics"][col] for o in raw.values() if o.get("status") == STATUS_OK])
+            if vals.size == 0:
+                ax.text(0.5, 0.5, "no successful run", transform=ax.transAxes, ha="center")
+                continue
+            mean = float(np.mean(vals))
+            if np.ptp(vals) <= 1e-12 * max(1.0, abs(mean)):
+                # a point mass: every run gave the same value (say so rather than draw a fake spread)
+                ax.bar([mean], [vals.size], width=max(abs(mean), 1e-12) * 0.02, color="tab:blue")
+                ax.set_title(f"all {vals.size} runs equal: {mean:.10g} (spread {np.ptp(vals):.2g})", fontsize=9)
+            else:
+                ax.hist(vals, bins=max(5, min(30, vals.size // 2)), color="tab:blue", alpha=0.8)
+            ax.axvline(mean, color="k", lw=1, label=f"mean {mean:.6g}")
+            ax.set_xlabel(col)
+            ax.set_ylabel("runs")
+            ax.legend(fontsize=7)
+        fig.suptitle(title or f"distribution over {len(raw)} runs", fontsize=10)
+        fig.tight_layout()
+        try:
+            return atomic_savefig(fig, path)
+        finally:
+            plt.close(fig)
     numeric = bool(spec.axes)
     try:
         xs = [float(e["point"][0]) for e in table] if numeric else list(range(len(table)))
