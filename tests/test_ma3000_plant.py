@@ -308,3 +308,22 @@ def test_step_response_figures_of_remark_4_1(stab_runs):
     # eq. (17) with our model: 0.97, 0.91, 0.95; the paper chose 0.225, 0.3, 0.75 (docs/reproduction.md)
     for j in JOINTS:
         assert 0.8 < beta[j] < 1.1
+
+
+def test_arm_fmu_reports_bad_parameters_and_a_too_long_substep(project_build):
+    from aicosim.errors import SimulationError, UserError
+
+    ssp = project_build.ssps["ma3000_stab"]
+    with pytest.raises(UserError, match=r"theta_start\[3\] = 170.*elbow must start within"):
+        simulate_short(ssp, overrides=["arm.theta_start[3]=170"])
+    with pytest.raises(UserError, match=r"invalid parameter eta = 1.5"):
+        simulate_short(ssp, overrides=["arm.eta=1.5"])
+    # 10 ms communication steps with 2 RK4 substeps: 5 ms > the stability limit for L/R = 1.5 ms
+    with pytest.raises(SimulationError, match=r"substep 0.005 s is too long.*substeps >= 3"):
+        simulate_short(ssp, step_size=0.01)
+
+
+def simulate_short(ssp, **kw):
+    from aicosim.stepping import simulate
+
+    return simulate(ssp, stop_time=0.1, **kw)
