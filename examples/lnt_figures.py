@@ -148,23 +148,26 @@ def ex1(b, stop, quick):
 
     res = {"stable": simulate(S["lnt_ex1_arm"], stop_time=stop, variant="stable"),
            "tuned": simulate(S["lnt_ex1_arm"], stop_time=stop, variant="tuned"),
-           "gdnn": simulate(S["gdnn_ex1_arm"], stop_time=stop)}
+           "gdnn": simulate(S["gdnn_ex1_arm"], stop_time=stop),
+           "gdnn_slow": simulate(S["gdnn_ex1_arm"], stop_time=stop, variant="slow")}
     s = {k: summary(f"Ex. 1 {k}", r, "arm.y") for k, r in res.items()}
-    print(f"  GDNN / LNT rms: {s['gdnn']['rms'] / s['tuned']['rms']:.3g} (tuned), "
-          f"{s['gdnn']['rms'] / s['stable']['rms']:.3g} (stable); paper about 10")
+    for g in ("gdnn", "gdnn_slow"):
+        print(f"  {g} / LNT rms: {s[g]['rms'] / s['tuned']['rms']:.3g} (tuned), "
+              f"{s[g]['rms'] / s['stable']['rms']:.3g} (stable); paper about 10")
     for k in ("stable", "tuned"):
         r = res[k]
         h = len(r) // 2
         eE, eC = r["lnt.e_E"][h:], r["lnt.e_C"][h:]
         print(f"  {k}: e_C(k-1)/e_E(k) slope {eE @ eC / (eE @ eE):.5g}; max |u_C - u_E| (last half) "
               f"{np.max(np.abs(r['lnt.u_C'][h:] - r['lnt.u_E'][h:])):.3g}; max |u| {np.max(np.abs(r['lnt.u'])):.3g}")
-    fig, ax = plt.subplots(4, 3, figsize=(14, 10))
+    fig, ax = plt.subplots(4, 4, figsize=(18, 10))
     for j, (k, title) in enumerate([("tuned", "LNT, variant tuned (beta_C = 1e4, beta_E = 0.999)"),
                                     ("stable", "LNT, variant stable (beta_C = 2.8, beta_E = 0.995)"),
-                                    ("gdnn", "GDNN, eta = 0.001")]):
+                                    ("gdnn", "GDNN, eta = 0.001 (paper)"),
+                                    ("gdnn_slow", "GDNN, variant slow (eta = 0.0001)")]):
         r = res[k]
         t = r["time"]
-        c = "lnt" if k != "gdnn" else "gdnn"
+        c = "gdnn" if k.startswith("gdnn") else "lnt"
         ax[0, j].plot(t, r["ref.y"], "k--", lw=1, label="r")
         ax[0, j].plot(t, r["arm.y"], lw=0.9, label="y")
         ax[0, j].set_title(title, fontsize=9)

@@ -33,7 +33,7 @@ def _m(r, spec, out, ref="ref.y"):
 
 @pytest.fixture(scope="module")
 def runs(project_build):
-    """The working loops, 40 s each (about 35 s of wall time together on this machine)."""
+    """The working loops, 40 s each (about 40 s of wall time together on this machine)."""
     S = project_build.ssps
     uC0, uE0 = LNT(beta_C=0.65, beta_E=0.985, seed=1).initial_outputs
     return {
@@ -42,6 +42,7 @@ def runs(project_build):
         "ex1_tuned": simulate(S["lnt_ex1_arm"], stop_time=STOP, variant="tuned"),
         "ex1_stable": simulate(S["lnt_ex1_arm"], stop_time=STOP, variant="stable"),
         "ex1_gd": simulate(S["gdnn_ex1_arm"], stop_time=STOP),
+        "ex1_gd_slow": simulate(S["gdnn_ex1_arm"], stop_time=STOP, variant="slow"),
         "rem_lnt": simulate(S["lnt_rem42_linear"], stop_time=STOP),
         "rem_laf": simulate(S["laf_rem42_linear"], stop_time=STOP),
         "rem_laf_matched": simulate(S["laf_rem42_linear"], stop_time=STOP,
@@ -206,6 +207,10 @@ def test_finding_ex1_paper_parameters_diverge_with_a_clear_error(project_build):
     with pytest.raises(SimulationError) as info:
         simulate(project_build.ssps["lnt_ex1_arm"], stop_time=30.0, overrides=["lnt.ordering=1"])
     assert info.value.component == "arm" and info.value.time == pytest.approx(1.508, abs=0.01)
+    # the equivalent law's integral gain sqrt(beta_C) (1 - sqrt(beta_E)) / T falls with T: at T = 10 ms
+    # the same parameters give a stable (coarse) loop
+    r = simulate(project_build.ssps["lnt_ex1_arm"], stop_time=STOP, step_size=0.01)
+    assert _m(r, "sigma:last-half", "arm.y") < 0.17                 # measured 0.145 (0.254 over 200 s)
 
 
 # ----------------------------------------------------------------- 4. e_C against e_E, eq. (13)
@@ -243,7 +248,8 @@ def test_error_relation_eq13(runs, name, beta_C, beta_E):
     ("rem_lnt", "plant.y", 0.0045, 0.0080, 0.0040),     # measured 0.00366, 0.00671, 0.00336
     ("rem_laf", "plant.y", 0.0045, 0.0080, 0.0040),     # measured 0.00366, 0.00671, 0.00336
     ("ex2_gd", "plant.y", 0.13, 0.50, 0.25),            # measured 0.116, 0.428, 0.214
-    ("ex1_gd", "arm.y", 1.25, 2.4, 0.95),               # measured 1.07, 2.11, 0.812 (still learning)
+    ("ex1_gd", "arm.y", 1.25, 2.4, 0.95),               # measured 1.07, 2.11, 0.812 (limit cycle)
+    ("ex1_gd_slow", "arm.y", 0.25, 0.52, 0.20),         # measured 0.211, 0.449, 0.173 (still learning)
 ])
 def test_tracking_bounds(runs, name, out, rms_b, max_b, sig_b):
     r = runs[name]
@@ -271,6 +277,8 @@ def test_lnt_against_gdnn_steady_state(runs):
     ratio = lambda a, b, out: _m(runs[a], "rms:last-half", out) / _m(runs[b], "rms:last-half", out)
     assert 150 < ratio("ex1_gd", "ex1_tuned", "arm.y") < 350        # measured 238 (40 s; 46 over 200 s)
     assert 9 < ratio("ex1_gd", "ex1_stable", "arm.y") < 16          # measured 12.4 (40 s; 3.6 over 200 s)
+    assert 35 < ratio("ex1_gd_slow", "ex1_tuned", "arm.y") < 60     # measured 46.8 (40 s; 9.6 over 200 s)
+    assert 2.0 < ratio("ex1_gd_slow", "ex1_stable", "arm.y") < 3.0  # measured 2.45 (40 s; 0.76 over 200 s)
     assert 1.6 < ratio("ex2_gd", "ex2", "plant.y") < 2.4            # measured 1.96 (noisy output)
     assert 6 < ratio("ex2_gd", "ex2", "plant.rho") < 10             # measured 7.9 (noise-free output)
 
