@@ -1,0 +1,551 @@
+"""MIMO U-model, its Newton-Raphson inverse and the U-model learning feedforward controller (cores).
+
+Ali, Al-Sunni, Shafiq & Bakhashwain, "U-model based learning feedforward control of MIMO
+nonlinear systems", Electr. Eng. 91 (2010) 405-415 ([A10]; ``seed_papers.txt`` lines 431-629).
+
+Model ([A10] eqs 4-8)
+---------------------
+For ``p`` inputs and ``p`` outputs the U-model of degree ``M`` is ([A10] eqs 4-5)::
+
+    Y_m(t) = A0(t) + A1 U(t-1) + A2 U^2(t-1) + ... + AM U^M(t-1) = F(U(t-1)),
+
+with ``U^j`` the element-wise j-th power and ``A_j`` ``p x p`` matrices.  ``A0`` comes from a
+radial-basis-function network ([A10] eq. 6, ``A0 = W Phi``).  Readings (the dump garbles eq. 6):
+
+* The RBF input is the vector of the last ``ny`` measured outputs ``x = [Y(t-1); ...; Y(t-ny)]``
+  ("A0 is a function of past inputs and outputs", Sec. 2.1; the robot's RBF is "2 input 2
+  output", i.e. ``ny = 1`` for ``p = 2``).
+* Gaussian basis functions ``phi_i(x) = exp(-|x - c_i|^2 / (2 width^2))``; the centres ``c_i``
+  lie evenly on the segment from ``centre_low`` to ``centre_high`` (the same values for every
+  lag), so a neuron count, a width and two corner vectors are all the parameters.
+* Optional extension, **not in the paper** (``a0_linear``): ``A0 = W Phi(x) + L x``.  With
+  ``ny = 2`` and ``M = 4`` the U-model then contains the heat exchanger of [A10] eqs 39-41
+  exactly; it is used for the "well-identified model" comparison.
+
+Learning ([A10] eqs 7-8, 17-38)
+-------------------------------
+All parameters ``theta = {W, L, A_1..A_M}`` are updated by normalised LMS ([A10] eqs 7-8)::
+
+    W   <- W   + mu(t) Err(t) Phi^T,     A_j <- A_j + mu(t) Err(t) (U^j(t-1))^T,
+
+``Err(t) = Y(t) - Y_m(t)`` the a-priori model error, ``mu(t) = mubar(t) eta(t)`` and
+``eta(t) = 1 / (eps + |Psi|^2)`` ([A10] eq. 27) with ``Psi = [Phi; x; U; U^2; ...; U^M]`` the
+whole regressor.  ``mubar`` is the normalised rate reported as "the learning rate":
+
+* ``constant``: ``mubar = mu`` (paper: 0.05);
+* ``adaptive``: ``mubar(t) = min(fraction * 2 / |y'(tau)|, mu_max)`` -- eq. (38), read as
+  ``mu(t) < 2 eta(t) / y'(tau)`` (the dump lost the fraction bar; it is what eq. 36 and the
+  small-gain condition (N) < 1 of eq. 35 give), with ``y'(tau) = sum_j j A_j u^(j-1)(t-1)``
+  (eq. 37) evaluated with the current model at ``U(t-1)``.  For ``p > 1`` we read ``|y'|`` as the
+  spectral norm of the U-model Jacobian (eq. 37 is SISO); for ``p = 1`` it is ``|y'|``.  The paper
+  sets ``fraction = 0.95``.  ``mu_max`` (default 1, the projection step of nLMS) is our guard
+  for ``y' -> 0``, where eq. (38) allows any rate; it is not in the paper.
+
+The quantity ``Delta(t) = |1 - mubar(t) |y'(tau)||`` (the loop gain of [A10] Fig. 3, whose
+maximum over the run is (N) of eq. 35) is reported every sample.
+
+Control ([A10] eqs 9-16, Fig. 2)
+--------------------------------
+The feedforward ``U_ff`` solves ``F(U) = R`` (eq. 10) by multivariable Newton-Raphson
+(eqs 11-16)::
+
+    U_{k+1} = U_k + J(U_k)^{-1} (R - F(U_k)),    J = sum_j j A_j diag(U^(j-1)).
+
+Eq. (16) prints ``E(t) - Y_m(t)`` where eq. (15) has ``R(t) - Y_m(t)``; we use eq. (15)
+(``Y_m`` here is ``F(U_k)``, the model output at the iterate).  When ``J`` is singular
+(smallest/largest singular value below ``sing_tol``) the paper's remedies are selectable
+(Remark after eq. 16): ``pinv`` (Moore-Penrose pseudo-inverse), ``previous`` (the inverse of the
+last non-singular Jacobian, from an earlier iteration or sample; the pseudo-inverse if there has
+been none), ``regularise`` (``J + delta I``); ``none`` stops the run with a ModelError (to show
+the remedy is needed).  Safeguards beyond the paper, all documented parameters: iterates are
+kept in ``[u_min, u_max]`` (projection), an optional backtracking line search halves a step that
+does not reduce ``|R - F|``, and when the warm start (last sample's solution) does not converge
+the solver restarts from the points of a lattice over the range, nearest to the warm start first.  The result is the best
+iterate found; non-convergence is counted and reported.
+
+The U-model regressor at time ``t`` uses ``Y(t)`` (just measured), so the inverse computed at
+sample ``k`` predicts ``y(k+1)``: ``F(U_ff(k)) = r(k)`` makes the model's next output equal the
+present reference (one-step delay of the U-model, [A10] Sec. 2.1).  The applied input is
+``U(k) = clip(U_ff(k) + U_fb(k), u_min, u_max)`` ([A10] Fig. 2: feedforward plus the feedback
+controller's output); the U-model learns from the ``U(k)`` applied.
+"""
+from __future__ import annotations
+
+import itertools
+import math
+
+import numpy as np
+
+from aicosim.core import Core, ModelError
+
+__all__ = ["RBFNetwork", "UModel", "NewtonRaphsonInverse", "UModelLFFC", "REMEDIES", "parse_numbers"]
+
+#: singular-Jacobian remedies ([A10] Remark after eq. 16), by code
+REMEDIES = {0: "pinv", 1: "previous", 2: "regularise", 3: "none"}
+
+
+def parse_numbers(text: str, count: int, what: str) -> np.ndarray | None:
+    """Whitespace/comma/semicolon separated numbers; ``None`` for an empty string."""
+    text = (text or "").strip()
+    if not text:
+        return None
+    try:
+        vals = [float(s) for s in text.replace(",", " ").replace(";", " ").split()]
+    except ValueError:
+        raise ValueError(f"{what}: {text!r} is not a list of numbers") from None
+    if len(vals) != count:
+        raise ValueError(f"{what}: expected {count} numbers, got {len(vals)}")
+    if not all(math.isfinite(v) for v in vals):
+        raise ValueError(f"{what}: numbers must be finite")
+    return np.array(vals)
+
+
+class RBFNetwork:
+    """Gaussian RBF features ``phi_i(x) = exp(-|x - c_i|^2 / (2 width^2))`` ([A10] eq. 6)."""
+
+    def __init__(self, centres: np.ndarray, width: float):
+        self.centres = np.atleast_2d(np.asarray(centres, dtype=float))
+        self.width = float(width)
+        self._k = 1.0 / (2.0 * self.width * self.width)
+
+    @staticmethod
+    def line_centres(n: int, low: np.ndarray, high: np.ndarray, lags: int) -> np.ndarray:
+        """``n`` centres evenly on the segment low..high, repeated for each lag."""
+        low, high = np.asarray(low, float), np.asarray(high, float)
+        s = np.array([0.5]) if n == 1 else np.linspace(0.0, 1.0, n)
+        c = low[None, :] + s[:, None] * (high - low)[None, :]
+        return np.tile(c, (1, lags))
+
+    def features(self, x: np.ndarray) -> np.ndarray:
+        d = self.centres - x[None, :]
+        return np.exp(-self._k * np.einsum("ij,ij->i", d, d))
+
+
+class UModel:
+    """MIMO U-model ``F(U) = W Phi(x) + L x + sum_j A_j U^j`` ([A10] eqs 4-6) with nLMS (eqs 7-8)."""
+
+    def __init__(self, p: int, M: int, rbf: RBFNetwork, n_x: int, a0_linear: bool,
+                 W: np.ndarray, L: np.ndarray, A: np.ndarray):
+        self.p, self.M, self.rbf, self.n_x, self.a0_linear = p, M, rbf, n_x, bool(a0_linear)
+        self.W = np.array(W, dtype=float).reshape(p, rbf.centres.shape[0])
+        self.L = np.array(L, dtype=float).reshape(p, n_x)
+        self.A = np.array(A, dtype=float).reshape(M, p, p)
+        self._j = np.arange(1, M + 1, dtype=float)
+
+    # ---------------------------------------------------------- evaluation
+    def a0(self, x: np.ndarray, phi: np.ndarray | None = None) -> np.ndarray:
+        if phi is None:
+            phi = self.rbf.features(x)
+        a0 = self.W @ phi
+        if self.a0_linear:
+            a0 = a0 + self.L @ x
+        return a0
+
+    def powers(self, U: np.ndarray) -> np.ndarray:
+        """``[U, U^2, ..., U^M]`` as an ``(M, p)`` array."""
+        return U[None, :] ** self._j[:, None]
+
+    def poly(self, U: np.ndarray) -> np.ndarray:
+        """``sum_j A_j U^j``."""
+        return np.einsum("jik,jk->i", self.A, self.powers(U))
+
+    def output(self, x: np.ndarray, U: np.ndarray) -> np.ndarray:
+        return self.a0(x) + self.poly(U)
+
+    def jacobian(self, U: np.ndarray) -> np.ndarray:
+        """``dF/dU = sum_j j A_j diag(U^(j-1))`` ([A10] eqs 13, 37)."""
+        d = self._j[:, None] * U[None, :] ** (self._j[:, None] - 1.0)   # (M, p)
+        return np.einsum("jik,jk->ik", self.A, d)
+
+    # ------------------------------------------------------------ learning
+    def regressor(self, x: np.ndarray, U: np.ndarray, phi: np.ndarray | None = None) -> np.ndarray:
+        """``Psi = [Phi; x (if a0_linear); U; U^2; ...; U^M]``."""
+        if phi is None:
+            phi = self.rbf.features(x)
+        parts = [phi]
+        if self.a0_linear:
+            parts.append(x)
+        parts.append(self.powers(U).ravel())
+        return np.concatenate(parts)
+
+    def update(self, err: np.ndarray, mu_raw: float, x: np.ndarray, U: np.ndarray,
+               phi: np.ndarray | None = None) -> None:
+        """One LMS step of eqs (7)-(8) with raw rate ``mu_raw`` (already normalised)."""
+        if mu_raw == 0.0:
+            return
+        if phi is None:
+            phi = self.rbf.features(x)
+        g = mu_raw * err
+        self.W += np.outer(g, phi)
+        if self.a0_linear:
+            self.L += np.outer(g, x)
+        self.A += g[None, :, None] * self.powers(U)[:, None, :]
+
+
+def _solve_small(J, b):
+    """Solve ``J h = b`` (lists, p <= 4) by Gaussian elimination with partial pivoting."""
+    p = len(b)
+    if p == 1:
+        return [b[0] / J[0][0]]
+    if p == 2:
+        det = J[0][0] * J[1][1] - J[0][1] * J[1][0]
+        return [(J[1][1] * b[0] - J[0][1] * b[1]) / det, (J[0][0] * b[1] - J[1][0] * b[0]) / det]
+    a = [row[:] + [b[i]] for i, row in enumerate(J)]
+    for c in range(p):
+        piv = max(range(c, p), key=lambda r: abs(a[r][c]))
+        a[c], a[piv] = a[piv], a[c]
+        for r in range(c + 1, p):
+            f = a[r][c] / a[c][c]
+            for k in range(c, p + 1):
+                a[r][k] -= f * a[c][k]
+    h = [0.0] * p
+    for r in range(p - 1, -1, -1):
+        h[r] = (a[r][p] - sum(a[r][k] * h[k] for k in range(r + 1, p))) / a[r][r]
+    return h
+
+
+def _sumsq(v) -> float:
+    s = 0.0
+    for a in v:
+        s += a * a
+    return s
+
+
+def _maxabs(v) -> float:
+    m = 0.0
+    for a in v:
+        if not -m <= a <= m:             # also true for NaN
+            m = abs(a) if a == a else math.inf
+    return m
+
+
+def _singular_ratio(J) -> float:
+    """Smallest over largest singular value of ``J`` (0 for a zero matrix; NaN if not finite)."""
+    p = len(J)
+    if p == 1:
+        v = abs(J[0][0])
+        return 1.0 if v > 0.0 else (0.0 if v == 0.0 else math.nan)
+    if p == 2:
+        a, b, c, d = J[0][0], J[0][1], J[1][0], J[1][1]
+        fro2 = a * a + b * b + c * c + d * d
+        if not math.isfinite(fro2):
+            return math.nan
+        if fro2 == 0.0:
+            return 0.0
+        det = abs(a * d - b * c)
+        # s1^2 + s2^2 = fro2, s1 s2 = det
+        disc = math.sqrt(max(0.0, fro2 * fro2 - 4.0 * det * det))
+        s1 = math.sqrt(0.5 * (fro2 + disc))
+        s2 = det / s1
+        return s2 / s1
+    s = np.linalg.svd(np.array(J), compute_uv=False)
+    if not np.all(np.isfinite(s)):
+        return math.nan
+    return float(s[-1] / s[0]) if s[0] > 0.0 else 0.0
+
+
+class NewtonRaphsonInverse(Core):
+    """Solve ``F(U) = R`` for a :class:`UModel` by Newton-Raphson ([A10] eqs 10-16).
+
+    Parameters are described in the module docstring; ``max_iter`` is the budget of Newton
+    iterations per call, shared by the warm start and the restarts.  ``solve`` returns
+    ``(U, converged, iterations, residual)`` with the residual ``max_i |R_i - F_i(U)|``.
+    ``counts`` (from :class:`~aicosim.core.Core`) holds ``singular Jacobian: <remedy>``,
+    ``not converged`` and ``restarts`` totals.  The inner loop works on Python floats (the
+    systems are tiny; numpy's per-call overhead would dominate).
+    """
+
+    def __init__(self, u_min: np.ndarray, u_max: np.ndarray, tol: float = 1e-10, max_iter: int = 30,
+                 remedy: str = "pinv", sing_tol: float = 1e-10, reg: float = 1e-3,
+                 line_search: bool = True, restarts: bool = True, grid: int = 5):
+        super().__init__()
+        if remedy not in REMEDIES.values():
+            raise ValueError(f"unknown remedy {remedy!r}")
+        self.u_min = [float(v) for v in u_min]
+        self.u_max = [float(v) for v in u_max]
+        self.tol, self.max_iter, self.remedy = float(tol), int(max_iter), remedy
+        self.sing_tol, self.reg = float(sing_tol), float(reg)
+        self.line_search, self.restarts, self.grid = bool(line_search), bool(restarts), int(grid)
+        self.J_prev: list | None = None       # last non-singular Jacobian
+        self.singular_events = 0               # singular Jacobians met (all remedies)
+        self.last_iterations = 0
+
+    # ------------------------------------------------------------ pieces
+    def _starts(self, U0):
+        """The warm start, then (``restarts``) the centre and the points of a ``grid``-per-axis
+        lattice of the range, nearest to the warm start first (so that a restart finds the root
+        nearest to the last solution where it can)."""
+        p = len(U0)
+        U0 = [min(max(U0[i], self.u_min[i]), self.u_max[i]) for i in range(p)]
+        yield U0
+        if not self.restarts:
+            return
+        n = self.grid
+        centre = [0.5 * (self.u_min[i] + self.u_max[i]) for i in range(p)]
+        pts = [centre]
+        if n > 1:
+            axes = [[self.u_min[i] + (self.u_max[i] - self.u_min[i]) * j / (n - 1) for j in range(n)]
+                    for i in range(p)]
+            pts += [[axes[i][j] for i, j in enumerate(idx)] for idx in itertools.product(range(n), repeat=p)]
+        span = [max(self.u_max[i] - self.u_min[i], 1e-300) for i in range(p)]
+
+        def dist(pt):
+            return sum(((pt[i] - U0[i]) / span[i]) ** 2 for i in range(p))
+
+        seen = []
+        for pt in sorted(pts, key=dist):
+            if pt != U0 and pt not in seen:
+                seen.append(pt)
+                yield pt
+
+    @staticmethod
+    def _poly(A, U):
+        """``sum_j A_j U^j`` with ``A`` as nested lists ``[j][i][k]``."""
+        if len(U) == 2:                                   # unrolled: the common case
+            u1, u2 = U
+            p1, p2 = 1.0, 1.0
+            o1 = o2 = 0.0
+            for Aj in A:
+                p1 *= u1
+                p2 *= u2
+                r1, r2 = Aj
+                o1 += r1[0] * p1 + r1[1] * p2
+                o2 += r2[0] * p1 + r2[1] * p2
+            return [o1, o2]
+        p = len(U)
+        out = [0.0] * p
+        Up = [1.0] * p
+        for Aj in A:
+            for k in range(p):
+                Up[k] *= U[k]
+            for i in range(p):
+                row = Aj[i]
+                acc = 0.0
+                for k in range(p):
+                    acc += row[k] * Up[k]
+                out[i] += acc
+        return out
+
+    @staticmethod
+    def _jac(A, U):
+        """``sum_j j A_j diag(U^(j-1))`` as nested lists."""
+        if len(U) == 2:
+            u1, u2 = U
+            d1, d2 = 1.0, 1.0                              # U^(j-1)
+            a = b = c = d = 0.0
+            j = 0
+            for Aj in A:
+                j += 1
+                r1, r2 = Aj
+                a += j * r1[0] * d1
+                b += j * r1[1] * d2
+                c += j * r2[0] * d1
+                d += j * r2[1] * d2
+                d1 *= u1
+                d2 *= u2
+            return [[a, b], [c, d]]
+        p = len(U)
+        J = [[0.0] * p for _ in range(p)]
+        Up = [1.0] * p
+        for j, Aj in enumerate(A, start=1):
+            for i in range(p):
+                row, Ji = Aj[i], J[i]
+                for k in range(p):
+                    Ji[k] += j * row[k] * Up[k]
+            for k in range(p):
+                Up[k] *= U[k]
+        return J
+
+    def direction(self, J, res):
+        """Newton correction ``H`` for Jacobian ``J`` and residual ``R - F`` (eqs 14-16 + remedy)."""
+        ratio = _singular_ratio(J)
+        if ratio > self.sing_tol:
+            self.J_prev = [row[:] for row in J]
+            return _solve_small(J, res)
+        self.singular_events += 1
+        key = f"singular Jacobian: {self.remedy}"
+        self.counts[key] = self.counts.get(key, 0) + 1
+        if self.remedy == "none":
+            raise ModelError(f"U-model Jacobian {J} is singular (smallest/largest singular value "
+                             f"{ratio:.3g} <= {self.sing_tol:g}) and no remedy is selected "
+                             "(choose pinv, previous or regularise)")
+        if self.remedy == "previous" and self.J_prev is not None:
+            return _solve_small(self.J_prev, res)
+        if self.remedy == "regularise":
+            Jr = [[J[i][k] + (self.reg if i == k else 0.0) for k in range(len(J))] for i in range(len(J))]
+            if _singular_ratio(Jr) > 0.0:
+                return _solve_small(Jr, res)
+        Jn = np.array(J, dtype=float)
+        if not np.all(np.isfinite(Jn)):
+            return [math.nan] * len(res)
+        return list(np.linalg.pinv(Jn, rcond=self.sing_tol) @ np.array(res))
+
+    def _newton(self, A, a0, R, U, budget):
+        p = len(U)
+        lo, hi = self.u_min, self.u_max
+        F = self._poly(A, U)
+        res = [R[i] - a0[i] - F[i] for i in range(p)]
+        merit = _sumsq(res)
+        nres = _maxabs(res)
+        it = 0
+        while nres > self.tol and it < budget:
+            it += 1
+            H = self.direction(self._jac(A, U), res)
+            if not all(math.isfinite(v) for v in H):
+                break
+            step = 1.0
+            while True:
+                Un = [min(max(U[i] + step * H[i], lo[i]), hi[i]) for i in range(p)]
+                Fn = self._poly(A, Un)
+                rn = [R[i] - a0[i] - Fn[i] for i in range(p)]
+                mn = _sumsq(rn)
+                if not self.line_search or mn < merit or step < 1e-4:
+                    break
+                step *= 0.5
+            if self.line_search and not mn < merit:
+                # no decrease of |R - F|^2 along the Newton direction: this start has stalled
+                # (at the range boundary or at a local minimum of the residual)
+                break
+            U, res, merit = Un, rn, mn
+            nres = _maxabs(res)
+        return U, nres, it
+
+    def solve(self, model: UModel, x: np.ndarray, R: np.ndarray, U0: np.ndarray):
+        a0 = model.a0(x).tolist()
+        A = model.A.tolist()
+        R = [float(v) for v in R]
+        best = None
+        total = 0
+        for n, start in enumerate(self._starts([float(v) for v in U0])):
+            budget = self.max_iter - total
+            if n > 0:
+                if budget <= 0:
+                    break
+                self.counts["restarts"] = self.counts.get("restarts", 0) + 1
+            U, nres, it = self._newton(A, a0, R, start, max(budget, 0))
+            total += it
+            if best is None or nres < best[1]:
+                best = (U, nres)
+            if nres <= self.tol:
+                self.last_iterations = total
+                return np.array(U), True, total, nres
+        self.last_iterations = total
+        self.counts["not converged"] = self.counts.get("not converged", 0) + 1
+        return np.array(best[0]), False, total, best[1]
+
+
+class UModelLFFC(Core):
+    """The U-model learning feedforward controller of [A10] Fig. 2 (see the module docstring).
+
+    ``step(r, y, u_fb)`` is one sample: model error and learning with ``(Y(t), U(t-1))``,
+    feedforward from the Newton-Raphson inverse, applied input ``clip(U_ff + u_fb)``.
+    """
+
+    def __init__(self, p: int, M: int = 3, *, n_rbf: int = 2, width: float = 1.0,
+                 centre_low=None, centre_high=None, ny: int = 1, a0_linear: bool = False,
+                 rate: str = "constant", mu: float = 0.05, fraction: float = 0.95, mu_max: float = 1.0,
+                 eps: float = 1e-6, u_min=None, u_max=None, seed: int = 1, init_scale: float = 0.1,
+                 A_init: np.ndarray | None = None, W_init: np.ndarray | None = None,
+                 L_init: np.ndarray | None = None, learn: bool = True, nr_tol: float = 1e-10,
+                 nr_max_iter: int = 30, remedy: str = "pinv", sing_tol: float = 1e-10, reg: float = 1e-3,
+                 line_search: bool = True, restarts: bool = True, grid: int = 5, u_scale: float = 1.0,
+                 ff_from_reference: bool = True):
+        super().__init__()
+        if rate not in ("constant", "adaptive"):
+            raise ValueError(f"unknown rate mode {rate!r}")
+        self.p, self.M, self.ny = int(p), int(M), int(ny)
+        self.rate, self.mu, self.fraction, self.mu_max, self.eps = rate, float(mu), float(fraction), \
+            float(mu_max), float(eps)
+        self.learn = bool(learn)
+        lo = np.zeros(p) if centre_low is None else np.asarray(centre_low, float)
+        hi = np.ones(p) if centre_high is None else np.asarray(centre_high, float)
+        rbf = RBFNetwork(RBFNetwork.line_centres(n_rbf, lo, hi, self.ny), width)
+        n_x = self.ny * p
+        rng = np.random.default_rng(seed)
+        W = rng.uniform(-init_scale, init_scale, (p, n_rbf)) if W_init is None else W_init
+        A = rng.uniform(-init_scale, init_scale, (M, p, p)) if A_init is None else A_init
+        L = np.zeros((p, n_x)) if L_init is None else L_init
+        self.model = UModel(p, M, rbf, n_x, a0_linear, W, L, A)
+        self.u_min = np.full(p, -1e6) if u_min is None else np.asarray(u_min, float)
+        self.u_max = np.full(p, 1e6) if u_max is None else np.asarray(u_max, float)
+        self.u_scale = float(u_scale)
+        self.inverse = NewtonRaphsonInverse(self.u_min / self.u_scale, self.u_max / self.u_scale, nr_tol,
+                                            nr_max_iter, remedy, sing_tol, reg, line_search, restarts, grid)
+        # state
+        self.started = False
+        self.ff_from_reference = bool(ff_from_reference)
+        self.x = np.zeros(n_x)            # regressor of the last prediction: [Y(t-1); ...]
+        self.x_ff = np.zeros(n_x)         # desired-output history for the inverse: [R(t-1); ...]
+        self.u_prev = np.zeros(p)         # U(t-1) / u_scale, the (scaled) input applied last
+        self.u_ff = np.clip(np.zeros(p), self.u_min, self.u_max)
+        self.u = self.u_ff.copy()
+        # diagnostics of the last sample
+        self.y_m = np.zeros(p)
+        self.y_next = np.zeros(p)
+        self.err = np.zeros(p)
+        self.mubar = 0.0
+        self.mu_bound = math.inf
+        self.dy = 0.0                      # |y'(tau)|, eq. (37)
+        self.loop_gain = 0.0               # |1 - mubar |y'||, eq. (35)
+        self.eta = 0.0
+        self.nr_iterations = 0
+        self.nr_residual = 0.0
+        self.converged = True
+
+    def rate_for(self, U: np.ndarray, psi: np.ndarray) -> tuple[float, float, float, float]:
+        """(mubar, bound 2/|y'|, |y'|, eta) for the regressor ``psi`` at input ``U`` (eqs 27, 37, 38)."""
+        J = self.model.jacobian(U)
+        dy = float(abs(J[0, 0])) if self.p == 1 else float(np.linalg.norm(J, 2))
+        bound = 2.0 / dy if dy > 0.0 else math.inf
+        eta = 1.0 / (self.eps + float(psi @ psi))
+        if self.rate == "constant":
+            mubar = self.mu
+        else:
+            mubar = min(self.fraction * bound, self.mu_max)
+        return mubar, bound, dy, eta
+
+    def step(self, r: np.ndarray, y: np.ndarray, u_fb: np.ndarray) -> np.ndarray:
+        r = np.asarray(r, float)
+        y = np.asarray(y, float)
+        if not (np.all(np.isfinite(r)) and np.all(np.isfinite(y)) and np.all(np.isfinite(u_fb))):
+            raise ModelError(f"non-finite input to the LFFC: r={r}, y={y}, u_fb={u_fb}")
+        m = self.model
+        if not self.started:
+            self.started = True
+            self.x = np.tile(y, self.ny)          # the plant is taken to rest at the first sample
+            self.x_ff = self.x.copy()
+            self.y_m = y.copy()
+            self.err = np.zeros(self.p)
+        else:
+            # 1-2: model output for this sample and the mismatch (a priori error)
+            phi = m.rbf.features(self.x)
+            self.y_m = m.a0(self.x, phi) + m.poly(self.u_prev)
+            self.err = y - self.y_m
+            # 3: nLMS update (eqs 7-8) at the rate of eq. (38) or the constant rate
+            psi = m.regressor(self.x, self.u_prev, phi)
+            self.mubar, self.mu_bound, self.dy, self.eta = self.rate_for(self.u_prev, psi)
+            self.loop_gain = abs(1.0 - self.mubar * self.dy)
+            if self.learn:
+                m.update(self.err, self.mubar * self.eta, self.x, self.u_prev, phi)
+            if not (np.all(np.isfinite(m.A)) and np.all(np.isfinite(m.W)) and np.all(np.isfinite(m.L))):
+                raise ModelError("U-model parameters diverged (non-finite); lower the learning rate")
+            # new regressor: [Y(t); Y(t-1); ...]
+            self.x = np.concatenate([y, self.x[:-self.p]]) if self.ny > 1 else y.copy()
+        # 4: feedforward by Newton-Raphson on F(U) = R (eqs 10-16), warm-started; A0 from the
+        # desired output history (feedforward) or from the measured one (one-step-ahead inverse)
+        x_inv = self.x_ff if self.ff_from_reference else self.x
+        U, ok, it, res = self.inverse.solve(m, x_inv, r, self.u_ff / self.u_scale)
+        if self.ff_from_reference:
+            # desired output for the next sample is r(k): shift it into the desired history
+            self.x_ff = np.concatenate([r, self.x_ff[:-self.p]]) if self.ny > 1 else r.copy()
+        self.u_ff, self.converged, self.nr_iterations, self.nr_residual = U * self.u_scale, ok, it, res
+        self.u = np.clip(self.u_ff + u_fb, self.u_min, self.u_max)
+        self.u_prev = self.u / self.u_scale
+        # the model's prediction of the next output for the input just chosen
+        self.y_next = m.output(self.x, self.u_prev)
+        if self.inverse.counts:
+            for k, n in self.inverse.counts.items():
+                if k not in self.counts:
+                    self.warn(f"Newton-Raphson: {k} (first at this sample; totals at the end)")
+                self.counts[k] = n
+        return self.u

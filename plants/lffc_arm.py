@@ -1,0 +1,185 @@
+"""Two-link planar robot of Ali et al. 2010 ([A10] Sec. 5.1) with geared DC motors and elastic strings (cores).
+
+Dynamics ([A10] eqs 42-43, horizontal plane so ``g(theta) = 0``), in the standard form of
+``plant_models.md`` 6.2 (the printed M12 and C contain ``L2`` where ``Lc2`` belongs)::
+
+    M11 = m1 Lc1^2 + I1 + m_e L1^2 + m2 (L1^2 + Lc2^2 + 2 L1 Lc2 cos th2) + I2 + Jm1
+    M12 = M21 = m2 (Lc2^2 + L1 Lc2 cos th2) + I2
+    M22 = m2 Lc2^2 + I2 + Jm2
+    h   = m2 L1 Lc2 sin th2
+    C   = [[-h th2', -h (th1' + th2')], [h th1', 0]]
+
+    M(th) th'' + C(th, th') th' + F th' + lambda(t) tau_s(th) = tau_m
+
+* ``m_e``: the elbow gearmotor and potentiometer as a point mass at the end of link 1.
+* ``Jm_i``: rotor inertia reflected through the gear (``n^2 J_rotor``) on the output side;
+  not in ``plant_models.md`` (assumption: small 27 mm and 12 mm gearmotors, rotor inertias of
+  about 2e-7 and 3e-9 kg m^2 through 50:1 and 188:1 give 5e-4 and 1e-4 kg m^2).
+* Geared DC motors (output-side model, armature inductance neglected)::
+
+      i_i = (v_i - Ke_i th_i') / R_i,       tau_m,i = Ke_i i_i          (Kt = Ke in SI units)
+
+  with ``Ke = 0.57, 1.9 V s/rad`` and ``R = 15, 85 Ohm`` (``plant_models.md`` 6.2: 12 V,
+  no-load 21 and 6.3 rad/s, stall 0.45 and 0.27 N m).
+* Elastic strings (``plant_models.md`` 6.2, assumption): a preloaded antagonistic pair acts as
+  a torsional spring ``tau_s,i = k_i th_i + k3_i th_i^3`` ("tension increases with increasing
+  rotation angle"); ``lambda(t)`` switches the load (0 = no load, 1 = strings attached).
+* Joint limits: a hard, inelastic stop at ``+-theta_max_i`` (60 deg on the primary link,
+  [A10] Sec. 5.1; 180 deg on the secondary): the angle is held at the stop and the velocity
+  into the stop is set to zero, after each integration substep.
+
+Integration: fixed-substep RK4 over the communication step with the voltages held (ZOH),
+checked against ``scipy.integrate.solve_ivp`` in the tests.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from aicosim.core import Core, ModelError
+
+__all__ = ["ArmParameters", "TwoLinkArm", "inverse_kinematics", "forward_kinematics", "WorkspaceError"]
+
+
+class ArmParameters:
+    """Mechanical and motor data (defaults: ``plant_models.md`` 6.2)."""
+
+    def __init__(self, L1=0.30, L2=0.19, m1=0.131, Lc1=0.15, I1=9.8e-4, m_e=0.05, m2=0.023, Lc2=0.095,
+                 I2=6.8e-5, Jm=(5e-4, 1e-4), F=(0.02, 0.01), Ke=(0.57, 1.9), R=(15.0, 85.0),
+                 k=(0.11, 0.044), k3=(0.022, 0.0088), theta_max=(math.radians(60.0), math.pi)):
+        self.L1, self.L2, self.m1, self.Lc1, self.I1 = float(L1), float(L2), float(m1), float(Lc1), float(I1)
+        self.m_e, self.m2, self.Lc2, self.I2 = float(m_e), float(m2), float(Lc2), float(I2)
+        self.Jm = tuple(float(v) for v in Jm)
+        self.F = tuple(float(v) for v in F)
+        self.Ke = tuple(float(v) for v in Ke)
+        self.R = tuple(float(v) for v in R)
+        self.k = tuple(float(v) for v in k)
+        self.k3 = tuple(float(v) for v in k3)
+        self.theta_max = tuple(float(v) for v in theta_max)
+
+
+class TwoLinkArm(Core):
+    """State ``[th1, th2, w1, w2]``; ``step(v, h, load)`` integrates over ``h`` with ``v`` held."""
+
+    def __init__(self, par: ArmParameters, substeps: int = 10, x0=(0.0, 0.0, 0.0, 0.0)):
+        super().__init__()
+        self.p = par
+        self.substeps = int(substeps)
+        self.x = [float(v) for v in x0]
+        pr = par
+        # constant parts of the inertia matrix
+        self._a = pr.m1 * pr.Lc1 ** 2 + pr.I1 + pr.m_e * pr.L1 ** 2 + pr.m2 * (pr.L1 ** 2 + pr.Lc2 ** 2) + pr.I2
+        self._b = pr.m2 * pr.L1 * pr.Lc2
+        self._d = pr.m2 * pr.Lc2 ** 2 + pr.I2
+        self._limits = tuple(t for t in pr.theta_max)
+        self.current = [0.0, 0.0]
+
+    def inertia(self, th2: float) -> np.ndarray:
+        c = math.cos(th2)
+        m11 = self._a + 2.0 * self._b * c + self.p.Jm[0]
+        m12 = self._d + self._b * c
+        m22 = self._d + self.p.Jm[1]
+        return np.array([[m11, m12], [m12, m22]])
+
+    def rhs(self, x, v, load: float):
+        """Time derivative of the state ``[th1, th2, w1, w2]`` (plain floats, for speed)."""
+        p = self.p
+        th1, th2, w1, w2 = x
+        c, s = math.cos(th2), math.sin(th2)
+        m11 = self._a + 2.0 * self._b * c + p.Jm[0]
+        m12 = self._d + self._b * c
+        m22 = self._d + p.Jm[1]
+        h = self._b * s
+        # motor torques (output side)
+        t1 = p.Ke[0] * (v[0] - p.Ke[0] * w1) / p.R[0]
+        t2 = p.Ke[1] * (v[1] - p.Ke[1] * w2) / p.R[1]
+        # Coriolis/centrifugal C th', friction, springs
+        c1 = -h * w2 * w1 - h * (w1 + w2) * w2
+        c2 = h * w1 * w1
+        b1 = t1 - c1 - p.F[0] * w1 - load * (p.k[0] * th1 + p.k3[0] * th1 ** 3)
+        b2 = t2 - c2 - p.F[1] * w2 - load * (p.k[1] * th2 + p.k3[1] * th2 ** 3)
+        det = m11 * m22 - m12 * m12
+        a1 = (m22 * b1 - m12 * b2) / det
+        a2 = (m11 * b2 - m12 * b1) / det
+        return (w1, w2, a1, a2)
+
+    def _stop(self, x):
+        th = [x[0], x[1]]
+        w = [x[2], x[3]]
+        for i in range(2):
+            lim = self._limits[i]
+            if th[i] > lim:
+                th[i] = lim
+                if w[i] > 0.0:
+                    w[i] = 0.0
+                self.warn_once(f"stop{i + 1}", f"joint {i + 1} reached its stop at {math.degrees(lim):g} deg")
+            elif th[i] < -lim:
+                th[i] = -lim
+                if w[i] < 0.0:
+                    w[i] = 0.0
+                self.warn_once(f"stop{i + 1}", f"joint {i + 1} reached its stop at {-math.degrees(lim):g} deg")
+        return [th[0], th[1], w[0], w[1]]
+
+    def step(self, v, h: float, load: float = 0.0):
+        v = (float(v[0]), float(v[1]))
+        x = self.x
+        dt = h / self.substeps
+        half = 0.5 * dt
+        f = self.rhs
+        for _ in range(self.substeps):
+            k1 = f(x, v, load)
+            k2 = f([x[i] + half * k1[i] for i in range(4)], v, load)
+            k3 = f([x[i] + half * k2[i] for i in range(4)], v, load)
+            k4 = f([x[i] + dt * k3[i] for i in range(4)], v, load)
+            x = [x[i] + (dt / 6.0) * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]) for i in range(4)]
+            x = self._stop(x)
+        if not all(math.isfinite(a) for a in x):
+            raise ModelError(f"two-link arm state became non-finite: {x}")
+        self.x = x
+        p = self.p
+        self.current = [(v[0] - p.Ke[0] * x[2]) / p.R[0], (v[1] - p.Ke[1] * x[3]) / p.R[1]]
+        return x
+
+
+class WorkspaceError(ModelError):
+    """An end-effector target outside the robot's workspace."""
+
+
+def inverse_kinematics(xd: float, yd: float, L1: float, L2: float, theta1_max: float,
+                       theta2_max: float = math.pi):
+    """Joint angles for the end-effector target ``(xd, yd)`` ([A10] eqs 44-46).
+
+    ``B = sqrt(xd^2 + yd^2)`` (eq. 44); ``theta1 = atan2(yd, xd) + acos((L1^2 - L2^2 + B^2) / (2 L1 B))``
+    (eq. 45); eq. (46) gives the interior angle at the elbow ``gamma = acos((L1^2 + L2^2 - B^2) /
+    (2 L1 L2))``.  For the forward kinematics of eqs (47)-(48) (``theta2`` relative to link 1) the
+    configuration of eq. (45) (link 1 turned by +acos(...) from the target direction) has
+    ``theta2 = gamma - pi`` in ``[-pi, 0]``: this is our reading of eq. (46).  Raises
+    :class:`WorkspaceError` if the target is out of reach (``B`` outside ``[|L1 - L2|, L1 + L2]``)
+    or needs ``|theta1| > theta1_max``.
+    """
+    if not (math.isfinite(xd) and math.isfinite(yd)):
+        raise WorkspaceError(f"end-effector target ({xd}, {yd}) is not finite")
+    B = math.hypot(xd, yd)
+    lo, hi = abs(L1 - L2), L1 + L2
+    if not (lo <= B <= hi) or B == 0.0:
+        raise WorkspaceError(f"end-effector target ({xd:.6g}, {yd:.6g}) m is outside the workspace: its "
+                             f"distance from the base B = {B:.6g} m is not in [{lo:.6g}, {hi:.6g}] m")
+    c1 = (L1 * L1 - L2 * L2 + B * B) / (2.0 * L1 * B)
+    c2 = (L1 * L1 + L2 * L2 - B * B) / (2.0 * L1 * L2)
+    th1 = math.atan2(yd, xd) + math.acos(min(1.0, max(-1.0, c1)))
+    th2 = math.acos(min(1.0, max(-1.0, c2))) - math.pi
+    th1 = math.remainder(th1, 2.0 * math.pi)
+    if abs(th1) > theta1_max + 1e-12:
+        raise WorkspaceError(f"end-effector target ({xd:.6g}, {yd:.6g}) m is outside the workspace: it needs "
+                             f"theta1 = {math.degrees(th1):.4g} deg, beyond the primary link's limit "
+                             f"+-{math.degrees(theta1_max):.4g} deg")
+    if abs(th2) > theta2_max + 1e-12:
+        raise WorkspaceError(f"end-effector target ({xd:.6g}, {yd:.6g}) m is outside the workspace: it needs "
+                             f"theta2 = {math.degrees(th2):.4g} deg, beyond +-{math.degrees(theta2_max):.4g} deg")
+    return th1, th2
+
+
+def forward_kinematics(th1: float, th2: float, L1: float, L2: float):
+    """End-effector position ([A10] eqs 47-48)."""
+    return (L1 * math.cos(th1) + L2 * math.cos(th1 + th2), L1 * math.sin(th1) + L2 * math.sin(th1 + th2))

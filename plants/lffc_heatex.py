@@ -1,0 +1,82 @@
+"""Two-input two-output Hammerstein heat exchanger of Ali et al. 2010 ([A10] eqs 39-41) (core).
+
+Static nonlinearity, the same for both inputs ([A10] eq. 39, from Eskinat, Johnson & Luyben,
+AIChE J. 37 (1991) 255-268)::
+
+    x_j = -31.549 u_j + 41.732 u_j^2 + s 24.201 u_j^3 + 68.634 u_j^4,     s = +1 (as printed) or -1
+
+Linear dynamics ([A10] eqs 40-41)::
+
+    y1(t) = -0.82 y1(t-1) - 0.75 y1(t-2) + 0.81 x1(.) + 0.53 x2(.)
+    y2(t) = -0.61 y2(t-1) - 0.53 y2(t-2) + 0.62 x1(.) + 0.22 x2(.)
+
+Readings (``plant_models.md`` 6.1):
+
+* ``cubic_sign`` switches the sign of the cubic term: +1 as printed in [A10] (default),
+  -1 as the later literature on Eskinat's exchanger writes it (unverified).
+* ``delay``: the printed ``x(t)`` enters ``y(t)`` with no delay (``delay = 0``: direct
+  feedthrough from ``u(t)`` to ``y(t)``); the U-model assumes one sample, ``x(.) = x(t-1) =
+  f(u(t-1))`` (``delay = 1``, default).  In a sampled loop where the controller computes
+  ``u(t)`` from ``y(t)``, only ``delay = 1`` is realisable; ``delay = 0`` forms an algebraic loop.
+* Output noise: white Gaussian noise added to the measured outputs at a given SNR (dB),
+  ``sigma_i = signal_rms_i / 10^(SNR/20)``, where ``signal_rms_i`` is the RMS level of output
+  ``i`` the SNR refers to (a parameter: MATLAB's ``awgn(y, snr, 'measured')`` measures it over the
+  whole record, which a causal simulation cannot do).  The noise is measurement noise only;
+  the plant state is noise-free (``y_true``).
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from aicosim.core import Core
+
+__all__ = ["HeatExchanger", "nonlinearity", "A_COEF", "B_COEF", "X_COEF"]
+
+#: x = sum_k X_COEF[k-1] u^k, k = 1..4 (eq. 39, cubic sign as printed)
+X_COEF = np.array([-31.549, 41.732, 24.201, 68.634])
+#: y_i(t) = -A_COEF[i,0] y_i(t-1) - A_COEF[i,1] y_i(t-2) + B_COEF[i] @ x  (eqs 40-41)
+A_COEF = np.array([[0.82, 0.75], [0.61, 0.53]])
+B_COEF = np.array([[0.81, 0.53], [0.62, 0.22]])
+
+
+def nonlinearity(u, cubic_sign: float = 1.0):
+    """Eq. (39), element-wise."""
+    u = np.asarray(u, dtype=float)
+    c = X_COEF.copy()
+    c[2] *= cubic_sign
+    return u * (c[0] + u * (c[1] + u * (c[2] + u * c[3])))
+
+
+class HeatExchanger(Core):
+    """State: the last two outputs.  ``step(u)`` applies ``u`` and returns the next output.
+
+    The recursion is the same for both timings; what differs is the time the new output is
+    assigned to: ``y(t+1)`` (``delay = 1``, a state output of the FMU) or ``y(t)`` (``delay = 0``,
+    a direct-feedthrough output).  The FMU facades make that choice.
+    """
+
+    def __init__(self, cubic_sign: float = 1.0, y0=(0.0, 0.0), snr_db: float = 20.0, noise: bool = True,
+                 signal_rms=(25.0, 18.0), seed: int = 1):
+        super().__init__()
+        self.cubic_sign = float(cubic_sign)
+        self.y1 = np.array(y0, dtype=float)          # latest output
+        self.y2 = np.array(y0, dtype=float)          # the one before
+        self.noise = bool(noise)
+        self.sigma = np.asarray(signal_rms, dtype=float) / 10.0 ** (snr_db / 20.0)
+        self.rng = np.random.default_rng(seed)
+        self.v = np.zeros(2)
+
+    def _advance(self, u_eff: np.ndarray) -> np.ndarray:
+        x = nonlinearity(u_eff, self.cubic_sign)
+        y = -A_COEF[:, 0] * self.y1 - A_COEF[:, 1] * self.y2 + B_COEF @ x
+        self.y2, self.y1 = self.y1, y
+        self.v = self.rng.standard_normal(2) * self.sigma if self.noise else np.zeros(2)
+        return y
+
+    def step(self, u) -> np.ndarray:
+        """Apply ``u`` for one sample; return the new noise-free output."""
+        u = np.asarray(u, dtype=float)
+        return self._advance(u)
+
+    def measured(self) -> np.ndarray:
+        return self.y1 + self.v

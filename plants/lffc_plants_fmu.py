@@ -1,0 +1,294 @@
+"""FMU facades of the plants of Ali et al. 2010 ([A10]): heat exchanger, two-link robot, kinematics.
+
+* :class:`HeatExchangerHammerstein` -- eqs 39-41 with the one-sample input delay the U-model
+  assumes, ``x(.) = x(t-1) = f(u(t-1))`` (``plant_models.md`` 6.1): a discrete plant whose
+  outputs are state outputs (after ``do_step(t_k)`` they are ``y(t_k+1)``).
+* :class:`HeatExchangerHammersteinDirect` -- the same equations read as printed,
+  ``x(t) = f(u(t))`` enters ``y(t)``: direct feedthrough from ``u`` to ``y``.  The timing is a
+  choice of FMU and not a parameter because an FMI 2 model structure (which outputs depend on
+  which inputs) cannot change with a parameter value.  In a loop whose controller computes
+  ``u(t)`` from ``y(t)`` this reading is an algebraic loop, which the master reports.
+* :class:`HeatExchangerSetpoints` -- the reference of the heat-exchanger loops: random
+  piecewise-constant set-point pairs that are reachable steady states.
+* :class:`TwoLinkArm` -- eqs 42-43 with geared DC motors, elastic strings and the joint stop.
+* :class:`Kinematics` -- eqs 44-48.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from aicosim.core import ModelError
+from aicosim.facade import AicoSlave
+from plants.lffc_arm import ArmParameters, forward_kinematics, inverse_kinematics
+from plants.lffc_arm import TwoLinkArm as ArmCore
+from plants.lffc_heatex import A_COEF, B_COEF, HeatExchanger, nonlinearity
+from plants.signals import RandomLevels
+
+
+class _HeatExchangerBase(AicoSlave):
+    abstract = True
+    default_step_size = 1e-2
+    default_stop_time = 60.0
+    feedthrough = False
+
+    def define(self):
+        self.parameter("cubic_sign", 1, "1", "sign of the 24.201 u^3 term of eq. 39",
+                       choices={1: "+ (as printed in A10)", -1: "- (later literature, unverified)"})
+        self.parameter_vector("y0", [0.0, 0.0], "1", "initial outputs y(0) = y(-1)")
+        self.parameter("noise", True, None, "add white Gaussian measurement noise")
+        self.parameter("snr_db", 20.0, "1", "signal-to-noise ratio of the noise in dB (paper: 20)")
+        self.parameter_vector("signal_rms", [13.6, 10.5], "1",
+                              "RMS signal level the SNR refers to (default: RMS of the loops' set-points)",
+                              low=0.0)
+        self.parameter("seed", 1, "1", "seed of the measurement noise", low=0)
+        self.input_vector("u", 2, "1", "input u_j (valve or heater command; x_j = f(u_j), eq. 39)")
+        deps = ("u[1]", "u[2]") if self.feedthrough else ()
+        self.output_vector("y", 2, "1", "measured output y_i + noise", depends=deps)
+        self.output_vector("y_true", 2, "1", "noise-free output y_i", depends=deps)
+        self.output_vector("x", 2, "1", "static nonlinearity output x_j = f(u_j) (eq. 39)", depends=deps)
+
+    def setup(self):
+        self.model = HeatExchanger(self.cubic_sign, self.y0, self.snr_db, self.noise, self.signal_rms,
+                                   self.seed)
+        if self.feedthrough:
+            self.model.step(self.u)
+        self._publish()
+
+    def _publish(self):
+        self.y[:] = self.model.measured()
+        self.y_true[:] = self.model.y1
+        self.x[:] = nonlinearity(self.u if self.feedthrough else self._u_last, self.cubic_sign)
+
+
+class HeatExchangerHammerstein(_HeatExchangerBase):
+    """2x2 Hammerstein heat exchanger, [A10] eqs 39-41, with x(t-1) = f(u(t-1)) (plant_models.md 6.1).
+
+    ``do_step(t_k)`` applies ``u(t_k)`` and advances to ``y(t_k+1) = -a1 y(t_k) - a2 y(t_k-1)
+    + B x(u(t_k))``; the outputs are state outputs.  Measurement noise at ``snr_db`` (see
+    :mod:`plants.lffc_heatex`).
+    """
+
+    description = ("Heat exchanger, 2x2 Hammerstein (Ali et al. 2010 eqs 39-41, Eskinat et al. 1991): "
+                   "x = f(u) eq. 39, y(t) from x(t-1); output noise at a given SNR")
+    _u_last = np.zeros(2)
+
+    def setup(self):
+        self._u_last = np.zeros(2)
+        super().setup()
+
+    def step(self, t, h):
+        self._u_last = self.u.copy()
+        self.model.step(self.u)
+        self._publish()
+
+    state_attributes = ("_u_last",)
+
+
+class HeatExchangerHammersteinDirect(_HeatExchangerBase):
+    """[A10] eqs 39-41 read as printed: x(t) = f(u(t)) enters y(t) (direct feedthrough u -> y).
+
+    ``do_step(t_k)`` computes ``y(t_k) = -a1 y(t_k-1) - a2 y(t_k-2) + B x(u(t_k))`` and holds it
+    over ``[t_k, t_k+1)``.  Usable open loop or behind a controller without feedthrough; with a
+    controller that reads ``y`` it forms an algebraic loop (the U-model's one-step delay is
+    missing).  The initial output is evaluated with the initial input.
+    """
+
+    description = ("Heat exchanger of Ali et al. 2010 eqs 39-41 read as printed, x(t) enters y(t): "
+                   "direct feedthrough from u to y (open-loop use)")
+    feedthrough = True
+    state_attributes = ("_steps",)
+
+    def setup(self):
+        self._steps = 0
+        super().setup()          # y(t_0) from the initial input
+
+    def step(self, t, h):
+        if self._steps == 0:
+            # the first step re-evaluates y(t_0) with the input now set (the initial output
+            # used the input of the initialisation)
+            self.model.y1 = np.array(self.y0, dtype=float)
+            self.model.y2 = np.array(self.y0, dtype=float)
+        self._steps += 1
+        self.model.step(self.u)
+        self._publish()
+
+
+class HeatExchangerSetpoints(AicoSlave):
+    """Random reachable set-points for the heat exchanger: ``r = G_dc f(u_level)``.
+
+    Two seeded random piecewise-constant input levels ``u_level_j`` uniform in
+    ``[u_low, u_high]`` (a new pair every ``hold`` s, [A10] Sec. 4: "random piece-wise
+    continuous signal with a step time of 3 s") are mapped to the steady state they produce,
+    ``r = G_dc x(u_level)`` with ``G_dc = diag(1/(1 + a1 + a2)) B`` of eqs 40-41.  The reason:
+    the steady-state gain admits only ``y2/y1`` in about [0.5, 0.9], so independent random
+    levels per output would mostly be unreachable (the largest box of independent levels
+    inside the reachable set is about 5 x 3 units).  The reference generator knows the plant;
+    the controllers do not.
+    """
+
+    description = ("Set-point generator for the Ali et al. 2010 heat exchanger: random input levels "
+                   "(3 s hold, seeded) mapped to their steady state r = G_dc f(u)")
+    default_step_size = 1e-2
+    default_stop_time = 60.0
+
+    def define(self):
+        self.parameter("u_low", 0.4, "1", "lowest input level")
+        self.parameter("u_high", 0.9, "1", "highest input level")
+        self.parameter("hold", 3.0, "s", "hold time of each level", low=0.0, low_open=True)
+        self.parameter("seed", 21, "1", "seed of channel 1 (channel 2 uses seed + 1)", low=0)
+        self.parameter("cubic_sign", 1, "1", "sign of the cubic term of eq. 39", choices={1: "+", -1: "-"})
+        self.output_vector("r", 2, "1", "set-point r_i", depends=())
+        self.output_vector("u_level", 2, "1", "input level whose steady state is r", depends=())
+
+    def validate(self):
+        return [] if self.u_high >= self.u_low else [
+            f"invalid parameters: u_high = {self.u_high} must be >= u_low = {self.u_low}"]
+
+    def _value(self, t):
+        lv = np.array([self._levels[0].level(t), self._levels[1].level(t)])
+        G = B_COEF / (1.0 + A_COEF.sum(axis=1))[:, None]
+        self.u_level[:] = lv
+        self.r[:] = G @ nonlinearity(lv, self.cubic_sign)
+
+    def setup(self):
+        self._levels = [RandomLevels(self.u_low, self.u_high, self.hold, self.seed + i, self._time) for i in (0, 1)]
+        self.model = None
+        self._value(self._time)
+
+    def step(self, t, h):
+        self._value(t + h)
+
+    state_attributes = ("_levels",)
+
+
+class TwoLinkArm(AicoSlave):
+    """Two-link horizontal robot of [A10] Sec. 5.1 (eqs 42-43) with geared DC motors and elastic strings.
+
+    Inputs: armature voltages ``v[1], v[2]`` (from the servo amplifiers) and ``load`` (a scale
+    of the string torque; 1 = as parametrised).  The strings act while
+    ``load_on_time <= t < load_off_time`` (negative ``load_on_time``: never; negative
+    ``load_off_time``: until the end), evaluated at the start of each step: the varying-load
+    experiment of [A10] Sec. 5.3.  Outputs are state outputs.  Model and parameter sources in
+    :mod:`plants.lffc_arm` and ``plant_models.md`` 6.2; RK4 with ``substeps`` per step.
+    """
+
+    description = ("Two-link horizontal robot (Ali et al. 2010 eqs 42-43) with geared DC motors, elastic-string "
+                   "load switchable in time, +-60 deg stop on the primary link; RK4 with held voltages")
+    default_step_size = 1e-2
+    default_stop_time = 60.0
+
+    def define(self):
+        d = ArmParameters()
+        self.parameter("L1", d.L1, "m", "length of the primary link (paper: 0.30)", low=0.0, low_open=True)
+        self.parameter("L2", d.L2, "m", "length of the secondary link (paper: 0.19)", low=0.0, low_open=True)
+        self.parameter("m1", d.m1, "kg", "mass of link 1", low=0.0)
+        self.parameter("Lc1", d.Lc1, "m", "joint 1 to centre of mass of link 1", low=0.0)
+        self.parameter("I1", d.I1, "kg.m2", "inertia of link 1 about its centre of mass", low=0.0)
+        self.parameter("m_e", d.m_e, "kg", "elbow motor + potentiometer, point mass at L1", low=0.0)
+        self.parameter("m2", d.m2, "kg", "mass of link 2", low=0.0)
+        self.parameter("Lc2", d.Lc2, "m", "joint 2 to centre of mass of link 2", low=0.0)
+        self.parameter("I2", d.I2, "kg.m2", "inertia of link 2 about its centre of mass", low=0.0)
+        self.parameter_vector("Jm", d.Jm, "kg.m2", "reflected rotor inertia of motor i (output side)", low=0.0)
+        self.parameter_vector("F", d.F, "N.m.s/rad", "viscous friction of joint i", low=0.0)
+        self.parameter_vector("Ke", d.Ke, "V.s/rad", "motor constant of motor i, output side (Kt = Ke)",
+                              low=0.0, low_open=True)
+        self.parameter_vector("R", d.R, "Ohm", "armature resistance of motor i", low=0.0, low_open=True)
+        self.parameter_vector("k", d.k, "N.m/rad", "linear stiffness of the strings on joint i", low=0.0)
+        self.parameter_vector("k3", d.k3, "N.m/rad", "cubic stiffness of the strings on joint i (N m/rad^3)",
+                              low=0.0)
+        self.parameter_vector("theta_max", [60.0, 180.0], "deg", "joint stop at +-theta_max", low=0.0,
+                              low_open=True)
+        self.parameter_vector("theta0", [0.0, 0.0], "deg", "initial joint angle")
+        self.parameter("load_on_time", 0.0, "s", "strings attached from this time (negative: never)")
+        self.parameter("load_off_time", -1.0, "s", "strings detached from this time (negative: never)")
+        self.parameter("substeps", 10, "1", "RK4 substeps per communication step", low=1, high=10000)
+        self.input_vector("v", 2, "V", "armature voltage of motor i")
+        self.input("load", 1.0, "1", "scale of the string torque (1: as parametrised)")
+        self.output_vector("theta", 2, "rad", "joint angle theta_i", depends=())
+        self.output_vector("omega", 2, "rad/s", "joint velocity", depends=())
+        self.output_vector("current", 2, "A", "armature current at the end of the step", depends=())
+        self.output_vector("tau_s", 2, "N.m", "string torque on joint i", depends=())
+        self.output("load_active", "1", "1 while the strings are attached", depends=())
+
+    def validate(self):
+        p = []
+        for i in range(2):
+            if abs(self.theta0[i]) > self.theta_max[i]:
+                p.append(f"invalid parameters: theta0[{i + 1}] = {self.theta0[i]} deg is beyond the stop "
+                         f"theta_max[{i + 1}] = {self.theta_max[i]} deg")
+        return p
+
+    def _par(self):
+        return ArmParameters(self.L1, self.L2, self.m1, self.Lc1, self.I1, self.m_e, self.m2, self.Lc2, self.I2,
+                             self.Jm, self.F, self.Ke, self.R, self.k, self.k3, np.radians(self.theta_max))
+
+    def _load_factor(self, t):
+        on = self.load_on_time >= 0 and t >= self.load_on_time - 1e-9 and not (
+            self.load_off_time >= 0 and t >= self.load_off_time - 1e-9)
+        return (1.0 if on else 0.0)
+
+    def _publish(self, lam):
+        x = self.model.x
+        self.theta[:] = x[:2]
+        self.omega[:] = x[2:]
+        self.current[:] = self.model.current
+        p = self.model.p
+        self.tau_s[:] = [lam * self.load * (p.k[i] * x[i] + p.k3[i] * x[i] ** 3) for i in range(2)]
+        self.load_active = lam
+
+    def setup(self):
+        th = np.radians(self.theta0)
+        self.model = ArmCore(self._par(), self.substeps, (th[0], th[1], 0.0, 0.0))
+        self._publish(self._load_factor(self._time))
+
+    def step(self, t, h):
+        lam = self._load_factor(t)
+        self.model.step(self.v, h, lam * self.load)
+        self._publish(self._load_factor(t + h))
+
+
+class Kinematics(AicoSlave):
+    """Inverse and forward kinematics of the two-link robot ([A10] eqs 44-48).
+
+    ``theta_d`` from the end-effector target ``(x_d, y_d)`` (eqs 44-46, with our reading of
+    eq. 46: ``theta2 = gamma - pi``, see :func:`plants.lffc_arm.inverse_kinematics`); a target
+    outside the workspace (out of reach, or ``|theta1| > theta1_max``) stops the run with an
+    error naming it.  ``x_eff, y_eff`` from the joint angles ``theta`` (eqs 47-48).
+    """
+
+    description = ("Two-link kinematics (Ali et al. 2010 eqs 44-48): end-effector target -> joint set-points, "
+                   "joint angles -> end-effector position; error outside the workspace")
+    default_step_size = 1e-2
+    default_stop_time = 60.0
+
+    def define(self):
+        self.parameter("L1", 0.30, "m", "length of the primary link", low=0.0, low_open=True)
+        self.parameter("L2", 0.19, "m", "length of the secondary link", low=0.0, low_open=True)
+        self.parameter("theta1_max", 60.0, "deg", "limit of the primary link", low=0.0, low_open=True, high=180.0)
+        self.parameter("theta2_max", 180.0, "deg", "limit of the secondary link", low=0.0, low_open=True,
+                       high=180.0)
+        self.input("x_d", 0.35, "m", "end-effector target x")
+        self.input("y_d", -0.1, "m", "end-effector target y")
+        self.input_vector("theta", 2, "rad", "joint angle")
+        self.output_vector("theta_d", 2, "rad", "joint set-point for the target", depends=("x_d", "y_d"))
+        self.output("x_eff", "m", "end-effector x of the joint angles", depends=("theta[1]", "theta[2]"))
+        self.output("y_eff", "m", "end-effector y of the joint angles", depends=("theta[1]", "theta[2]"))
+
+    def _compute(self):
+        th = inverse_kinematics(self.x_d, self.y_d, self.L1, self.L2, math.radians(self.theta1_max),
+                                math.radians(self.theta2_max))
+        self.theta_d[:] = th
+        self.x_eff, self.y_eff = forward_kinematics(self.theta[0], self.theta[1], self.L1, self.L2)
+
+    def setup(self):
+        self.model = None
+        self._compute()
+
+    def step(self, t, h):
+        self._compute()
+
+
+__all__ = ["HeatExchangerHammerstein", "HeatExchangerHammersteinDirect", "HeatExchangerSetpoints", "TwoLinkArm",
+           "Kinematics", "ModelError"]
