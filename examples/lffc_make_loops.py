@@ -165,8 +165,9 @@ def heatex(name, lffc_params=None, title="", header=""):
                   ("pid.u[1]", "lffc.u_fb[1]"), ("pid.u[2]", "lffc.u_fb[2]"),
                   ("lffc.u[1]", "plant.u[1]"), ("lffc.u[2]", "plant.u[2]")]
         control = "lffc.u"
-        panels = ['<aico:Panel label="learning rate mu(t) and eq. 38 bound">',
-                  '  <aico:Signal name="lffc.mu_t" label="mu(t)"/>', '</aico:Panel>',
+        panels = ['<aico:Panel label="learning rate and eq. 35 loop gain">',
+                  '  <aico:Signal name="lffc.mu_t" label="mu(t)"/>',
+                  '  <aico:Signal name="lffc.loop_gain" label="|1 - mu |y\'||"/>', '</aico:Panel>',
                   '<aico:Panel label="model error Y - Y_m">', '  <aico:Signal name="lffc.err[1]" label="err 1"/>',
                   '  <aico:Signal name="lffc.err[2]" label="err 2"/>', '</aico:Panel>',
                   '<aico:Panel label="feedforward U_ff">', '  <aico:Signal name="lffc.u_ff[1]" label="u_ff 1"/>',
