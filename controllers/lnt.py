@@ -39,7 +39,9 @@ Algebra the code does *not* use but the tests check: (6) gives
 ``alpha sum_i w1_ji(k) x_N(k-i+1) = atanh(S_j(k-1))``, so ``S_j(k) =
 S_j(k-1)`` (the hidden layer never changes) and ``u_N(k) = delta_N(k)``
 exactly (Lemma 1, eq. 8).  The excitation ``x``, the slope ``alpha`` and the
-initial weights cancel out of the output.  The implementation nevertheless
+initial weights cancel out of the update; they act on the controller only
+through the networks' outputs before the first update (the state at k = -1,
+below).  The implementation nevertheless
 runs the network and both updates; the identities then hold to rounding,
 which is what the tests measure.
 
