@@ -344,18 +344,41 @@ class AicoSlave(Fmi2Slave):
         if problems:
             for p in problems:
                 self.log(f"[{self.instance_name}] {p}", Fmi2Status.error)
+            self._before_raising()
             raise ValueError("; ".join(problems))
         try:
             self.setup()
         except ModelError as e:
             self.log(f"[{self.instance_name}] initialisation failed: {e}", Fmi2Status.error)
+            self._before_raising()
             raise
         except Exception:
             self.log(f"[{self.instance_name}] initialisation failed:\n{traceback.format_exc()}",
                      Fmi2Status.error)
+            self._before_raising()
             raise
         self._drain_warnings()
         del self.get_real  # back to the plain class method: no per-call check afterwards
+
+    def _before_raising(self) -> None:
+        """Make the exception that follows safe for any importer.
+
+        pythonfmu 0.7 turns an exception escaping a callback into fmi2Fatal and
+        releases its three references (class, instance, log queue) right away;
+        ``fmi2FreeInstance`` later releases them a second time.  Each release of
+        a reference it never took would free live objects and corrupt the
+        importer's heap (seen as crashes in libcosim, ecos and fmpy hosts).  So
+        before raising, the FMU adds one reference to each of the three, which
+        exactly pays for the second release: with the importer freeing the
+        instance, everything is freed once; without, it leaks a few objects.
+        """
+        import ctypes
+
+        if getattr(self, "_refs_donated", False):
+            return
+        self._refs_donated = True
+        for obj in (type(self), self, self.log_queue):
+            ctypes.pythonapi.Py_IncRef(ctypes.py_object(obj))
 
     def do_step(self, current_time: float, step_size: float) -> bool:
         self._time = current_time

@@ -93,8 +93,9 @@ class Instance:
         self.alive = True
         # After fmi2Fatal an instance must not be called again (FMI 2.0, 2.1.3).  With
         # pythonfmu 0.7 this is not only a rule: its exception path has already released
-        # the Python objects, and fmi2FreeInstance would release them a second time and
-        # corrupt the interpreter's heap.  A fatal instance is abandoned, not freed.
+        # the Python objects, and fmi2FreeInstance releases them a second time (our own
+        # FMUs pay for that, see AicoSlave._before_raising; third-party ones may not).
+        # A fatal instance is abandoned, not freed.
         self.fatal = False
         f = self.fmu._functions
         self.raw_set_real = f["fmi2SetReal"]

@@ -117,3 +117,45 @@ def test_serialized_fmu_state_restores_numpy_state_exactly(open_fmu):
         again.append(fmu.getReal(xs))
     assert np.array_equal(later, again)
     assert np.ptp(np.array(later)[:, 0]) > 0.1
+
+
+def test_freeing_an_instance_after_a_fatal_parameter_error_is_safe(test_build, tmp_path):
+    """pythonfmu 0.7 releases its references twice after an exception; the facade pays for it.
+
+    Without the facade's extra references this loop corrupts the heap within a
+    few iterations (a segmentation fault), as it did inside libcosim and ecos.
+    """
+    import shutil
+    import subprocess
+    import sys
+    import textwrap
+
+    shutil.copy(test_build.fmus["TestRanged"], tmp_path / "TestRanged.fmu")
+    code = textwrap.dedent('''
+        import gc
+        from fmpy import extract, read_model_description
+        from fmpy.fmi1 import FMICallException
+        from fmpy.fmi2 import FMU2Slave
+        md = read_model_description("TestRanged.fmu")
+        d = extract("TestRanged.fmu")
+        vr = {v.name: v.valueReference for v in md.modelVariables}
+        fatal = 0
+        for i in range(150):
+            f = FMU2Slave(guid=md.guid, unzipDirectory=d, modelIdentifier="TestRanged", instanceName=f"r{i}")
+            f.instantiate(); f.setupExperiment(startTime=0.0); f.enterInitializationMode()
+            f.setReal([vr["a"]], [0.0])
+            try:
+                f.exitInitializationMode()
+            except FMICallException as e:
+                fatal += e.status == 4
+            try:
+                f.terminate()
+            except FMICallException:
+                pass
+            f.freeInstance()
+            gc.collect()
+        print(fatal)
+        ''')
+    r = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr[-2000:]
+    assert r.stdout.strip() == "150"
