@@ -36,6 +36,12 @@ def open_fmu(test_build, tmp_path):
 
     MESSAGES.clear()
     yield make
+    for fmu in opened:          # free every instance (safe after fatal too, see the last test)
+        for call in (fmu.terminate, fmu.freeInstance):
+            try:
+                call()
+            except FMICallException:
+                pass
 
 
 def test_parameter_out_of_range_is_an_fmi_error_naming_it(open_fmu):
