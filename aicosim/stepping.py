@@ -341,7 +341,7 @@ class Execution:
             if interrupted is not None and interrupted():
                 raise KeyboardInterrupt
 
-    def _run_gauss_seidel(self, stop: int) -> None:
+    def _run_gauss_seidel(self, stop: int, pace=None) -> None:
         plans = [self._plans[n] for n in self.order]
         multirate = any(p.m > 1 for p in plans)
         rows = [(p.m, p.copies, p.tcopies, p.inst.raw_set_real, p.inst.raw_do_step, p.inst.raw_get_real,
@@ -373,9 +373,11 @@ class Execution:
                     self._fail_call(p, "fmi2GetReal", t, st)
             k += 1
             rec.sample(k)
+            if pace is not None:
+                pace(k)
         self.tick = k
 
-    def _run_jacobi(self, stop: int) -> None:
+    def _run_jacobi(self, stop: int, pace=None) -> None:
         plans = [self._plans[n] for n in self.order]
         groups = self._jacobi_groups(plans)
         # slow_outputs="end" (libcosim): a component with multiple m publishes its outputs when
@@ -412,6 +414,8 @@ class Execution:
                     for d, s, f, o in tcopies:
                         bus[d] = f * bus[s] + o
             k = k1
+            if pace is not None:
+                pace(k)
         self.tick = k
 
     def _jacobi_groups(self, plans):
@@ -431,19 +435,20 @@ class Execution:
         rt = self.real_time
         if rt.steps == 0:
             self._rt_origin = _time.perf_counter() - (self.tick * self.h) / factor
-        run = self._run_jacobi if jacobi else self._run_gauss_seidel
-        while self.tick < stop:
-            k = self.tick
-            run(k + 1)
-            deadline = self._rt_origin + ((k + 1) * self.h) / factor
-            now = _time.perf_counter()
-            late = now - deadline
+        origin, h, clock, sleep = self._rt_origin, self.h, _time.perf_counter, _time.sleep
+
+        def pace(k1: int) -> None:
+            """After the step that ends at tick k1: wait for its deadline, or count an overrun."""
+            late = clock() - (origin + (k1 * h) / factor)
             rt.steps += 1
             if late > 0:
                 rt.overruns += 1
-                rt.max_late = max(rt.max_late, late)
+                if late > rt.max_late:
+                    rt.max_late = late
             else:
-                _time.sleep(-late)
+                sleep(-late)
+
+        (self._run_jacobi if jacobi else self._run_gauss_seidel)(stop, pace)
         rt.wall = _time.perf_counter() - self._rt_origin
 
     def _fail_call(self, p: _Plan, function: str, t: float, status: int):
