@@ -89,8 +89,6 @@ class HeatingProcess(AicoSlave):
         p = []
         if not self.u_max > self.u_min:
             p.append(f"invalid parameters: u_max = {self.u_max} must be > u_min = {self.u_min}")
-        if self.tau1 == self.tau2:
-            p.append("invalid parameters: tau1 must differ from tau2")
         return p
 
     def setup(self):
