@@ -297,6 +297,19 @@ def test_sweep_of_the_inverse_order_p_on_the_heating_process(project_build):
     assert res[2][0] > 1.15 * res[9][0]                    # measured 1.23x: too few taps do cost tracking
 
 
+def test_jacobi_adds_one_sample_to_the_plant_delay(project_build):
+    # Jacobi (libcosim's algorithm) delays imc.u -> plant.u by one sample: the controller must then be told
+    # d = 2; with the Gauss-Seidel d = 1 the identified model is wrong
+    ssp = project_build.ssps["imc_nmp_sim"]
+    errs = {}
+    for d in (1, 2):
+        r = simulate(ssp, algorithm="jacobi", overrides=[f"imc.d={d}", "imc.plant_known=false", "imc.diag_every=0"],
+                     record=["imc.a[*]", "imc.b[*]"])
+        errs[d] = np.max(np.abs(estimates(r)[-1] - TRUE))
+    assert errs[2] < 1e-3                         # measured 5.3e-5
+    assert errs[1] > 0.5                          # measured 1.03 (b0 estimated -0.03)
+
+
 # ------------------------------------------------------------------ interface, errors, reproducibility
 def test_bad_parameters_are_fmi_errors_naming_them(project_build):
     ssp = project_build.ssps["imc_nmp_sim"]
