@@ -27,6 +27,18 @@ N_RBF_MAX = 8
 NY_MAX = 3
 
 
+def nominal(h: float) -> float:
+    """The sample time, rounded to 1e-12 s.
+
+    Importers that count time in integer nanoseconds (libcosim) pass ``h`` as the difference of
+    two double time points, which varies in its last bits from step to step; a discrete
+    controller's sample time is nominal, and the U-model loops amplify a one-ulp difference
+    (the Newton-Raphson root choice is discontinuous), so the same SSP would not give the same
+    results in every importer without this.
+    """
+    return round(h, 12)
+
+
 def _channels(slave, n=P_MAX, unit="1"):
     slave.input_vector("r", n, unit, "set-point r_i(t)")
     slave.input_vector("y", n, unit, "measured output y_i(t)")
@@ -237,7 +249,7 @@ class PIDController(AicoSlave):
 
     def step(self, t, h):
         p = self.p
-        self.u[:p] = self.u0[:p] + self.model.step(self.r[:p], self.y[:p], h)
+        self.u[:p] = self.u0[:p] + self.model.step(self.r[:p], self.y[:p], nominal(h))
         self.e[:p] = self.model.e
 
 
@@ -281,7 +293,7 @@ class NonlinearPIDController(AicoSlave):
 
     def step(self, t, h):
         p = self.p
-        self.u[:p] = self.model.step(self.r[:p], self.y[:p], h)
+        self.u[:p] = self.model.step(self.r[:p], self.y[:p], nominal(h))
 
 
 class AdaptivePDController(AicoSlave):
@@ -330,5 +342,5 @@ class AdaptivePDController(AicoSlave):
         self.a_J[:p], self.a_b[:p], self.a_k[:p], self.a_d[:p] = m.a[:, 0], m.a[:, 1], m.a[:, 2], m.a[:, 3]
 
     def step(self, t, h):
-        self.model.step(self.r[:self.p], self.y[:self.p], h)
+        self.model.step(self.r[:self.p], self.y[:self.p], nominal(h))
         self._publish()

@@ -77,7 +77,7 @@ def ssd(name, description, header, comps, connections, stop, plot):
         out.append("        </ssd:Connectors>")
         if c.params:
             out.append("        <ssd:ParameterBindings><ssd:ParameterBinding><ssd:ParameterValues>")
-            out.append(f'          <ssv:ParameterSet version="1.0" name="{c.name}"><ssv:Parameters>')
+            out.append('          <ssv:ParameterSet version="1.0" name="default"><ssv:Parameters>')
             for k, v in c.params.items():
                 out.append(f'            <ssv:Parameter name="{k}">{_value(v)}</ssv:Parameter>')
             out.append("          </ssv:Parameters></ssv:ParameterSet>")
