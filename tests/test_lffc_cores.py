@@ -57,8 +57,8 @@ def test_newton_raphson_solves_whenever_a_solution_exists_in_range(p):
         assert np.all(U >= lo) and np.all(U <= hi)
         assert np.max(np.abs(_F(A, a0, U) - R)) <= 1e-10       # independent residual
         iters.append(it)
-    # measured mean iterations (p = 1, 2, 3): about 5, 9, 25 from a random start
-    assert np.mean(iters) < {1: 10, 2: 16, 3: 45}[p]
+    # measured mean iterations (p = 1, 2, 3): 5.0, 8.9, 11.0 from a random start
+    assert np.mean(iters) < {1: 7, 2: 12, 3: 15}[p]
 
 
 def test_newton_raphson_warm_start_converges_quadratically():
@@ -275,8 +275,8 @@ def test_kinematics_round_trip_inside_the_workspace_to_1e_12():
             x2, y2 = forward_kinematics(a1, a2, L1, L2)
             worst_pos = max(worst_pos, math.hypot(x2 - x, y2 - y))
             worst_ang = max(worst_ang, abs(a1 - th1), abs(a2 - th2))
-    assert worst_pos <= 1e-12                     # measured 1.1e-16
-    assert worst_ang <= 1e-7                      # acos near the stretched/folded poses
+    assert worst_pos <= 1e-12                     # measured 2.1e-13 m
+    assert worst_ang <= 1e-10                     # measured 5.5e-13 rad (grid 1e-3 rad off the singular poses)
 
 
 @pytest.mark.parametrize("target, why", [((0.6, 0.0), "distance from the base"), ((0.05, 0.0), "distance"),
