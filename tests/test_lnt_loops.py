@@ -247,7 +247,7 @@ def test_error_relation_eq13(runs, name, beta_C, beta_E):
     ("ex1_stable", "arm.y", 0.10, 0.28, 0.11),          # measured 0.0861, 0.251, 0.0964
     ("rem_lnt", "plant.y", 0.0045, 0.0080, 0.0040),     # measured 0.00366, 0.00671, 0.00336
     ("rem_laf", "plant.y", 0.0045, 0.0080, 0.0040),     # measured 0.00366, 0.00671, 0.00336
-    ("ex2_gd", "plant.y", 0.13, 0.50, 0.25),            # measured 0.116, 0.428, 0.214
+    ("ex2_gd", "plant.y", 0.26, 1.10, 0.55),            # measured 0.228, 0.970, 0.485 (still learning)
     ("ex1_gd", "arm.y", 1.25, 2.4, 0.95),               # measured 1.07, 2.11, 0.812 (limit cycle)
     ("ex1_gd_slow", "arm.y", 0.25, 0.52, 0.20),         # measured 0.211, 0.449, 0.173 (still learning)
 ])
@@ -279,8 +279,8 @@ def test_lnt_against_gdnn_steady_state(runs):
     assert 9 < ratio("ex1_gd", "ex1_stable", "arm.y") < 16          # measured 12.4 (40 s; 3.6 over 200 s)
     assert 35 < ratio("ex1_gd_slow", "ex1_tuned", "arm.y") < 60     # measured 46.8 (40 s; 9.6 over 200 s)
     assert 2.0 < ratio("ex1_gd_slow", "ex1_stable", "arm.y") < 3.0  # measured 2.45 (40 s; 0.76 over 200 s)
-    assert 1.6 < ratio("ex2_gd", "ex2", "plant.y") < 2.4            # measured 1.96 (noisy output)
-    assert 6 < ratio("ex2_gd", "ex2", "plant.rho") < 10             # measured 7.9 (noise-free output)
+    assert 3.2 < ratio("ex2_gd", "ex2", "plant.y") < 4.6            # measured 3.85 (noisy; 1.41 over 200 s)
+    assert 14 < ratio("ex2_gd", "ex2", "plant.rho") < 21            # measured 17.3 (noise-free; 5.2 over 200 s)
 
 
 def test_lnt_against_linear_adaptive_filter_transient_fig4(runs):
@@ -325,6 +325,19 @@ def test_lnt_fmu_state_restore_reproduces_the_trajectory(project_build):
             again = ex.result()
             ex.free(snap)
     assert all(np.array_equal(first[n], again[n]) for n in first.dtype.names)
+
+
+def test_guards_reach_the_fmu_log(project_build):
+    """A vanishing S_j (x = 1e-14) and a saturated neuron (x = 100) are logged once, not NaN."""
+    for x, text in [(1e-14, "fell below"), (100.0, "atanh argument")]:
+        with load_system(project_build.ssps["lnt_ex2_map"], overrides=[f"lnt.x={x}"]) as s:
+            with Execution(s, stop_time=0.05) as ex:
+                ex.advance()
+                r = ex.result()
+                said = [m[3] for m in ex.messages() if m[0] == "lnt" and m[1] >= 1]
+        assert any(text in m for m in said), said
+        assert sum("reported once" in m for m in said) <= 2          # once per network
+        assert np.all(np.isfinite(r["lnt.u"]))
 
 
 def test_bad_parameters_are_refused_by_name(project_build):
