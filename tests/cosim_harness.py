@@ -114,6 +114,9 @@ def compare_with_libcosim(ssp: Path, rtol: float = 1e-12, stop_time: float | Non
 #   and the command-line run - the C/C++ host, with libpython preloaded because
 #   pythonfmu's Linux binary does not link it - is compared to the CSV's
 #   precision.
+# * the command-line host can abort at exit ("corrupted double-linked list" in
+#   OpenBLAS's thread shutdown, after the FMU libraries are unloaded; seen on
+#   gdnn_ex2_map, depends on heap layout): it runs with OPENBLAS_NUM_THREADS=1.
 
 
 def ecos_run(ssp: Path, step: float, stop: float, variables: list[tuple[str, str]]):
@@ -160,6 +163,7 @@ def ecos_cli_run(ssp: Path, step: float, stop: float, workdir: Path) -> np.ndarr
 
     env = dict(os.environ, LD_PRELOAD=libpython(),
                PATH=os.path.dirname(sys.executable) + os.pathsep + os.environ.get("PATH", ""))
+    env.setdefault("OPENBLAS_NUM_THREADS", "1")
     cmd = [str(ecos_binary()), "simulate", "--path", str(ssp), "--stopTime", repr(stop), "--stepSize", repr(step),
            "--parameterSet", "default", "--logLevel", "warn"]
     r = subprocess.run(cmd, cwd=workdir, env=env, capture_output=True, text=True, timeout=600)
