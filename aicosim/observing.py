@@ -86,10 +86,12 @@ class Recorder:
         self.fill = 0
         return bad
 
-    def result(self, start: float, step: float) -> np.ndarray:
+    def result(self, t0, hn, den: float = 1.0) -> np.ndarray:
+        """The rows so far; the time of tick k is ``(t0 + k*hn) / den`` (see stepping's clock)."""
         dtype = [("time", np.float64)] + [(n, np.float64) for n in self.names]
         out = np.empty(self.rows, dtype=dtype)
-        out["time"] = start + self.data_ticks[:self.rows] * step
+        ticks = self.data_ticks[:self.rows]
+        out["time"] = (t0 + ticks * hn) / den if den != 1.0 else t0 + ticks * hn
         for j, n in enumerate(self.names):
             out[n] = self.data[:self.rows, j]
         return out

@@ -2,8 +2,11 @@
 
 Semantics (design principle 5):
 
-* **Fixed communication step, integer time.**  Time is ``start + tick * h``
-  for an integer ``tick``: no drift from adding floats.  A component with
+* **Fixed communication step, integer time.**  Time is a function of an
+  integer ``tick``, no drift from adding floats: ``(start_ns + tick * h_ns) / 1e9``
+  when start and step are whole nanoseconds (libcosim's representation), else
+  ``start + tick * h``.  The step size passed to ``fmi2DoStep`` is
+  ``time(tick + m) - time(tick)``, so that every step ends exactly on the grid.  A component with
   step-size hint ``m * h`` (OSP ``StepSizeHint``) steps at ticks that are
   multiples of ``m`` with step size ``m * h``.
 * **Gauss-Seidel** (default): components step in the order of
@@ -115,10 +118,14 @@ class Execution:
 
     def __init__(self, system: SystemSpec, *, algorithm: str = "gauss-seidel",
                  start_time: float | None = None, stop_time: float | None = None,
-                 step_size: float | None = None, record: list[str] | None = None, slow_outputs: str = "end"):
+                 step_size: float | None = None, record: list[str] | None = None, slow_outputs: str = "end",
+                 clock: str = "grid"):
         if slow_outputs not in ("end", "start"):
             raise UserError(f"slow_outputs must be 'end' or 'start' (got {slow_outputs!r})")
+        if clock not in ("grid", "accumulate"):
+            raise UserError(f"clock must be 'grid' or 'accumulate' (got {clock!r})")
         self.slow_outputs = slow_outputs
+        self.clock = clock
         if algorithm not in ALGORITHMS:
             raise UserError(f"unknown algorithm {algorithm!r} (choose {' or '.join(ALGORITHMS)})")
         self.system = system
@@ -133,6 +140,17 @@ class Execution:
                             "give --step-size")
         self.stop, self.h = float(stop), float(step)
         self.n_steps, self.multiples = check_timing(system, self.start, self.stop, self.h)
+        # Time of tick k is (t0 + k*hn) / den.  When start and step are whole nanoseconds this is
+        # libcosim's representation (integer ns converted by division), so an FMU sees bit-identical
+        # times and step sizes in both masters; otherwise plain start + k*h.
+        h_ns, t0_ns = round(self.h * 1e9), round(self.start * 1e9)
+        if h_ns > 0 and h_ns / 1e9 == self.h and t0_ns / 1e9 == self.start:
+            self._t0, self._hn, self._den = t0_ns, h_ns, 1e9
+        else:
+            self._t0, self._hn, self._den = self.start, self.h, 1.0
+        # clock="accumulate" reproduces masters that add the step to a float time (ecos):
+        # t_k+1 = t_k + h, and a component with multiple m steps with m*h.
+        self._tacc = self.start
         self.order = (gauss_seidel_order(system).names if algorithm == "gauss-seidel"
                       else [c.name for c in system.components])
         self.tick = 0
@@ -209,9 +227,13 @@ class Execution:
         m = self.multiples[c.name]
         in0 = self.index[(c.name, ins[0])] if ins else 0
         out0 = self.index[(c.name, outs[0])] if outs else 0
-        return _Plan(c.name, inst, m, m * self.h, tuple(copies), tuple(tcopies),
+        return _Plan(c.name, inst, m, (m * self._hn) / self._den, tuple(copies), tuple(tcopies),
                      len(ins), vr_array([c.variables[n].valueReference for n in ins]), self._ptr(in0),
                      len(outs), vr_array([c.variables[n].valueReference for n in outs]), self._ptr(out0))
+
+    def time_of(self, tick: int) -> float:
+        """Simulation time of a tick (see the clock in ``__init__``)."""
+        return (self._t0 + tick * self._hn) / self._den
 
     # ---------------------------------------------------------- failures
     def _fail(self, message: str, *, time: float, component: str | None = None, variable: str | None = None):
@@ -220,11 +242,11 @@ class Execution:
         if bad is not None:
             raise self._nonfinite(bad, later=f"then: {message}")
         raise SimulationError(message, time=time, component=component, variable=variable,
-                              result=self.recorder.result(self.start, self.h))
+                              result=self.recorder.result(self._t0, self._hn, self._den))
 
     def _nonfinite(self, bad, later: str | None = None) -> SimulationError:
         row_tick, column, value = bad
-        t = self.start + row_tick * self.h
+        t = self.time_of(row_tick)
         name = self._names_of_column.get(column, f"column {column}")
         comp, _, var = name.partition(".")
         msg = (f"{name} became {value} at t = {t:.9g} s (tick {row_tick}); the run stopped there. "
@@ -232,7 +254,7 @@ class Execution:
         if later:
             msg += f" ({later})"
         return SimulationError(msg, time=t, component=comp, variable=var,
-                               result=self.recorder.result(self.start, self.h))
+                               result=self.recorder.result(self._t0, self._hn, self._den))
 
     def _call_failed(self, e: FMUCallFailed, t: float):
         return f"component {e.instance.name!r} ({e.instance.spec.model_name}) at t = {t:.9g} s: {e}"
@@ -343,20 +365,27 @@ class Execution:
 
     def _run_gauss_seidel(self, stop: int, pace=None) -> None:
         plans = [self._plans[n] for n in self.order]
+        t0, hn, den = self._t0, self._hn, self._den
         multirate = any(p.m > 1 for p in plans)
         rows = [(p.m, p.copies, p.tcopies, p.inst.raw_set_real, p.inst.raw_do_step, p.inst.raw_get_real,
-                 p.inst.component, p.n_in, p.in_vr, p.in_ptr, p.h, p.n_out, p.out_vr, p.out_ptr, p)
+                 p.inst.component, p.n_in, p.in_vr, p.in_ptr, p.m * hn, p.n_out, p.out_vr, p.out_ptr, p)
                 for p in plans]
         bus = self.bus
         rec = self.recorder
-        t0, h = self.start, self.h
+        acc, h, tacc = self.clock == "accumulate", self.h, self._tacc
         k = self.tick
         while k < stop:
-            t = t0 + k * h
+            tk = t0 + k * hn
+            if acc:
+                t, tacc = tacc, tacc + h
+            else:
+                t = tk / den
             for (m, copies, tcopies, set_real, do_step, get_real, comp, n_in, in_vr, in_ptr,
-                 hc, n_out, out_vr, out_ptr, p) in rows:
+                 mhn, n_out, out_vr, out_ptr, p) in rows:
                 if multirate and k % m:
                     continue
+                # the step ends exactly on the grid: t + hc == time(k + m) (libcosim does the same)
+                hc = m * h if acc else (tk + mhn) / den - t
                 for d, s in copies:
                     bus[d] = bus[s]
                 if tcopies:
@@ -376,6 +405,7 @@ class Execution:
             if pace is not None:
                 pace(k)
         self.tick = k
+        self._tacc = tacc
 
     def _run_jacobi(self, stop: int, pace=None) -> None:
         plans = [self._plans[n] for n in self.order]
@@ -385,17 +415,23 @@ class Execution:
         at_start = self.slow_outputs == "start"
         bus = self.bus
         rec = self.recorder
-        t0, h = self.start, self.h
+        t0, hn, den = self._t0, self._hn, self._den
+        acc, h, tacc = self.clock == "accumulate", self.h, self._tacc
         k = self.tick
         while k < stop:
-            t = t0 + k * h
+            tk = t0 + k * hn
+            if acc:
+                t, tacc = tacc, tacc + h
+            else:
+                t = tk / den
             for p in plans:
                 if k % p.m == 0:
                     inst = p.inst
                     if p.n_in and (st := inst.raw_set_real(inst.component, p.in_vr, p.n_in, p.in_ptr)) > 1:
                         self.tick = k
                         self._fail_call(p, "fmi2SetReal", t, st)
-                    if (st := inst.raw_do_step(inst.component, t, p.h, 1)) > 1:
+                    hc = p.m * h if acc else (tk + p.m * hn) / den - t
+                    if (st := inst.raw_do_step(inst.component, t, hc, 1)) > 1:
                         self.tick = k
                         self._fail_call(p, "fmi2DoStep", t, st)
             k1 = k + 1
@@ -417,6 +453,7 @@ class Execution:
             if pace is not None:
                 pace(k)
         self.tick = k
+        self._tacc = tacc
 
     def _jacobi_groups(self, plans):
         by_l: dict[int, tuple[list, list]] = {}
@@ -491,7 +528,7 @@ class Execution:
         bad = self.recorder.flush()
         if bad is not None:
             raise self._nonfinite(bad)
-        return self.recorder.result(self.start, self.h)
+        return self.recorder.result(self._t0, self._hn, self._den)
 
     def messages(self) -> list[tuple[str, int, str, str]]:
         return list(self.sink.messages)

@@ -107,6 +107,13 @@ def compare_with_libcosim(ssp: Path, rtol: float = 1e-12, stop_time: float | Non
 # * a slow component's outputs are visible right after it steps, not when its
 #   interval ends as in libcosim: compare with our Jacobi run with
 #   ``slow_outputs="start"`` (identical for single-rate loops);
+# * its time is a float sum, t_k+1 = t_k + h (libcosim's and ours come from an
+#   integer tick): an FMU sees times that differ in the last bits, which a
+#   sensitive loop (Newton-Raphson decisions, an unstable plant) amplifies;
+#   compare with our Jacobi run with ``clock="accumulate"``;
+# * its parallel stepping (the default) crashes at exit with Python FMUs
+#   (heap corruption when the interpreter is finalised while its worker threads
+#   still hold thread states); the command-line run uses ``--noParallel``;
 # * inputs are reported after the transfer that follows a step (the value for
 #   the next step), so only outputs are compared;
 # * its command-line tool writes CSV with six decimals (``%f``), so the 1e-9
@@ -165,7 +172,7 @@ def ecos_cli_run(ssp: Path, step: float, stop: float, workdir: Path) -> np.ndarr
                PATH=os.path.dirname(sys.executable) + os.pathsep + os.environ.get("PATH", ""))
     env.setdefault("OPENBLAS_NUM_THREADS", "1")
     cmd = [str(ecos_binary()), "simulate", "--path", str(ssp), "--stopTime", repr(stop), "--stepSize", repr(step),
-           "--parameterSet", "default", "--logLevel", "warn"]
+           "--parameterSet", "default", "--logLevel", "warn", "--noParallel"]
     r = subprocess.run(cmd, cwd=workdir, env=env, capture_output=True, text=True, timeout=600)
     if r.returncode != 0:
         raise RuntimeError(f"ecos failed ({r.returncode}): {r.stdout[-2000:]} {r.stderr[-2000:]}")
@@ -187,7 +194,7 @@ def compare_with_ecos(ssp: Path, stop_time: float | None = None, rtol: float = 1
         outputs = [f"{c.name}.{n}" for c in system.components for n, k in c.connectors.items()
                    if k == "output" and c.variables[n].type == "Real"]
         with Execution(system, algorithm="jacobi", stop_time=stop_time, record=outputs,
-                       slow_outputs="start") as ex:
+                       slow_outputs="start", clock="accumulate") as ex:
             ex.advance()
             ours = ex.result()
             step, stop = ex.h, ex.stop
