@@ -6,7 +6,10 @@ Semantics (design principle 5):
   integer ``tick``, no drift from adding floats: ``(start_ns + tick * h_ns) / 1e9``
   when start and step are whole nanoseconds (libcosim's representation), else
   ``start + tick * h``.  The step size passed to ``fmi2DoStep`` is
-  ``time(tick + m) - time(tick)``, so that every step ends exactly on the grid.  A component with
+  ``time(tick + m) - time(tick)``, so that every step ends exactly on the grid.
+  Other importers count time differently in the last bits (fmpy: ``k*h``, ecos:
+  a float sum); ``clock="float"`` and ``clock="accumulate"`` reproduce them, so
+  that a loop that amplifies such differences can still be compared exactly.  A component with
   step-size hint ``m * h`` (OSP ``StepSizeHint``) steps at ticks that are
   multiples of ``m`` with step size ``m * h``.
 * **Gauss-Seidel** (default): components step in the order of
@@ -66,6 +69,8 @@ from aicosim.observing import Recorder
 from aicosim.ordering import gauss_seidel_order
 
 ALGORITHMS = ("gauss-seidel", "jacobi")
+#: how time is counted (see Execution): integer ns like libcosim, float k*h like fmpy, float sum like ecos
+CLOCKS = ("nanoseconds", "float", "accumulate")
 
 
 @dataclass
@@ -119,11 +124,11 @@ class Execution:
     def __init__(self, system: SystemSpec, *, algorithm: str = "gauss-seidel",
                  start_time: float | None = None, stop_time: float | None = None,
                  step_size: float | None = None, record: list[str] | None = None, slow_outputs: str = "end",
-                 clock: str = "grid"):
+                 clock: str = "nanoseconds"):
         if slow_outputs not in ("end", "start"):
             raise UserError(f"slow_outputs must be 'end' or 'start' (got {slow_outputs!r})")
-        if clock not in ("grid", "accumulate"):
-            raise UserError(f"clock must be 'grid' or 'accumulate' (got {clock!r})")
+        if clock not in CLOCKS:
+            raise UserError(f"clock must be one of {', '.join(CLOCKS)} (got {clock!r})")
         self.slow_outputs = slow_outputs
         self.clock = clock
         if algorithm not in ALGORITHMS:
@@ -140,11 +145,12 @@ class Execution:
                             "give --step-size")
         self.stop, self.h = float(stop), float(step)
         self.n_steps, self.multiples = check_timing(system, self.start, self.stop, self.h)
-        # Time of tick k is (t0 + k*hn) / den.  When start and step are whole nanoseconds this is
-        # libcosim's representation (integer ns converted by division), so an FMU sees bit-identical
-        # times and step sizes in both masters; otherwise plain start + k*h.
+        # Time of tick k is (t0 + k*hn) / den.  clock="nanoseconds" (default): when start and step
+        # are whole nanoseconds, libcosim's representation (integer ns converted by division), so an
+        # FMU sees bit-identical times and step sizes in both masters; otherwise, and with
+        # clock="float", start + k*h (fmpy's and its container FMU's).
         h_ns, t0_ns = round(self.h * 1e9), round(self.start * 1e9)
-        if h_ns > 0 and h_ns / 1e9 == self.h and t0_ns / 1e9 == self.start:
+        if clock == "nanoseconds" and h_ns > 0 and h_ns / 1e9 == self.h and t0_ns / 1e9 == self.start:
             self._t0, self._hn, self._den = t0_ns, h_ns, 1e9
         else:
             self._t0, self._hn, self._den = self.start, self.h, 1.0

@@ -93,7 +93,7 @@ def test_exported_container_fmu_equals_our_jacobi(built, where, loop, tmp_path):
 
     from aicosim.errors import UserError
     from aicosim.exporting import export_container
-    from aicosim.stepping import simulate
+    from aicosim.stepping import Execution
 
     ssp = built[(where, loop)]
     stop = _short_stop(ssp)
@@ -109,7 +109,9 @@ def test_exported_container_fmu_equals_our_jacobi(built, where, loop, tmp_path):
         step = system.step_size
     assert validate_fmu(str(out)) == []
     theirs = simulate_fmu(str(out), stop_time=stop, output_interval=step)
-    ours = simulate(ssp, algorithm="jacobi", stop_time=stop)
+    with load_system(ssp) as system, Execution(system, algorithm="jacobi", stop_time=stop, clock="float") as ex:
+        ex.advance()                       # fmpy and the container count time as k*h
+        ours = ex.result()
     names = theirs.dtype.names[1:]
     assert names
     for n in names:
