@@ -8,9 +8,14 @@ from __future__ import annotations
 
 import argparse
 import logging
+import os
 import sys
 import traceback
 from pathlib import Path
+
+# Before numpy is imported anywhere: one BLAS thread.  The models' matrices are tiny, and
+# OpenBLAS's thread pool was seen to corrupt the heap at exit next to Python FMUs.
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 from aicosim.errors import AicoError, SimulationError, UserError
 

@@ -6,7 +6,12 @@ project artefacts to ``fmus/`` (the same place ``aicosim build`` uses).
 """
 from __future__ import annotations
 
+import os
 import sys
+
+# One BLAS thread: the models' matrices are tiny, and OpenBLAS's thread pool shutting down after
+# FMU libraries were unloaded was seen to corrupt the heap at process exit.
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 from pathlib import Path
 
 import pytest
