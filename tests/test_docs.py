@@ -34,3 +34,20 @@ def test_fmu_documentation_is_generated_from_the_current_fmus(project_build):
     text = doc.read_text()
     for name in project_build.fmus:
         assert f"| `{name}` |" in text and f"### {name}" in text
+
+
+def test_main_job_command_works_shortened(tmp_path, project_build, capsys):
+    """The README's main-job command, with a shorter stop time, writes a CSV and a plot."""
+    import numpy as np
+    from fmpy.util import read_csv
+
+    from aicosim.cli import main
+
+    main_cmd, _ = _readme_commands()
+    m = re.search(r"aicosim run (\S+) --output (\S+\.csv) --plot (\S+\.png)", main_cmd)
+    csv_path, png = tmp_path / m.group(2), tmp_path / m.group(3)
+    assert main(["run", m.group(1), "--stop-time", "5", "--output", str(csv_path), "--plot", str(png), "-q"]) == 0
+    r = read_csv(str(csv_path))
+    assert len(r) == 5001 and np.isfinite(r["plant.y"]).all()
+    assert png.stat().st_size > 20_000
+    capsys.readouterr()
