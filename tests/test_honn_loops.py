@@ -174,29 +174,43 @@ def scalar_pair(project_build):
             simulate(project_build.ssps["honn_scalar"]))
 
 
-def test_section5_backstepping_against_honn_imc(scalar_pair):
+def test_section5_backstepping_against_honn_imc(scalar_pair, project_build):
     """Paper: MSE 0.145 (backstepping) vs 2.13 (HONN), HONN 'lesser once the plant is learned'.
 
-    Seed 1 (the loop's), measured: whole run 0.0051 vs 0.035.  The HONN-IMC tracks
-    much better than backstepping from 10 to 65 s (3.5e-5 vs 2.5e-3), then loses the
-    reference for 15 s (70-85 s) and is worse again at the end (1.6e-3 vs 7.1e-5).
-    Its control is bang-bang between the input limits (the HONN with three 1-ms
-    input lags cannot represent a plant with a 3-s time constant); other seeds do
-    worse (examples/honn_figures.py, docs/reproduction.md).
+    The HONN-IMC on eq. (38) is chaotic: its control is bang-bang between the input
+    limits (the HONN with three 1-ms input lags cannot represent a plant with a 3-s
+    time constant), so rounding-level changes give another trajectory.  Counting time
+    as k*h instead of in integer nanoseconds (a last-bit difference in t and h)
+    changes seed 1's whole-run MSE from 0.045 to 0.25, while backstepping's stays the
+    same to 1e-9.  Single-run numbers of this loop are therefore draws, not values;
+    what holds for every draw we made (seeds 1-8, docs/reproduction.md) is asserted:
+    the HONN-IMC is worse than backstepping over the whole run and at the end of it.
     """
+    from aicosim.loading import load_system
+    from aicosim.stepping import Execution
+
     bs, hn = scalar_pair
-    whole_bs, whole_hn = mse(bs, "ref.y", "plant.y"), mse(hn, "ref.y", "plant.y")
-    assert whole_bs < 0.008 and whole_hn > 0.02                           # measured 0.0051, 0.035
-    assert whole_hn > 3 * whole_bs                                        # paper 14.7x; measured 6.8x
-    mid_bs, mid_hn = mse(bs, "ref.y", "plant.y", 10, 65), mse(hn, "ref.y", "plant.y", 10, 65)
-    assert mid_hn < 0.1 * mid_bs                                          # measured 3.5e-5 vs 2.5e-3
-    end_bs, end_hn = mse(bs, "ref.y", "plant.y", 80, 100), mse(hn, "ref.y", "plant.y", 80, 100)
-    assert end_hn > 5 * end_bs                                            # measured 1.6e-3 vs 7.1e-5
-    assert mse(hn, "ref.y", "plant.y", 70, 85) > 0.05                     # the lost stretch
-    # control: backstepping smooth, HONN-IMC at a limit about half of the time
+    hn2 = simulate(project_build.ssps["honn_scalar"], overrides=["honn.seed=2"])
+    with load_system(project_build.ssps["honn_scalar"]) as system, Execution(system, clock="float") as ex:
+        ex.advance()
+        hn_float = ex.result()
+    with load_system(project_build.ssps["backstepping_scalar"]) as system, Execution(system, clock="float") as ex:
+        ex.advance()
+        bs_float = ex.result()
+    whole_bs = mse(bs, "ref.y", "plant.y")
+    assert whole_bs < 0.008                                               # measured 0.0051
+    for run in (hn, hn2, hn_float):
+        assert mse(run, "ref.y", "plant.y") > 3 * whole_bs                # measured 0.045, 0.39, 0.25
+        assert mse(run, "ref.y", "plant.y", 80, 100) > 10 * mse(bs, "ref.y", "plant.y", 80, 100)
+        #                                                                   measured 0.021, 0.96, 0.59 vs 7.1e-5
+        assert np.mean(run["honn.limited"]) > 0.1                         # measured 0.55, 0.36, 0.23
+        assert np.all(np.abs(run["honn.u"]) <= 0.5)
+    # sensitivity: a last-bit change of the time grid changes the HONN run, not backstepping's
+    a, b = mse(hn, "ref.y", "plant.y"), mse(hn_float, "ref.y", "plant.y")
+    assert max(a, b) > 2 * min(a, b)                                      # measured 0.045 vs 0.25
+    assert mse(bs_float, "ref.y", "plant.y") == pytest.approx(whole_bs, rel=1e-9)
+    # control: backstepping smooth
     assert np.max(np.abs(np.diff(bs["bs.u"][window(bs, 1, 100)]))) < 1e-3   # measured 3.4e-4 per ms
-    assert np.mean(hn["honn.limited"]) > 0.3                              # measured 0.51
-    assert np.all(np.abs(hn["honn.u"]) <= 0.5)
     # the one-sample-ahead identification error is small all the same (Fig. 1's eps)
     assert np.sqrt(np.mean(hn["honn.eps"][window(hn, 20, 100)] ** 2)) < 0.01  # measured 0.0046
 
