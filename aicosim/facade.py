@@ -233,13 +233,21 @@ class AicoSlave(Fmi2Slave):
         self._inputs.append(name)
 
     def output(self, name: str, unit: str = "1", description: str = "", *,
-               depends: Sequence[str], start: float = 0.0) -> None:
-        """Register a Real output; ``depends`` lists the inputs with direct feedthrough."""
-        setattr(self, name, float(start))
+               depends: Sequence[str], start: float = 0.0, compute: Callable[[], float] | None = None) -> None:
+        """Register a Real output; ``depends`` lists the inputs with direct feedthrough.
+
+        ``compute``: a function evaluated only when an importer reads the output
+        (a costly diagnostic such as the largest weight of a network); the
+        output then has no attribute of its own and restoring FMU state leaves it alone.
+        """
+        if compute is None:
+            setattr(self, name, float(start))
+            getter, setter = (lambda: getattr(self, name)), (lambda v: setattr(self, name, v))
+        else:
+            getter, setter = compute, (lambda v: None)
         self._add(Real(name, causality=Fmi2Causality.output, variability=Fmi2Variability.continuous,
                        initial=Fmi2Initial.calculated, description=description,
-                       getter=lambda: getattr(self, name),
-                       setter=lambda v: setattr(self, name, v)), unit)
+                       getter=getter, setter=setter), unit)
         self._depends[name] = tuple(depends)
 
     def parameter_vector(self, name: str, values: Iterable[float], unit: str = "1",

@@ -73,25 +73,11 @@ class LNTController(AicoSlave):
         self.output("u_E", "1", "NNE output u_E(k) (desired response of the NNC)", depends=())
         self.output("e_C", "1", "NNC error e_C = r - y of the step just taken", depends=("r", "y"))
         self.output("e_E", "1", "NNE error e_E(k) = u_E(k) - u_C(k)", depends=())
-        self.output("w_max", "1", "largest absolute weight of the two networks", depends=())
-        self.output("s_drift", "1", "max_j |S_j(k) - S_j(-1)| over both hidden layers", depends=())
-
-    # w_max and s_drift are computed only when an importer reads them
-    @property
-    def w_max(self):
-        return self.model.max_abs_weight() if self.model is not None else 0.0
-
-    @w_max.setter
-    def w_max(self, value):
-        pass
-
-    @property
-    def s_drift(self):
-        return self.model.hidden_drift() if self.model is not None else 0.0
-
-    @s_drift.setter
-    def s_drift(self, value):
-        pass
+        # w_max and s_drift are computed only when an importer reads them
+        self.output("w_max", "1", "largest absolute weight of the two networks", depends=(),
+                    compute=lambda: self.model.max_abs_weight() if self.model is not None else 0.0)
+        self.output("s_drift", "1", "max_j |S_j(k) - S_j(-1)| over both hidden layers", depends=(),
+                    compute=lambda: self.model.hidden_drift() if self.model is not None else 0.0)
 
     def setup(self):
         self.model = LNT(self.m, self.n, self.alpha, self.x, self.beta_C, self.beta_E, self.w_init,
@@ -199,15 +185,8 @@ class GDNNController(AicoSlave):
         self.input("y", 0.0, "1", "measured plant output y(k)")
         self.output("u", "1", "control input u(k)", depends=("r", "y"))
         self.output("e", "1", "tracking error e(k) = r(k) - y(k)", depends=("r", "y"))
-        self.output("w_max", "1", "largest absolute weight", depends=())
-
-    @property
-    def w_max(self):
-        return self.model.max_abs_weight() if self.model is not None else 0.0
-
-    @w_max.setter
-    def w_max(self, value):
-        pass
+        self.output("w_max", "1", "largest absolute weight", depends=(),
+                    compute=lambda: self.model.max_abs_weight() if self.model is not None else 0.0)
 
     def validate(self):
         if self.inputs == 0 and self.m < 2:
