@@ -24,9 +24,7 @@ one-sided).
 from __future__ import annotations
 
 import argparse
-import shutil
 import sys
-import tempfile
 import time
 from pathlib import Path
 
@@ -34,6 +32,8 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
+
+from standalone import standalone_fmu  # noqa: E402
 
 LOOPS = ("honn_hammerstein", "honn_dcmotor", "honn_scalar")
 
@@ -54,27 +54,9 @@ def record(ssp: Path, steps: int):
 
 
 def replay(fmu_path: Path, params: dict, r: np.ndarray, y: np.ndarray, h: float):
-    from fmpy import extract, read_model_description
-    from fmpy.fmi2 import FMU2Slave
-
-    md = read_model_description(str(fmu_path))
-    vr = {v.name: v for v in md.modelVariables}
-    tmp = extract(str(fmu_path))
-    try:
-        fmu = FMU2Slave(guid=md.guid, unzipDirectory=tmp, modelIdentifier=md.coSimulation.modelIdentifier,
-                        instanceName="honn")
-        fmu.instantiate()
-        fmu.setupExperiment(startTime=0.0)
-        for name, (value, *_rest) in params.items():
-            v = vr[name]
-            if v.type == "Real":
-                fmu.setReal([v.valueReference], [float(value)])
-            elif v.type == "Integer":
-                fmu.setInteger([v.valueReference], [int(value)])
-        fmu.enterInitializationMode()
-        fmu.exitInitializationMode()
-        vin = [vr["r"].valueReference, vr["y"].valueReference]
-        vout = [vr["u"].valueReference, vr["nr_iterations"].valueReference]
+    with standalone_fmu(fmu_path, {name: value for name, (value, *_rest) in params.items()}, "honn") as (fmu, var):
+        vin = [var["r"].valueReference, var["y"].valueReference]
+        vout = [var["u"].valueReference, var["nr_iterations"].valueReference]
         n = len(r)
         cost = np.empty(n)
         out = np.empty((n, 2))
@@ -87,10 +69,6 @@ def replay(fmu_path: Path, params: dict, r: np.ndarray, y: np.ndarray, h: float)
             out[k] = fmu.getReal(vout)
             cost[k] = clock() - t0
             t += h
-        fmu.terminate()
-        fmu.freeInstance()
-    finally:
-        shutil.rmtree(tmp, ignore_errors=True)
     return cost * 1e6, out
 
 

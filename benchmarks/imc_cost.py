@@ -19,7 +19,6 @@ from __future__ import annotations
 
 import argparse
 import ctypes
-import shutil
 import sys
 import tempfile
 import time
@@ -29,6 +28,8 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
+
+from standalone import standalone_fmu  # noqa: E402
 
 
 def best(fn, repeat):
@@ -61,28 +62,9 @@ def bench_diag(steps, p):
 
 
 def bench_fmu(fmu_path, steps, params):
-    from fmpy import extract, read_model_description
-    from fmpy.fmi2 import FMU2Slave
-
-    md = read_model_description(str(fmu_path))
-    vr = {v.name: v.valueReference for v in md.modelVariables}
-    tmp = extract(str(fmu_path))
-    try:
-        fmu = FMU2Slave(guid=md.guid, unzipDirectory=tmp, modelIdentifier=md.coSimulation.modelIdentifier,
-                        instanceName="imc")
-        fmu.instantiate()
-        fmu.setupExperiment(startTime=0.0)
-        fmu.enterInitializationMode()
-        for name, value in params.items():
-            if isinstance(value, bool):
-                fmu.setBoolean([vr[name]], [value])
-            elif isinstance(value, int):
-                fmu.setInteger([vr[name]], [value])
-            else:
-                fmu.setReal([vr[name]], [value])
-        fmu.exitInitializationMode()
-        in_vr = (ctypes.c_uint * 2)(vr["r"], vr["y"])
-        out_vr = (ctypes.c_uint * 1)(vr["u"])
+    with standalone_fmu(fmu_path, params, "imc") as (fmu, var):
+        in_vr = (ctypes.c_uint * 2)(var["r"].valueReference, var["y"].valueReference)
+        out_vr = (ctypes.c_uint * 1)(var["u"].valueReference)
         vin = (ctypes.c_double * 2)()
         vout = (ctypes.c_double * 1)()
         comp = fmu.component
@@ -95,12 +77,7 @@ def bench_fmu(fmu_path, steps, params):
             fmu.fmi2DoStep(comp, float(k), 1.0, 1)
             fmu.fmi2GetReal(comp, out_vr, 1, vout)
             y = 0.5 * y + vout[0]
-        dt = (time.process_time() - t0) / steps * 1e6
-        fmu.terminate()
-        fmu.freeInstance()
-        return dt
-    finally:
-        shutil.rmtree(tmp, ignore_errors=True)
+        return (time.process_time() - t0) / steps * 1e6
 
 
 def bench_loop(ssp, steps):

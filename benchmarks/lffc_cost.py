@@ -17,7 +17,6 @@ from __future__ import annotations
 
 import argparse
 import ctypes
-import shutil
 import sys
 import time
 from pathlib import Path
@@ -26,6 +25,8 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
+
+from standalone import standalone_fmu  # noqa: E402
 
 CASES = {  # loop the inputs are recorded from, LFFC parameters as in that loop's SSD
     "robot_lffc_load": dict(p=2, M=3, n_rbf=2, width=1.0, centre_low=[0.0, -1.8], centre_high=[0.5, -1.0], mu=0.05,
@@ -58,26 +59,9 @@ def record(ssp: Path, seconds: float):
 
 
 def bench_fmu(fmu: Path, params: dict, R, Y, F, h: float) -> tuple[float, float, float]:
-    from fmpy import extract, read_model_description
-    from fmpy.fmi2 import FMU2Slave
-
-    md = read_model_description(str(fmu))
-    var = {v.name: v for v in md.modelVariables}
-    tmp = extract(str(fmu))
-    try:
-        s = FMU2Slave(guid=md.guid, unzipDirectory=tmp, modelIdentifier=md.coSimulation.modelIdentifier,
-                      instanceName="bench")
-        s.instantiate()
-        for k, v in params.items():
-            if var[k].type == "Integer":
-                s.setInteger([var[k].valueReference], [int(v)])
-            else:
-                s.setReal([var[k].valueReference], [float(v)])
-        s.setupExperiment(startTime=0.0)
-        s.enterInitializationMode()
-        s.exitInitializationMode()
+    with standalone_fmu(fmu, params) as (s, var):
         ins = [f"r[{i}]" for i in (1, 2)] + [f"y[{i}]" for i in (1, 2)] + [f"u_fb[{i}]" for i in (1, 2)]
-        outs = [v.name for v in md.modelVariables if v.causality == "output"]
+        outs = [n for n, v in var.items() if v.causality == "output"]
         in_vr = (ctypes.c_uint * len(ins))(*[var[n].valueReference for n in ins])
         out_vr = (ctypes.c_uint * len(outs))(*[var[n].valueReference for n in outs])
         vals = (ctypes.c_double * len(ins))()
@@ -95,10 +79,6 @@ def bench_fmu(fmu: Path, params: dict, R, Y, F, h: float) -> tuple[float, float,
             conv += got[conv_idx]
             t += h
         dt = time.perf_counter() - t0
-        s.terminate()
-        s.freeInstance()
-    finally:
-        shutil.rmtree(tmp, ignore_errors=True)
     n = len(R)
     return dt / n * 1e6, iters / n, conv / n
 

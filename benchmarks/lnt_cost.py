@@ -20,14 +20,14 @@ from __future__ import annotations
 import argparse
 import ctypes
 import math
-import shutil
 import sys
-import tempfile
 import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
+
+from standalone import standalone_fmu  # noqa: E402
 
 CONTROLLERS = {
     "LNTController": (["u", "u_C", "u_E", "e_C", "e_E", "w_max", "s_drift"], {"beta_C": 0.00016, "beta_E": 0.75}),
@@ -39,24 +39,10 @@ LOOPS = [("lnt_ex1_arm", "tuned"), ("gdnn_ex1_arm", None), ("lnt_ex2_map", None)
 
 
 def bench_fmu(fmu: Path, outputs: list[str], start: dict, samples: int, all_outputs: bool) -> float:
-    from fmpy import extract, read_model_description
-    from fmpy.fmi2 import FMU2Slave
-
-    md = read_model_description(str(fmu))
-    vr = {v.name: v.valueReference for v in md.modelVariables}
-    tmp = extract(str(fmu))
-    try:
-        s = FMU2Slave(guid=md.guid, unzipDirectory=tmp, modelIdentifier=md.coSimulation.modelIdentifier,
-                      instanceName="bench")
-        s.instantiate()
-        for k, v in start.items():
-            s.setReal([vr[k]], [v])
-        s.setupExperiment(startTime=0.0)
-        s.enterInitializationMode()
-        s.exitInitializationMode()
+    with standalone_fmu(fmu, start) as (s, var):
         names = outputs if all_outputs else outputs[:1]
-        in_vr = (ctypes.c_uint * 2)(vr["r"], vr["y"])
-        out_vr = (ctypes.c_uint * len(names))(*[vr[n] for n in names])
+        in_vr = (ctypes.c_uint * 2)(var["r"].valueReference, var["y"].valueReference)
+        out_vr = (ctypes.c_uint * len(names))(*[var[n].valueReference for n in names])
         vals = (ctypes.c_double * 2)()
         outs = (ctypes.c_double * len(names))()
         comp = s.component
@@ -70,12 +56,7 @@ def bench_fmu(fmu: Path, outputs: list[str], start: dict, samples: int, all_outp
             setr(comp, in_vr, 2, vals)
             step(comp, t, h, 1)
             getr(comp, out_vr, len(names), outs)
-        dt = (time.perf_counter() - t0) / samples * 1e6
-        s.terminate()
-        s.freeInstance()
-        return dt
-    finally:
-        shutil.rmtree(tmp, ignore_errors=True)
+        return (time.perf_counter() - t0) / samples * 1e6
 
 
 def bench_core(name: str, samples: int) -> float:

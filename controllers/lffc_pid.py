@@ -45,7 +45,6 @@ return the control ``u`` held over the next sample (discrete time, sample ``h``)
 """
 from __future__ import annotations
 
-import math
 
 import numpy as np
 

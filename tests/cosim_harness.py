@@ -18,7 +18,6 @@ Known libcosim behaviours handled here, not in the loops:
 """
 from __future__ import annotations
 
-import ctypes
 from ctypes import POINTER, c_double, c_int, c_int64, c_size_t, c_uint32
 from pathlib import Path
 

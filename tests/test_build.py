@@ -9,7 +9,6 @@ import textwrap
 import zipfile
 from pathlib import Path
 
-import pytest
 from fmpy import read_model_description
 from fmpy.validation import validate_fmu
 

@@ -9,7 +9,6 @@ ours, measured, with the measured value next to each bound.
 from __future__ import annotations
 
 import math
-import shutil
 import zipfile
 
 import numpy as np
