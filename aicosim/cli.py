@@ -225,9 +225,7 @@ def _info_system(system) -> None:
         print(f"  variants: {', '.join(system.variants)}")
     try:
         order = gauss_seidel_order(system)
-        print(f"  Gauss-Seidel order: {' -> '.join(order.names)}")
-        for reader, var in order.late_reads:
-            print(f"    note: {reader} reads {var} after it has stepped (value at t+h)")
+        print(f"  Gauss-Seidel order: {' -> '.join(order.names)} (state outputs latched at the start of each step)")
     except UserError as e:
         print(f"  Gauss-Seidel order: none ({e})")
 

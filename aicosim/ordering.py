@@ -7,22 +7,21 @@ that *depends* on inputs (direct feedthrough, listed in
 held over ``[t, t+h)``; an output with ``dependencies=""`` is a function of
 the state and, after the step, is the value at ``t+h``.
 
-Within one macro step this gives two kinds of ordering constraint:
-
-* **hard**: if B reads a feedthrough output of A, A must step before B, or B
-  would see A's value from the previous sample.  A cycle of hard constraints
-  through feedthrough variables is an **algebraic loop** and an error;
-* **soft**: if B reads a state-only output of A, B should step before A, so
-  that B sees the value at ``t`` and not already the one at ``t+h``.  Two
-  state components reading each other cannot both be satisfied; the order
-  then follows the SSD (and :func:`gauss_seidel_order` reports which reads
-  see the new value).
+In Gauss-Seidel stepping (:mod:`aicosim.stepping`) every connection from a
+state output is therefore latched at the start of the macro step: all its
+readers see the value at ``t``, whatever the order.  Only feedthrough
+connections constrain the order: if B reads a feedthrough output of A, A must
+step before B.  A cycle of such constraints through feedthrough variables is
+an **algebraic loop** and an error naming the variables of the cycle; a cycle
+between components whose variables do not form one (each component would have
+to step twice) is an error too, with the advice to use Jacobi.  Components
+without constraints between them keep their SSD order.
 
 For the usual digital loop (controller with feedthrough ``u(r, y)``, plant
 with state output ``y``) this gives controller-before-plant: ``u_k`` is
 computed from ``y_k`` and applied over ``[t_k, t_k+1)``, with no extra delay.
 Jacobi stepping (every component reads the values of the previous macro step)
-needs no order and adds one sample of delay to every connection.
+needs no order and adds one sample of delay to every feedthrough connection.
 """
 from __future__ import annotations
 
@@ -35,7 +34,6 @@ from aicosim.loading import SystemSpec
 @dataclass
 class Order:
     names: list[str]                       # component names in step order
-    late_reads: list[tuple[str, str]]      # (reader, "comp.var") that see the t+h value (soft violations)
 
 
 def feedthrough_outputs(system: SystemSpec) -> dict[str, dict[str, list[str]]]:
@@ -89,22 +87,17 @@ def gauss_seidel_order(system: SystemSpec) -> Order:
     names = [c.name for c in system.components]
     ft = feedthrough_outputs(system)
     hard: dict[str, set[str]] = {n: set() for n in names}      # node -> predecessors
-    soft: dict[str, set[str]] = {n: set() for n in names}      # node -> preferred predecessors
     for conn in system.connections:
         a, out = conn.src
         b = conn.dst[0]
+        if not ft[a].get(out):
+            continue                    # a state output: latched at the start of the step
         if a == b:
-            if ft[a].get(out):
-                raise UserError(f"{system.ssd} line {conn.line}: algebraic loop: {conn} connects a "
-                                "feedthrough output of a component back to its own input")
-            continue
-        if ft[a].get(out):
-            hard[b].add(a)
-        else:
-            soft[a].add(b)   # b should step before a
+            raise UserError(f"{system.ssd} line {conn.line}: algebraic loop: {conn} connects a "
+                            "feedthrough output of a component back to its own input")
+        hard[b].add(a)
 
     order: list[str] = []
-    late: list[tuple[str, str]] = []
     remaining = list(names)
     while remaining:
         ready = [n for n in remaining if not (hard[n] - set(order))]
@@ -119,10 +112,12 @@ def gauss_seidel_order(system: SystemSpec) -> Order:
             stuck = sorted(n for n in remaining if hard[n] & members)
             raise UserError(f"{system.ssd}: components {', '.join(stuck)} read each other's feedthrough "
                             "outputs, so no Gauss-Seidel order exists; run with --algorithm jacobi")
-        pick = next((n for n in ready if not (soft[n] - set(order))), ready[0])
-        for reader in sorted(soft[pick] - set(order)):
-            late += [(reader, f"{c.src[0]}.{c.src[1]}") for c in system.connections
-                     if c.src[0] == pick and c.dst[0] == reader]
-        order.append(pick)
-        remaining.remove(pick)
-    return Order(order, late)
+        order.append(ready[0])
+        remaining.remove(ready[0])
+    return Order(order)
+
+
+def is_state_connection(system: SystemSpec, conn, ft=None) -> bool:
+    """True if the connection starts at an output that depends on no input."""
+    ft = feedthrough_outputs(system) if ft is None else ft
+    return not ft[conn.src[0]].get(conn.src[1])

@@ -13,10 +13,12 @@ Semantics (design principle 5):
   step-size hint ``m * h`` (OSP ``StepSizeHint``) steps at ticks that are
   multiples of ``m`` with step size ``m * h``.
 * **Gauss-Seidel** (default): components step in the order of
-  :mod:`aicosim.ordering`; each reads its inputs from the bus just before
-  it steps, so it sees the new value of every upstream feedthrough output and
-  the old (time ``t``) value of every state output.  A discrete controller
-  before a plant gives the usual digital loop: ``u_k = f(r_k, y_k)`` held over
+  :mod:`aicosim.ordering`.  Every connection from a state output is copied at
+  the start of the macro step, so all its readers see the value at ``t``
+  whatever the order; every connection from a feedthrough output is copied
+  just before its reader steps, after its source has stepped, so the reader
+  sees the value computed from the inputs at ``t``.  A discrete controller and
+  a plant give the usual digital loop: ``u_k = f(r_k, y_k)`` held over
   ``[t_k, t_k+1)``.  A slow component's outputs are visible to the others as
   soon as it has stepped.
 * **Jacobi** (``algorithm="jacobi"``): every stepping component is given the
@@ -66,7 +68,7 @@ from aicosim.errors import SimulationError, UserError
 from aicosim.fmi import FMUCallFailed, Instance, LogSink, vr_array
 from aicosim.loading import SystemSpec, check_timing, match_variables
 from aicosim.observing import Recorder
-from aicosim.ordering import gauss_seidel_order
+from aicosim.ordering import feedthrough_outputs, gauss_seidel_order, is_state_connection
 
 ALGORITHMS = ("gauss-seidel", "jacobi")
 #: how time is counted (see Execution): integer ns like libcosim, float k*h like fmpy, float sum like ecos
@@ -81,14 +83,16 @@ class _Plan:
     inst: Instance
     m: int
     h: float
-    copies: tuple            # ((dst, src), ...) bus indices
-    tcopies: tuple           # ((dst, src, factor, offset), ...)
+    copies: tuple            # ((dst, src), ...) bus indices, from feedthrough outputs
+    tcopies: tuple           # ((dst, src, factor, offset), ...), from feedthrough outputs
     n_in: int
     in_vr: object
     in_ptr: object
     n_out: int
     out_vr: object
     out_ptr: object
+    lcopies: tuple = ()      # the same, from state outputs: latched at the start of a Gauss-Seidel step
+    ltcopies: tuple = ()
 
 
 @dataclass
@@ -174,6 +178,7 @@ class Execution:
                 except Exception as e:  # noqa: BLE001 - fmpy raises plain exceptions
                     raise UserError(f"{system.ssd} line {c.line}: component {c.name!r}: cannot "
                                     f"instantiate FMU {c.source}: {e}") from e
+            self._ft = feedthrough_outputs(system)
             self._plans = {c.name: self._plan(c) for c in system.components}
         except BaseException:
             self.close()
@@ -222,10 +227,11 @@ class Execution:
     def _plan(self, c) -> _Plan:
         ins, outs = self._segments[c.name]
         inst = self.instances[c.name]
-        copies, tcopies = [], []
+        fresh, latched = ([], []), ([], [])
         for conn in self.system.connections:
             if conn.dst[0] == c.name:
                 d, s = self.index[conn.dst], self.index[conn.src]
+                copies, tcopies = latched if is_state_connection(self.system, conn, self._ft) else fresh
                 if conn.factor == 1.0 and conn.offset == 0.0:
                     copies.append((d, s))
                 else:
@@ -233,9 +239,10 @@ class Execution:
         m = self.multiples[c.name]
         in0 = self.index[(c.name, ins[0])] if ins else 0
         out0 = self.index[(c.name, outs[0])] if outs else 0
-        return _Plan(c.name, inst, m, (m * self._hn) / self._den, tuple(copies), tuple(tcopies),
+        return _Plan(c.name, inst, m, (m * self._hn) / self._den, tuple(fresh[0]), tuple(fresh[1]),
                      len(ins), vr_array([c.variables[n].valueReference for n in ins]), self._ptr(in0),
-                     len(outs), vr_array([c.variables[n].valueReference for n in outs]), self._ptr(out0))
+                     len(outs), vr_array([c.variables[n].valueReference for n in outs]), self._ptr(out0),
+                     tuple(latched[0]), tuple(latched[1]))
 
     def time_of(self, tick: int) -> float:
         """Simulation time of a tick (see the clock in ``__init__``)."""
@@ -310,9 +317,9 @@ class Execution:
 
     def _transfer(self, p: _Plan) -> None:
         bus = self.bus
-        for d, s in p.copies:
+        for d, s in p.copies + p.lcopies:
             bus[d] = bus[s]
-        for d, s, f, o in p.tcopies:
+        for d, s, f, o in p.tcopies + p.ltcopies:
             bus[d] = f * bus[s] + o
 
     def _set_inputs(self, p: _Plan) -> None:
@@ -376,6 +383,13 @@ class Execution:
         rows = [(p.m, p.copies, p.tcopies, p.inst.raw_set_real, p.inst.raw_do_step, p.inst.raw_get_real,
                  p.inst.component, p.n_in, p.in_vr, p.in_ptr, p.m * hn, p.n_out, p.out_vr, p.out_ptr, p)
                 for p in plans]
+        # state outputs are read as their values at t by every component of the step: copy them first
+        by_m: dict[int, tuple[list, list]] = {}
+        for p in plans:
+            c, tc = by_m.setdefault(p.m, ([], []))
+            c.extend(p.lcopies)
+            tc.extend(p.ltcopies)
+        latches = [(m, tuple(c), tuple(tc)) for m, (c, tc) in sorted(by_m.items()) if c or tc]
         bus = self.bus
         rec = self.recorder
         acc, h, tacc = self.clock == "accumulate", self.h, self._tacc
@@ -386,6 +400,12 @@ class Execution:
                 t, tacc = tacc, tacc + h
             else:
                 t = tk / den
+            for m, copies, tcopies in latches:
+                if k % m == 0:
+                    for d, s in copies:
+                        bus[d] = bus[s]
+                    for d, s, f, o in tcopies:
+                        bus[d] = f * bus[s] + o
             for (m, copies, tcopies, set_real, do_step, get_real, comp, n_in, in_vr, in_ptr,
                  mhn, n_out, out_vr, out_ptr, p) in rows:
                 if multirate and k % m:

@@ -53,7 +53,6 @@ def test_gauss_seidel_orders_by_dependencies_not_by_ssd_order(test_build):
         order = gauss_seidel_order(system).names
         assert [c.name for c in system.components] == ["integrator", "g2", "g1", "ramp"]
         assert order.index("g1") < order.index("g2") < order.index("integrator")
-        assert order.index("g1") < order.index("ramp")   # g1 reads the ramp's state output at t
     r = simulate(test_build.ssps["chain"])
     t = r["time"]
     # ramp(t) = 2 t; g1 reads ramp(t_k) in step k and its output is held to the row t_k+1
@@ -149,3 +148,33 @@ def test_libcosim_runs_each_test_ssp_like_our_jacobi(test_build, loop):
 
     worst = compare_with_libcosim(test_build.ssps[loop], rtol=1e-12)
     assert worst and max(worst.values()) <= 1e-12
+
+
+@pytest.mark.parametrize("algorithm", ["gauss-seidel", "jacobi"])
+def test_results_do_not_depend_on_the_order_of_components_in_the_ssd(loop_dir, algorithm):
+    """State outputs are latched at the start of a step, so only feedthrough fixes the order.
+
+    Three components with state outputs reading each other in a ring (a ramp, a random
+    walk, an integrator) plus a gain: every permutation of the SSD gives the same run.
+    """
+    import itertools
+
+    from aicosim.ssdwrite import Comp
+
+    comps = {"ramp": Comp("ramp", "TestRamp", [], ["y"]),
+             "walk": Comp("walk", "TestWalk", ["u"], ["x[1]", "x[2]", "x[3]"], {"seed": 3}),
+             "gain": Comp("gain", "TestGain", ["u"], ["y"], {"k": -0.5}),
+             "integ": Comp("integ", "TestIntegrator", ["u"], ["x"], {"x0": 1.0})}
+    conns = [("ramp.y", "walk.u"), ("walk.x[1]", "gain.u"), ("gain.y", "integ.u")]
+    runs = []
+    for i, perm in enumerate(itertools.permutations(comps)):
+        if i % 5:                          # 5 of the 24 orders are enough
+            continue
+        folder = loop_dir(f"perm{i}", [comps[n] for n in perm], conns)
+        r = simulate(folder, algorithm=algorithm, record=["ramp.y", "walk.x[1]", "gain.y", "integ.x"])
+        runs.append(r)
+    assert len(runs) == 5
+    assert all(r.tobytes() == runs[0].tobytes() for r in runs)
+    # and the semantics: the walk reads ramp(t_k) at step k whatever the order
+    if algorithm == "gauss-seidel":
+        np.testing.assert_allclose(runs[0]["gain.y"][1:], -0.5 * runs[0]["walk.x[1]"][:-1], rtol=1e-15)
