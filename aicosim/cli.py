@@ -499,5 +499,22 @@ def main(argv: list[str] | None = None) -> int:
         return 1
 
 
+def console_main() -> None:
+    """Entry point of the ``aicosim`` command: :func:`main`, then an exit that skips C exit handlers.
+
+    pythonfmu 0.7's FMU libraries destroy their interpreter state twice when a
+    process exits normally (a static ``shared_ptr`` is destroyed by the exit
+    handlers, then the library destructor assigns to it; valgrind shows the
+    use after free, glibc sometimes aborts with "corrupted double-linked list"
+    after all output was written).  Once every file is written and the streams
+    are flushed, the command leaves with ``os._exit``, which runs neither.
+    """
+    code = main()
+    sys.stdout.flush()
+    sys.stderr.flush()
+    logging.shutdown()
+    os._exit(code)
+
+
 if __name__ == "__main__":
-    sys.exit(main())
+    console_main()

@@ -120,6 +120,30 @@ def _local_ssp(blob: bytes, digest: str) -> str:
     return path
 
 
+_EXIT_HOOK = []
+
+
+def _exit_quietly_at_shutdown() -> None:
+    """In a worker process that loads FMUs: end with os._exit once Python's own atexit work is done.
+
+    pythonfmu 0.7's FMU libraries destroy their interpreter state twice in the
+    C exit handlers (see :func:`aicosim.cli.console_main`); the worker's results
+    are long delivered by then, so it skips them.
+    """
+    if _EXIT_HOOK:
+        return
+    _EXIT_HOOK.append(True)
+    try:
+        from distributed import get_worker
+
+        get_worker()
+    except (ImportError, ValueError):
+        return                          # not a Dask worker (a serial run in the caller's process)
+    import atexit
+
+    atexit.register(os._exit, 0)     # registered late, so it runs first; the interpreter is shutting down
+
+
 def run_one(ssp: bytes | str, digest: str, overrides: list[str], options: dict, metrics: list[str],
             pairs: list[tuple[str, str]]) -> dict:
     """Run one point and compute its metrics (executed on a worker)."""
@@ -128,6 +152,7 @@ def run_one(ssp: bytes | str, digest: str, overrides: list[str], options: dict, 
     from aicosim.metrics import compute
     from aicosim.stepping import simulate
 
+    _exit_quietly_at_shutdown()
     path = _local_ssp(ssp, digest) if isinstance(ssp, (bytes, bytearray)) else ssp
     record = sorted({c for pair in pairs for c in pair})
     t0 = time.perf_counter()

@@ -56,3 +56,22 @@ def loop_dir(tmp_path, test_build):
         return folder
 
     return make
+
+
+# pythonfmu 0.7's FMU libraries destroy their interpreter state twice at a normal process exit (a
+# static shared_ptr is destroyed by the C exit handlers, then the library destructor assigns to
+# it: valgrind shows the use after free; glibc sometimes aborts with "corrupted double-linked
+# list").  After pytest has reported everything, leave with os._exit and the session's status.
+_EXIT = {}
+
+
+def pytest_sessionfinish(session, exitstatus):
+    _EXIT["status"] = int(exitstatus)
+
+
+@pytest.hookimpl(trylast=True)
+def pytest_unconfigure(config):
+    if "status" in _EXIT and not hasattr(config, "workerinput"):
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(_EXIT["status"])
