@@ -235,18 +235,18 @@ def test_error_relation_eq13(runs, name, beta_C, beta_E):
     a, c = eE[:-1], eC_lag[1:]
     corr = float(np.corrcoef(a, c)[0, 1])
     if name == "ex2":
-        assert abs(corr) < 0.1          # measured 0.025: the unfiltered noise hides the relation
+        assert abs(corr) < 0.1          # measured -0.045: the unfiltered noise hides the relation
     else:
         assert corr < -0.99999          # measured -0.999999 (slowly varying errors)
 
 
 # -------------------------------------------------------------------------- 5. tracking
 @pytest.mark.parametrize("name,out,rms_b,max_b,sig_b", [
-    ("ex2", "plant.y", 0.065, 0.14, 0.070),            # measured 0.0593, 0.128, 0.0640 (noise std 0.058)
+    ("ex2", "plant.y", 0.065, 0.14, 0.070),            # measured 0.0594, 0.126, 0.0631 (noise std 0.058)
     ("ex1_tuned", "arm.y", 0.0055, 0.015, 0.0060),      # measured 0.00451, 0.0127, 0.00489
     ("ex1_stable", "arm.y", 0.10, 0.28, 0.11),          # measured 0.0861, 0.251, 0.0964
-    ("rem_lnt", "plant.y", 0.0045, 0.0080, 0.0040),     # measured 0.00366, 0.00671, 0.00336
-    ("rem_laf", "plant.y", 0.0045, 0.0080, 0.0040),     # measured 0.00366, 0.00671, 0.00336
+    ("rem_lnt", "plant.y", 0.0045, 0.0080, 0.0040),     # measured 0.00370, 0.00680, 0.00340
+    ("rem_laf", "plant.y", 0.0045, 0.0080, 0.0040),     # measured 0.00370, 0.00680, 0.00340
     ("ex2_gd", "plant.y", 0.26, 1.10, 0.55),            # measured 0.228, 0.970, 0.485 (still learning)
     ("ex1_gd", "arm.y", 1.25, 2.4, 0.95),               # measured 1.07, 2.11, 0.812 (limit cycle)
     ("ex1_gd_slow", "arm.y", 0.25, 0.52, 0.20),         # measured 0.211, 0.449, 0.173 (still learning)
@@ -260,8 +260,8 @@ def test_tracking_bounds(runs, name, out, rms_b, max_b, sig_b):
 
 def test_ex2_tracking_against_the_noise_free_output(runs):
     r = runs["ex2"]
-    assert _m(r, "rms:last-half", "plant.rho") < 0.015          # measured 0.0128
-    assert _m(r, "max:last-half", "plant.rho") < 0.040          # measured 0.0345
+    assert _m(r, "rms:last-half", "plant.rho") < 0.015          # measured 0.0129
+    assert _m(r, "max:last-half", "plant.rho") < 0.040          # measured 0.0352
     # the measured error is the noise: y - rho = zeta, uniform in [-0.1, 0.1]
     zeta = r["plant.y"] - r["plant.rho"]
     assert np.max(np.abs(zeta)) <= 0.1 and np.std(zeta) == pytest.approx(0.1 / math.sqrt(3), rel=0.02)
@@ -280,7 +280,7 @@ def test_lnt_against_gdnn_steady_state(runs):
     assert 35 < ratio("ex1_gd_slow", "ex1_tuned", "arm.y") < 60     # measured 46.8 (40 s; 9.6 over 200 s)
     assert 2.0 < ratio("ex1_gd_slow", "ex1_stable", "arm.y") < 3.0  # measured 2.45 (40 s; 0.76 over 200 s)
     assert 3.2 < ratio("ex2_gd", "ex2", "plant.y") < 4.6            # measured 3.85 (noisy; 1.41 over 200 s)
-    assert 14 < ratio("ex2_gd", "ex2", "plant.rho") < 21            # measured 17.3 (noise-free; 5.2 over 200 s)
+    assert 14 < ratio("ex2_gd", "ex2", "plant.rho") < 21            # measured 17.1 (noise-free; 5.1 over 200 s)
 
 
 def test_lnt_against_linear_adaptive_filter_transient_fig4(runs):
@@ -293,12 +293,12 @@ def test_lnt_against_linear_adaptive_filter_transient_fig4(runs):
     t = a["time"]
     first = t <= 20.0
     tv = lambda u: float(np.sum(np.abs(np.diff(u[first]))))
-    assert tv(a["lnt.u"]) > 2.0 * tv(b["laf.u"])                     # measured 4.48 vs 1.90
+    assert tv(a["lnt.u"]) > 2.0 * tv(b["laf.u"])                     # measured 4.49 vs 1.90
     e_lnt = np.max(np.abs((a["ref.y"] - a["plant.y"])[first]))
     e_laf = np.max(np.abs((b["ref.y"] - b["plant.y"])[first]))
-    assert e_lnt > 2.0 * e_laf                                       # measured 0.332 vs 0.105
+    assert e_lnt > 2.0 * e_laf                                       # measured 0.332 vs 0.106
     late = t > 20.0
-    assert np.max(np.abs(a["lnt.u"] - b["laf.u"])[late]) < 1e-4      # measured 1.8e-5: the same in steady state
+    assert np.max(np.abs(a["lnt.u"] - b["laf.u"])[late]) < 1e-4      # measured 6.5e-8: the same in steady state
 
 
 # ----------------------------------------------------------------- reproducibility and errors
