@@ -509,11 +509,9 @@ def console_main() -> None:
     after all output was written).  Once every file is written and the streams
     are flushed, the command leaves with ``os._exit``, which runs neither.
     """
-    code = main()
-    sys.stdout.flush()
-    sys.stderr.flush()
-    logging.shutdown()
-    os._exit(code)
+    from aicosim.fmi import exit_process
+
+    exit_process(main())
 
 
 if __name__ == "__main__":

@@ -158,8 +158,24 @@ class Instance:
             pass
 
 
+def exit_process(code: int = 0) -> None:
+    """Flush and leave with ``os._exit``: for scripts that loaded FMUs (see ``docs/using-the-fmus.md``).
+
+    pythonfmu 0.7's FMU libraries destroy their interpreter state twice in the C
+    exit handlers of a normal exit, which sometimes ends a finished process with
+    glibc's "corrupted double-linked list"; ``os._exit`` runs none of them.
+    """
+    import os
+    import sys
+
+    sys.stdout.flush()
+    sys.stderr.flush()
+    logging.shutdown()
+    os._exit(code)
+
+
 def vr_array(vrs: list[int]):
     return (c_uint * len(vrs))(*vrs)
 
 
-__all__ = ["Instance", "LogSink", "FMUCallFailed", "vr_array", "c_double", "c_int"]
+__all__ = ["Instance", "LogSink", "FMUCallFailed", "vr_array", "exit_process", "c_double", "c_int"]

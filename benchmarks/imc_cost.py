@@ -119,3 +119,6 @@ def main():
 if __name__ == "__main__":
     with tempfile.TemporaryDirectory():
         main()
+    from aicosim.fmi import exit_process  # pythonfmu FMUs may abort a normal exit
+
+    exit_process()

@@ -192,7 +192,7 @@ def main(argv=None):
 
     if args.quick:
         return
-    print(f"\neq. (38) HONN-IMC over seeds (input range +-0.5 and +-1):")
+    print("\neq. (38) HONN-IMC over seeds (input range +-0.5 and +-1):")
     for lim in (0.5, 1.0):
         for seed in range(1, args.seeds + 1):
             r = sim(ssps, "honn_scalar", overrides=[f"honn.seed={seed}", f"honn.u_min={-lim}", f"honn.u_max={lim}"])
@@ -210,3 +210,6 @@ def main(argv=None):
 
 if __name__ == "__main__":
     main()
+    from aicosim.fmi import exit_process  # pythonfmu FMUs may abort a normal exit
+
+    exit_process()

@@ -180,7 +180,7 @@ def ex1(b, stop, quick):
             ax[3, j].plot(r["lnt.e_E"], r["lnt.e_C"], ".", ms=0.8)
             ax[3, j].set_xlabel("e_E")
             ax[3, j].set_ylabel("e_C")
-            ax[3, j].set_title(f"Fig. 10(c): slope -1/sqrt(beta_C); paper gamma = sqrt(beta_E/beta_C)", fontsize=8)
+            ax[3, j].set_title("Fig. 10(c): slope -1/sqrt(beta_C); paper gamma = sqrt(beta_E/beta_C)", fontsize=8)
         else:
             ax[2, j].plot(t, r["gdnn.u"], lw=0.9, label="u")
             ax[3, j].plot(t, r["gdnn.w_max"], lw=0.9)
@@ -330,3 +330,6 @@ def main():
 
 if __name__ == "__main__":
     main()
+    from aicosim.fmi import exit_process  # pythonfmu FMUs may abort a normal exit
+
+    exit_process()

@@ -73,3 +73,6 @@ def main() -> None:
 
 if __name__ == "__main__":
     main()
+    from aicosim.fmi import exit_process  # pythonfmu FMUs may abort a normal exit
+
+    exit_process()
