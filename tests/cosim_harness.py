@@ -171,9 +171,14 @@ def ecos_cli_run(ssp: Path, step: float, stop: float, workdir: Path) -> np.ndarr
                PATH=os.path.dirname(sys.executable) + os.pathsep + os.environ.get("PATH", ""))
     env.setdefault("OPENBLAS_NUM_THREADS", "1")
     cmd = [str(ecos_binary()), "simulate", "--path", str(ssp), "--stopTime", repr(stop), "--stepSize", repr(step),
-           "--parameterSet", "default", "--logLevel", "warn", "--noParallel"]
+           "--parameterSet", "default", "--logLevel", "info", "--noParallel"]
     r = subprocess.run(cmd, cwd=workdir, env=env, capture_output=True, text=True, timeout=600)
-    if r.returncode != 0:
+    # A crash *after* ecos wrote its CSV is pythonfmu 0.7's exit-time double destruction (the library
+    # destructor assigns to a static shared_ptr already destroyed by the exit handlers; see
+    # docs/using-the-fmus.md): the run itself is complete, so its CSV is compared.  Any other
+    # failure is one.
+    finished = "Wrote CSV data to file" in r.stdout
+    if r.returncode != 0 and not finished:
         raise RuntimeError(f"ecos failed ({r.returncode}): {r.stdout[-2000:]} {r.stderr[-2000:]}")
     csvs = sorted(workdir.glob("*.csv"))
     if not csvs:
