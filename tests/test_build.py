@@ -150,7 +150,8 @@ def test_fmus_run_where_the_project_is_not_importable(test_build, tmp_path):
         g = simulate_fmu("TestGain.fmu", stop_time=0.05, output_interval=0.01, start_values={"k": 3.0, "u": 2.0})
         w = simulate_fmu("TestWalk.fmu", stop_time=0.05, output_interval=0.01, start_values={"seed": 7})
         origin = sys.modules["aicosim.facade"].__file__
-        print(json.dumps({"y": list(g["y"]), "x1": list(w["x[1]"]), "origin": origin}))
+        print(json.dumps({"y": list(g["y"]), "x1": list(w["x[1]"]), "origin": origin}), flush=True)
+        import os; os._exit(0)   # skip pythonfmu's exit-time double destruction
         ''')
     r = _run_isolated(code, tmp_path)
     assert r.returncode == 0, r.stderr
@@ -180,7 +181,8 @@ def test_many_instantiations_in_one_process(test_build, tmp_path):
             f = FMU2Slave(guid=md.guid, unzipDirectory=d, modelIdentifier="TestGain", instanceName=f"g{i}")
             f.instantiate(); f.setupExperiment(startTime=0.0); f.enterInitializationMode()
             f.exitInitializationMode(); f.doStep(0.0, 0.1); f.terminate(); f.freeInstance()
-        print("ok")
+        print("ok", flush=True)
+        import os; os._exit(0)   # skip pythonfmu's exit-time double destruction
         ''')
     r = _run_isolated(code, tmp_path)
     assert r.returncode == 0 and r.stdout.strip() == "ok", r.stderr[-2000:]

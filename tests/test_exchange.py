@@ -143,7 +143,8 @@ _RUNNER = textwrap.dedent('''
         h = float(md.defaultExperiment.stepSize)
         res = simulate_fmu(path, stop_time=10 * h, output_interval=h)
         out[path.rsplit("/", 1)[-1]] = {n: res[n].tolist() for n in res.dtype.names}
-    print(json.dumps(out))
+    print(json.dumps(out), flush=True)
+    import os; os._exit(0)   # skip pythonfmu's exit-time double destruction
     ''')
 
 
