@@ -21,8 +21,12 @@ connection variables of FMI 2 components are typed ``Float64`` (fmpy writes
 outputs and initial unknowns explicitly, so that the result validates.
 
 The container steps all components at one fixed step, Jacobi: its run equals
-our master's ``--algorithm jacobi`` run.  A multi-rate loop (step-size hints)
-is refused, because the container cannot step components at different rates.
+our master's ``--algorithm jacobi`` run.  A multi-rate loop is exported by
+setting each slow component's ``decimation`` parameter (every aicosim FMU has
+one) to its step multiple: it then advances only every m-th container step and
+holds its outputs, which is our master's Jacobi with ``slow_outputs="start"``
+(a slow component's outputs are visible right after it steps).  A slow
+third-party FMU without that parameter is refused.
 """
 from __future__ import annotations
 
@@ -50,10 +54,20 @@ def export_container(system: SystemSpec, out: Path, step_size: float | None = No
     step = step_size or system.step_size
     if step is None:
         raise UserError(f"{system.ssd}: no base step size; give --step-size")
-    slow = [c.name for c in system.components if c.step_hint is not None and abs(c.step_hint - step) > 1e-12 * step]
-    if slow:
-        raise UserError(f"{system.ssd}: components {', '.join(slow)} have their own step size; the container FMU "
-                        "steps every component at one fixed step, so a multi-rate loop cannot be exported")
+    decimation = {}
+    for c in system.components:
+        if c.step_hint is None or abs(c.step_hint - step) <= 1e-12 * step:
+            continue
+        m = round(c.step_hint / step)
+        if m < 1 or abs(c.step_hint / step - m) > 1e-9 * m:
+            raise UserError(f"{system.ssd}: component {c.name!r}: step {c.step_hint:g} s is not a multiple of "
+                            f"the container's step {step:g} s")
+        var = c.variables.get("decimation")
+        if var is None or var.causality != "parameter" or var.type != "Integer":
+            raise UserError(f"{system.ssd}: component {c.name!r} ({c.model_name}) steps every {m} base steps, but "
+                            "its FMU has no Integer parameter 'decimation'; the container FMU steps every "
+                            "component at one rate, so this multi-rate loop cannot be exported")
+        decimation[c.name] = m
     for conn in system.connections:
         if (conn.factor, conn.offset) != (1.0, 0.0):
             raise UserError(f"{system.ssd} line {conn.line}: connection {conn} has a linear transformation, "
@@ -79,7 +93,10 @@ def export_container(system: SystemSpec, out: Path, step_size: float | None = No
     model_vars = [time_var]
     mappings = {}
     for c in system.components:
-        for name, (value, _origin) in c.values.items():
+        values = dict(c.values)
+        if c.name in decimation:
+            values["decimation"] = (decimation[c.name], "step-size hint")
+        for name, (value, _origin) in values.items():
             v = variables[c.name][name]
             cv = ModelVariable(type=v.type, variability=v.variability if v.causality == "parameter" else "continuous",
                                causality="parameter" if v.causality == "parameter" else "input",

@@ -37,6 +37,10 @@ every FMU passes ``fmpy.validation.validate_fmu`` with no messages:
   as its message, anything else with the traceback) with status error, and
   returns ``False`` (pythonfmu reports fmi2Discard; a master must treat that
   as a failed step).
+* **Decimation.**  Every FMU has the parameter ``decimation`` (default 1): with
+  N > 1 it advances its model only at every N-th ``fmi2DoStep``, over N steps,
+  and holds its outputs in between, so a multi-rate loop can run in a master
+  that steps every FMU at one rate (``aicosim export`` uses it).
 * **Real FMU state.**  ``fmi2GetFMUstate``/``fmi2SetFMUstate`` and state
   serialisation save the registered variables, a deep copy of the core
   (numpy arrays and random generators included) and any facade attributes
@@ -177,6 +181,11 @@ class AicoSlave(Fmi2Slave):
         self.default_experiment = DefaultExperiment(
             start_time=0.0, stop_time=self.default_stop_time, step_size=self.default_step_size)
         self.define()
+        self._calls = 0
+        self.parameter("decimation", 1, "1",
+                       "advance the model only every N-th doStep, over N steps, holding the outputs in between "
+                       "(for masters that step every FMU at one rate; 1 when the master steps this FMU at its own "
+                       "rate)", low=1, high=1_000_000)
         # Until exitInitializationMode, reading outputs evaluates setup() on
         # the current parameters and inputs (see module docstring).
         self.get_real = self._get_real_initialising
@@ -389,6 +398,12 @@ class AicoSlave(Fmi2Slave):
             ctypes.pythonapi.Py_IncRef(ctypes.py_object(obj))
 
     def do_step(self, current_time: float, step_size: float) -> bool:
+        n = self._calls
+        self._calls = n + 1
+        if self.decimation > 1:
+            if n % self.decimation:
+                return True                     # between samples: outputs held
+            step_size = step_size * self.decimation
         self._time = current_time
         try:
             self.step(current_time, step_size)
@@ -414,7 +429,7 @@ class AicoSlave(Fmi2Slave):
         values = {v.name: v.getter() for v in self.vars.values()}
         extra = {a: copy.deepcopy(getattr(self, a)) for a in self.state_attributes}
         return {"values": values, "model": copy.deepcopy(self.model), "extra": extra,
-                "time": self._time}
+                "time": self._time, "calls": self._calls}
 
     def _set_fmu_state(self, state: dict) -> None:
         by_name = {v.name: v for v in self.vars.values()}
@@ -425,6 +440,7 @@ class AicoSlave(Fmi2Slave):
         # deep copy again: the same saved state may be restored several times
         self.model = copy.deepcopy(state["model"])
         self._time = state["time"]
+        self._calls = state["calls"]
 
     @staticmethod
     def _fmu_state_to_bytes(state: dict) -> bytes:

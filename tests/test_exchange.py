@@ -101,16 +101,18 @@ def test_exported_container_fmu_equals_our_jacobi(built, where, loop, tmp_path):
         multirate = any(c.step_hint for c in system.components)
         transformed = any((c.factor, c.offset) != (1.0, 0.0) for c in system.connections)
         out = tmp_path / f"{loop}.fmu"
-        if multirate or transformed:
-            with pytest.raises(UserError, match="multi-rate|linear transformation"):
+        if transformed:
+            with pytest.raises(UserError, match="linear transformation"):
                 export_container(system, out)
             return
         export_container(system, out, stop_time=stop)
         step = system.step_size
     assert validate_fmu(str(out)) == []
     theirs = simulate_fmu(str(out), stop_time=stop, output_interval=step)
-    with load_system(ssp) as system, Execution(system, algorithm="jacobi", stop_time=stop, clock="float") as ex:
-        ex.advance()                       # fmpy and the container count time as k*h
+    # fmpy and the container count time as k*h; slow components (decimation) publish when they step
+    with load_system(ssp) as system, Execution(system, algorithm="jacobi", stop_time=stop, clock="float",
+                                               slow_outputs="start" if multirate else "end") as ex:
+        ex.advance()
         ours = ex.result()
     names = theirs.dtype.names[1:]
     assert names

@@ -166,3 +166,20 @@ def test_freeing_an_instance_after_a_fatal_parameter_error_is_safe(test_build, t
     r = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, capture_output=True, text=True, timeout=300)
     assert r.returncode == 0, r.stderr[-2000:]
     assert r.stdout.strip() == "150"
+
+
+def test_decimation_advances_every_nth_step_and_holds_outputs(open_fmu):
+    """decimation = 3: the model steps at calls 0, 3, 6, ... over 3 steps; outputs held in between."""
+    fmu, vr = open_fmu("TestCounter", "dec")
+    fmu.setInteger([vr["decimation"]], [3])
+    fmu.exitInitializationMode()
+    seen = []
+    for k in range(7):
+        fmu.setReal([vr["u"]], [float(k)])
+        fmu.doStep(0.1 * k, 0.1)
+        seen.append(fmu.getReal([vr["n"], vr["t_last"], vr["h_last"], vr["u_seen"]]))
+    n, t_last, h_last, u_seen = np.array(seen).T
+    assert list(n) == [1, 1, 1, 2, 2, 2, 3]
+    np.testing.assert_allclose(t_last, [0, 0, 0, 0.3, 0.3, 0.3, 0.6], atol=1e-15)
+    np.testing.assert_allclose(h_last, 0.3, rtol=1e-12)
+    assert list(u_seen) == [0, 0, 0, 3, 3, 3, 6]      # inputs are sampled when the model steps
