@@ -7,7 +7,8 @@ Usage::
 For each built loop (``ssp/``), run for at most ``--steps`` base steps: our
 master (Jacobi, libcosim's clock and decimation), libcosim (libcosimpy), ecos
 through ecospy (in process) and, for single-rate loops, the loop exported as
-one container FMU run by fmpy.  Prints the wall time of each and the largest
+one container FMU run by fmpy (a loop with linear transformations on its
+connections cannot be exported: "nan").  Prints the wall time of each and the largest
 relative difference of each importer from our matching Jacobi run (see
 ``tests/cosim_harness.py`` for what "matching" means per importer).
 """
@@ -64,7 +65,9 @@ def main() -> None:
                            clock="accumulate") as ex:
                 ex.advance()
                 ours_ecos = ex.result()
-            with Execution(system, algorithm="jacobi", stop_time=stop, clock="float") as ex:
+            multirate = any(c.step_hint for c in system.components)
+            with Execution(system, algorithm="jacobi", stop_time=stop, clock="float",
+                           slow_outputs="start" if multirate else "end") as ex:
                 ex.advance()
                 ours_fmu = ex.result()
             t = time.perf_counter()
