@@ -41,11 +41,17 @@ every FMU passes ``fmpy.validation.validate_fmu`` with no messages:
   N > 1 it advances its model only at every N-th ``fmi2DoStep``, over N steps,
   and holds its outputs in between, so a multi-rate loop can run in a master
   that steps every FMU at one rate (``aicosim export`` uses it).
-* **Real FMU state.**  ``fmi2GetFMUstate``/``fmi2SetFMUstate`` and state
-  serialisation save the registered variables, a deep copy of the core
-  (numpy arrays and random generators included) and any facade attributes
-  named in ``state_attributes``, so a master can roll back and reproduce the
-  later trajectory exactly.
+* **Real FMU state, complete by construction.**  ``fmi2GetFMUstate``/
+  ``fmi2SetFMUstate`` and state serialisation save a deep copy of *every*
+  instance attribute (the registered variables' storage, the core
+  ``self.model`` with its numpy arrays and random generators, the time, and
+  whatever else a facade assigns) except the fixed bookkeeping that
+  pythonfmu and this base create before :meth:`AicoSlave.define` runs (the
+  variable table, log queue, units, ranges).  Nothing is opt-in, so no
+  attribute can be forgotten; restoring also removes attributes created after
+  the save.  A master can roll back and reproduce the later trajectory exactly.
+  (State kept in a *class* attribute mutated in place would escape this; the
+  facades keep none, and cores hold the state anyway.)
 
 A facade implements :meth:`define` (register variables), :meth:`setup` (build
 the core from the parameters and set the initial outputs) and :meth:`step`
@@ -154,9 +160,6 @@ class AicoSlave(Fmi2Slave):
         One line: what the FMU is, with the paper and equation it implements.
     ``default_step_size``, ``default_stop_time``
         The DefaultExperiment of the FMU.
-    ``state_attributes``
-        Names of facade attributes (besides registered variables and
-        ``self.model``) that belong to the FMU state.
     ``abstract``
         True on intermediate base classes that are not FMUs themselves.
     """
@@ -168,10 +171,15 @@ class AicoSlave(Fmi2Slave):
     version = "0.1.0"
     default_step_size = 1e-3
     default_stop_time = 1.0
-    state_attributes: tuple[str, ...] = ()
+
+    #: instance attributes that are bookkeeping, never FMU state (besides pythonfmu's own)
+    _BOOKKEEPING = frozenset({"_units", "_specs", "_depends", "_inputs", "default_experiment",
+                              "get_real", "_refs_donated", "_bookkeeping"})
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
+        # pythonfmu's attributes (variable table, log queue, instance name, ...) are not state
+        self._bookkeeping = frozenset(self.__dict__) | self._BOOKKEEPING
         self.model: Any = None
         self._units: dict[str, str] = {}
         self._specs: list[ParameterSpec] = []
@@ -425,22 +433,22 @@ class AicoSlave(Fmi2Slave):
                      Fmi2Status.warning)
 
     # ------------------------------------------------------------ FMU state
+    def _state_names(self) -> list[str]:
+        skip = self._bookkeeping
+        return [k for k in self.__dict__ if k not in skip]
+
     def _get_fmu_state(self) -> dict:
-        values = {v.name: v.getter() for v in self.vars.values()}
-        extra = {a: copy.deepcopy(getattr(self, a)) for a in self.state_attributes}
-        return {"values": values, "model": copy.deepcopy(self.model), "extra": extra,
-                "time": self._time, "calls": self._calls}
+        # One deep copy of everything, so that references shared between the facade and
+        # its core stay shared; a reference back to the slave itself stays that reference.
+        state = {k: self.__dict__[k] for k in self._state_names()}
+        return copy.deepcopy(state, {id(self): self})
 
     def _set_fmu_state(self, state: dict) -> None:
-        by_name = {v.name: v for v in self.vars.values()}
-        for name, value in state["values"].items():
-            by_name[name].setter(value)
-        for a, value in state["extra"].items():
-            setattr(self, a, copy.deepcopy(value))
+        for k in self._state_names():
+            if k not in state:
+                del self.__dict__[k]          # created after the save
         # deep copy again: the same saved state may be restored several times
-        self.model = copy.deepcopy(state["model"])
-        self._time = state["time"]
-        self._calls = state["calls"]
+        self.__dict__.update(copy.deepcopy(state, {id(self): self}))
 
     @staticmethod
     def _fmu_state_to_bytes(state: dict) -> bytes:

@@ -60,7 +60,7 @@ import numpy as np
 
 from aicosim.core import Core, ModelError
 
-__all__ = ["DisturbanceFilter", "RobustRLS", "NLMSInverse", "AdaptiveIMC",
+__all__ = ["DisturbanceFilter", "RobustRLS", "NLMSInverse", "AdaptiveIMC", "random_initial_estimates",
            "closed_loop_polynomial", "max_root_modulus", "condition7_margin"]
 
 
@@ -224,7 +224,7 @@ class AdaptiveIMC(Core):
     def __init__(self, n: int, m: int, d: int, p: int, L: int, *, lam=1.0, mu_rls=1.0, delta=1000.0,
                  cov_max=1e6, reset_every=0, filter_D=(1.0,), filter_F=(1.0,), mu=0.5, epsilon=1e-6,
                  inverse_input="plant", u_min=-math.inf, u_max=math.inf, alpha0=None, w0=None,
-                 adapt_model=True, adapt_inverse=True):
+                 adapt_model=True, adapt_inverse=True, plant=None, diag_every=0):
         super().__init__()
         if L < 1:
             raise ModelError(f"inverse delay L must be >= 1 (got {L})")
@@ -241,6 +241,17 @@ class AdaptiveIMC(Core):
         self.v = np.zeros(self.p + 1)                       # v(k) .. v(k-p), v = r - y + yhat
         self.u = 0.0
         self.yhat = 0.0
+        self.rh = np.zeros(self.L)                          # r(k-1) .. r(k-L) as of the next sample
+        self.r_delayed = 0.0                                # r(k+1-L): the target of the next y
+        self.k = 0                                          # samples taken
+        # closed-loop diagnosis ([S05] Sec. 4, eq. 7): the true plant (A, B, d) if known
+        if plant is not None:
+            A, B, dp = plant
+            plant = (np.asarray(A, dtype=float), np.trim_zeros(np.asarray(B, dtype=float), "b"), int(dp))
+        self.plant = plant
+        self.diag_every = int(diag_every)
+        self.rho = self.rho_model = self.margin7 = 0.0
+        self.diagnose()
 
     def model_output(self) -> float:
         """``yhat(k) = -sum a_i yhat(k-i) + sum b_j u(k-d-j)`` ([S05] eq. 1, parallel model)."""
@@ -273,12 +284,57 @@ class AdaptiveIMC(Core):
         self.uh[1:] = self.uh[:-1]
         self.uh[0] = u
         self.u, self.yhat = u, yhat
+        rh = self.rh
+        if rh.size > 1:
+            rh[1:] = rh[:-1]
+        rh[0] = r
+        # after this sample the plant output is y(k+1), whose target is r(k+1-L) = rh[L-1]
+        self.r_delayed = float(rh[self.L - 1])
+        self.k += 1
+        if self.diag_every > 0 and self.k % self.diag_every == 0:
+            self.diagnose()
+        if not (math.isfinite(self.rho) and math.isfinite(self.margin7)):
+            raise ModelError("closed-loop diagnosis became non-finite")
         return u, yhat
 
     # ------------------------------------------------------------ diagnosis
     def model_poles_modulus(self) -> float:
         """Largest modulus of the roots of ``Ahat(z)`` (0 for n = 0)."""
         return max_root_modulus(np.concatenate(([1.0], self.rls.a)))
+
+    def diagnose(self) -> None:
+        """Update ``rho``, ``rho_model`` and ``margin7`` ([S05] Sec. 4, eqs. 6-7).
+
+        ``rho`` is the largest |root| of ``D(z)`` (:func:`closed_loop_polynomial`) with the
+        true plant when it is known, else with the model in its place (``D = Ahat^2``);
+        ``rho_model`` the largest |pole| of ``Ahat``; ``margin7`` the margin of eq. (7)
+        (:func:`condition7_margin`; with a plant delay other than the model's, ``z^-d B``
+        is compared with ``z^-dhat Bhat``).
+        """
+        Ahat = np.concatenate(([1.0], self.rls.a))
+        Bhat = self.rls.b
+        W = self.inv.W
+        A, B, dp = self.plant if self.plant is not None else (Ahat, Bhat, self.d)
+        self.rho = max_root_modulus(closed_loop_polynomial(A, B, dp, Ahat, Bhat, self.d, W))
+        self.rho_model = max_root_modulus(Ahat)
+        if dp == self.d:
+            self.margin7 = condition7_margin(A, B, dp, Ahat, Bhat, W)
+        else:
+            self.margin7 = condition7_margin(A, _delayed(B, dp), 0, Ahat, _delayed(Bhat, self.d), W)
+
+
+def random_initial_estimates(n: int, m: int, p: int, seed: int, scale: float, gain: float = 0.0):
+    """Random initial estimates ``alpha0`` (n + m + 1) and inverse taps ``w0`` (p + 1).
+
+    [S05] Secs. 5-6: "initial parameters are chosen randomly": uniform in
+    ``[-scale, scale]`` from ``numpy.random.default_rng(seed)``, estimates first; ``gain``
+    is added to ``q_0`` (a prior static inverse gain, 0 for the paper's purely random start).
+    """
+    rng = np.random.default_rng(seed)
+    alpha0 = rng.uniform(-scale, scale, n + m + 1)
+    w0 = rng.uniform(-scale, scale, p + 1)
+    w0[0] += gain
+    return alpha0, w0
 
 
 def _add(x: np.ndarray, y: np.ndarray) -> np.ndarray:

@@ -7,13 +7,10 @@ sample per communication step (``do_step(t, h)`` reads ``r(k), y(k)`` and
 computes ``u(k)``), so its step size is the sampling interval; in
 Gauss-Seidel order before the plant this is the digital loop of [S05] Fig. 2.
 """
-import math
-
 import numpy as np
 
 from aicosim.facade import AicoSlave
-from controllers.imc import (AdaptiveIMC, closed_loop_polynomial, condition7_margin,
-                             max_root_modulus)
+from controllers.imc import AdaptiveIMC, max_root_modulus, random_initial_estimates
 
 N_MAX = 4       # largest order n of A(q)
 M_MAX = 4       # largest order m of B(q)
@@ -134,75 +131,32 @@ class AdaptiveIMCController(AicoSlave):
         return p
 
     def setup(self):
-        rng = np.random.default_rng(self.seed)
-        s = self.init_scale
-        npar = self.n + self.m + 1
-        alpha0 = rng.uniform(-s, s, npar)
-        w0 = rng.uniform(-s, s, self.p + 1)
-        w0[0] += self.init_gain
+        alpha0, w0 = random_initial_estimates(self.n, self.m, self.p, self.seed, self.init_scale, self.init_gain)
         D = np.trim_zeros(np.array(self.filter_D, dtype=float), "b")
         F = np.trim_zeros(np.concatenate(([1.0], self.filter_F)), "b")
+        plant = ((np.concatenate(([1.0], self.plant_a)), self.plant_b, self.plant_d) if self.plant_known
+                 else None)
         self.model = AdaptiveIMC(
             self.n, self.m, self.d, self.p, self.L, lam=self.lam, mu_rls=self.mu_rls, delta=self.delta,
             cov_max=self.cov_max, reset_every=self.reset_every, filter_D=D, filter_F=F, mu=self.mu,
             epsilon=self.epsilon, inverse_input=("plant", "model")[self.inverse_input],
             u_min=self.u_min, u_max=self.u_max, alpha0=alpha0, w0=w0,
-            adapt_model=self.adapt_model, adapt_inverse=self.adapt_inverse)
-        if self.plant_known:
-            self._A = np.concatenate(([1.0], self.plant_a))
-            self._B = np.trim_zeros(np.array(self.plant_b, dtype=float), "b")
-            self._dp = self.plant_d
-        self._r_hist = np.zeros(self.L)           # r(k-1) .. r(k-L) as of the next sample
-        self._k = 0
-        self.u = 0.0
-        self.yhat = 0.0
-        self.r_delayed = 0.0
-        self.e_model = 0.0
-        self.e_inv = 0.0
+            adapt_model=self.adapt_model, adapt_inverse=self.adapt_inverse, plant=plant,
+            diag_every=self.diag_every)
         self._publish()
-        self._diagnose()
 
     def _publish(self):
         c = self.model
+        self.u, self.yhat, self.r_delayed = c.u, c.yhat, c.r_delayed
+        self.e_model, self.e_inv = c.rls.error, c.inv.error
         self.a[:] = 0.0
         self.b[:] = 0.0
         self.q[:] = 0.0
         self.a[:c.n] = c.rls.a
         self.b[:c.m + 1] = c.rls.b
         self.q[:c.p + 1] = c.inv.W
-
-    def _diagnose(self):
-        c = self.model
-        Ahat = np.concatenate(([1.0], c.rls.a))
-        Bhat = c.rls.b
-        if self.plant_known:
-            A, B, dp = self._A, self._B, self._dp
-        else:
-            A, B, dp = Ahat, Bhat, c.d
-        Dz = closed_loop_polynomial(A, B, dp, Ahat, Bhat, c.d, c.inv.W)
-        self.rho = max_root_modulus(Dz)
-        self.rho_model = max_root_modulus(Ahat)
-        if dp == c.d:
-            self.margin7 = condition7_margin(A, B, dp, Ahat, Bhat, c.inv.W)
-        else:  # eq. (7) with the model's delay differing from the plant's: compare z^-d B with z^-dhat Bhat
-            Bp = np.concatenate((np.zeros(dp), B))
-            Bh = np.concatenate((np.zeros(c.d), Bhat))
-            self.margin7 = condition7_margin(A, Bp, 0, Ahat, Bh, c.inv.W)
+        self.rho, self.rho_model, self.margin7 = c.rho, c.rho_model, c.margin7
 
     def step(self, t, h):
-        c = self.model
-        self.u, self.yhat = c.step(self.r, self.y)
-        self.e_model, self.e_inv = c.rls.error, c.inv.error
-        rh = self._r_hist
-        if rh.size > 1:
-            rh[1:] = rh[:-1]
-        rh[0] = self.r
-        # after this step the plant output is y(k+1), whose target is r(k+1-L) = rh[L-1]
-        self.r_delayed = float(rh[self.L - 1])
+        self.model.step(self.r, self.y)
         self._publish()
-        self._k += 1
-        if self.diag_every > 0 and self._k % self.diag_every == 0:
-            self._diagnose()
-        if not (math.isfinite(self.rho) and math.isfinite(self.margin7)):
-            from aicosim.core import ModelError
-            raise ModelError("closed-loop diagnosis became non-finite")

@@ -29,8 +29,9 @@ from __future__ import annotations
 import numpy as np
 
 from aicosim.core import Core
+from plants.signals import RandomLevels
 
-__all__ = ["HeatExchanger", "nonlinearity", "A_COEF", "B_COEF", "X_COEF"]
+__all__ = ["HeatExchanger", "ReachableSetpoints", "nonlinearity", "A_COEF", "B_COEF", "X_COEF"]
 
 #: x = sum_k X_COEF[k-1] u^k, k = 1..4 (eq. 39, cubic sign as printed)
 X_COEF = np.array([-31.549, 41.732, 24.201, 68.634])
@@ -65,6 +66,8 @@ class HeatExchanger(Core):
         self.sigma = np.asarray(signal_rms, dtype=float) / 10.0 ** (snr_db / 20.0)
         self.rng = np.random.default_rng(seed)
         self.v = np.zeros(2)
+        self.u_last = np.zeros(2)                    # the input of the last step
+        self.k = 0                                   # steps taken
 
     def _advance(self, u_eff: np.ndarray) -> np.ndarray:
         x = nonlinearity(u_eff, self.cubic_sign)
@@ -76,7 +79,29 @@ class HeatExchanger(Core):
     def step(self, u) -> np.ndarray:
         """Apply ``u`` for one sample; return the new noise-free output."""
         u = np.asarray(u, dtype=float)
+        self.u_last = u.copy()
+        self.k += 1
         return self._advance(u)
 
     def measured(self) -> np.ndarray:
         return self.y1 + self.v
+
+
+class ReachableSetpoints(Core):
+    """Random reachable set-points ``r = G_dc x(u_level)`` of the heat exchanger (see its facade).
+
+    Two seeded random piecewise-constant input levels (seeds ``seed`` and ``seed + 1``) mapped
+    to the steady state they produce, ``G_dc = diag(1/(1 + a1 + a2)) B`` of eqs 40-41.
+    """
+
+    def __init__(self, u_low: float, u_high: float, hold: float, seed: int, start_time: float = 0.0,
+                 cubic_sign: float = 1.0):
+        super().__init__()
+        self.levels = [RandomLevels(u_low, u_high, hold, seed + i, start_time) for i in (0, 1)]
+        self.cubic_sign = cubic_sign
+
+    def at(self, t: float) -> tuple[np.ndarray, np.ndarray]:
+        """``(u_level, r)`` at time ``t``."""
+        lv = np.array([self.levels[0].level(t), self.levels[1].level(t)])
+        G = B_COEF / (1.0 + A_COEF.sum(axis=1))[:, None]
+        return lv, G @ nonlinearity(lv, self.cubic_sign)

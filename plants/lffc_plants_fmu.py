@@ -23,8 +23,7 @@ from aicosim.core import ModelError
 from aicosim.facade import AicoSlave
 from plants.lffc_arm import ArmParameters, forward_kinematics, inverse_kinematics
 from plants.lffc_arm import TwoLinkArm as ArmCore
-from plants.lffc_heatex import A_COEF, B_COEF, HeatExchanger, nonlinearity
-from plants.signals import RandomLevels
+from plants.lffc_heatex import HeatExchanger, ReachableSetpoints, nonlinearity
 
 
 class _HeatExchangerBase(AicoSlave):
@@ -59,7 +58,7 @@ class _HeatExchangerBase(AicoSlave):
     def _publish(self):
         self.y[:] = self.model.measured()
         self.y_true[:] = self.model.y1
-        self.x[:] = nonlinearity(self.u if self.feedthrough else self._u_last, self.cubic_sign)
+        self.x[:] = nonlinearity(self.u if self.feedthrough else self.model.u_last, self.cubic_sign)
 
 
 class HeatExchangerHammerstein(_HeatExchangerBase):
@@ -72,18 +71,9 @@ class HeatExchangerHammerstein(_HeatExchangerBase):
 
     description = ("Heat exchanger, 2x2 Hammerstein (Ali et al. 2010 eqs 39-41, Eskinat et al. 1991): "
                    "x = f(u) eq. 39, y(t) from x(t-1); output noise at a given SNR")
-    _u_last = np.zeros(2)
-
-    def setup(self):
-        self._u_last = np.zeros(2)
-        super().setup()
-
     def step(self, t, h):
-        self._u_last = self.u.copy()
         self.model.step(self.u)
         self._publish()
-
-    state_attributes = ("_u_last",)
 
 
 class HeatExchangerHammersteinDirect(_HeatExchangerBase):
@@ -98,19 +88,13 @@ class HeatExchangerHammersteinDirect(_HeatExchangerBase):
     description = ("Heat exchanger of Ali et al. 2010 eqs 39-41 read as printed, x(t) enters y(t): "
                    "direct feedthrough from u to y (open-loop use)")
     feedthrough = True
-    state_attributes = ("_steps",)
-
-    def setup(self):
-        self._steps = 0
-        super().setup()          # y(t_0) from the initial input
 
     def step(self, t, h):
-        if self._steps == 0:
-            # the first step re-evaluates y(t_0) with the input now set (the initial output
-            # used the input of the initialisation)
+        if self.model.k == 1:
+            # the first step re-evaluates y(t_0) with the input now set (the initial output,
+            # the core's first step in setup, used the input of the initialisation)
             self.model.y1 = np.array(self.y0, dtype=float)
             self.model.y2 = np.array(self.y0, dtype=float)
-        self._steps += 1
         self.model.step(self.u)
         self._publish()
 
@@ -147,20 +131,15 @@ class HeatExchangerSetpoints(AicoSlave):
             f"invalid parameters: u_high = {self.u_high} must be >= u_low = {self.u_low}"]
 
     def _value(self, t):
-        lv = np.array([self._levels[0].level(t), self._levels[1].level(t)])
-        G = B_COEF / (1.0 + A_COEF.sum(axis=1))[:, None]
-        self.u_level[:] = lv
-        self.r[:] = G @ nonlinearity(lv, self.cubic_sign)
+        self.u_level[:], self.r[:] = self.model.at(t)
 
     def setup(self):
-        self._levels = [RandomLevels(self.u_low, self.u_high, self.hold, self.seed + i, self._time) for i in (0, 1)]
-        self.model = None
+        self.model = ReachableSetpoints(self.u_low, self.u_high, self.hold, self.seed, self._time,
+                                        self.cubic_sign)
         self._value(self._time)
 
     def step(self, t, h):
         self._value(t + h)
-
-    state_attributes = ("_levels",)
 
 
 class TwoLinkArm(AicoSlave):

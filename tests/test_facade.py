@@ -125,6 +125,38 @@ def test_serialized_fmu_state_restores_numpy_state_exactly(open_fmu):
     assert np.ptp(np.array(later)[:, 0]) > 0.1
 
 
+@pytest.mark.parametrize("serialize", [False, True])
+def test_fmu_state_holds_facade_attributes_nobody_declared(open_fmu, serialize):
+    """A facade that keeps state in its own attributes (an array updated in place, an attribute
+    created mid-run) is saved and restored whole: the base snapshots every instance attribute,
+    so there is no list to forget an attribute in."""
+    fmu, vr = open_fmu("TestForgetful", f"forget{int(serialize)}")
+    fmu.exitInitializationMode()
+    u, y = vr["u"], vr["y"]
+
+    def run(k0, inputs):
+        out = []
+        for k, value in enumerate(inputs, k0):
+            fmu.setReal([u], [value])
+            fmu.doStep(k * 0.1, 0.1)
+            out.append(fmu.getReal([y])[0])
+        return out
+
+    run(0, [0.1, 0.2, 0.3])
+    state = fmu.getFMUstate()
+    if serialize:
+        state = fmu.deSerializeFMUstate(fmu.serializeFMUstate(state))
+    ramp = [0.4, 0.6, 0.8, 1.0]
+    first = run(3, ramp)                      # creates _t_on at t = 0.4
+    fmu.setFMUstate(state)
+    again = run(3, ramp)
+    fmu.setFMUstate(state)
+    low = run(3, [0.0, 0.0, 0.0, 0.0])        # _t_on must not survive the restore
+    assert first == again
+    assert first[-1] == pytest.approx(0.6 + 0.8 + 1.0 + 0.2)     # the time since t_on = 0.4 counts
+    assert low == pytest.approx([0.5, 0.3, 0.0, 0.0])           # history 0.3 0.2 0.1 restored, no t_on
+
+
 def test_freeing_an_instance_after_a_fatal_parameter_error_is_safe(test_build, tmp_path):
     """pythonfmu 0.7 releases its references twice after an exception; the facade pays for it.
 

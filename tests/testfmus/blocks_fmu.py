@@ -27,7 +27,6 @@ class TestIntegrator(AicoSlave):
     """Forward-Euler integrator x(t+h) = x(t) + h*u(t) (state output)."""
 
     description = "Test block: forward-Euler integrator x(t+h) = x(t) + h*u(t)"
-    state_attributes = ()
 
     def define(self):
         self.parameter("x0", 0.0, "1", "initial state")

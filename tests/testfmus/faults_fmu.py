@@ -92,3 +92,30 @@ class TestRanged(AicoSlave):
 
     def step(self, t, h):
         self.y = self.a * self.u
+
+
+class TestForgetful(AicoSlave):
+    """Keeps its state on the facade, declared nowhere: the FMU state must hold it all the same.
+
+    ``y = u(k) + u(k-1) + u(k-2) + (t - t_on)``, where the input history is a facade array
+    updated in place and ``t_on``, the time ``u`` first exceeded 0.5, is an attribute that only
+    exists from then on (a restored state from before must remove it).
+    """
+
+    description = "Test block: state kept in undeclared facade attributes (for the FMU state tests)"
+
+    def define(self):
+        self.input("u", 0.0, "1", "input")
+        self.output("y", "1", "sum of the last three inputs plus the time since u first exceeded 0.5",
+                    depends=())
+
+    def setup(self):
+        self._hist = np.zeros(3)
+        self.y = 0.0
+
+    def step(self, t, h):
+        self._hist[1:] = self._hist[:-1]
+        self._hist[0] = self.u
+        if self.u > 0.5 and not hasattr(self, "_t_on"):
+            self._t_on = t
+        self.y = float(self._hist.sum()) + (t - self._t_on if hasattr(self, "_t_on") else 0.0)
