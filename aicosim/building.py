@@ -46,16 +46,12 @@ from pathlib import Path
 from lxml import etree
 
 from aicosim.errors import BuildError
+from aicosim.loading import NS
 
 BUILD_FORMAT = "1"
 ENTRY_PREFIX = "aicofmu_"
 MANIFEST = "resources/aicosim_build.json"
 SSP_COMMENT_PREFIX = b"aicosim-build:"
-NS = {
-    "ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription",
-    "ssc": "http://ssp-standard.org/SSP1/SystemStructureCommon",
-    "ssv": "http://ssp-standard.org/SSP1/SystemStructureParameterValues",
-}
 
 
 def project_root() -> Path:

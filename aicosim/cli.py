@@ -225,7 +225,7 @@ def _info_system(system) -> None:
         print(f"  variants: {', '.join(system.variants)}")
     try:
         order = gauss_seidel_order(system)
-        print(f"  Gauss-Seidel order: {' -> '.join(order.names)} (state outputs latched at the start of each step)")
+        print(f"  Gauss-Seidel order: {' -> '.join(order)} (state outputs latched at the start of each step)")
     except UserError as e:
         print(f"  Gauss-Seidel order: none ({e})")
 

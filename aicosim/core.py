@@ -17,11 +17,9 @@ host is a way to report trouble:
 """
 from __future__ import annotations
 
-import math
-
 import numpy as np
 
-__all__ = ["ModelError", "Core", "rk4_substeps", "check_finite"]
+__all__ = ["ModelError", "Core", "rk4_substeps"]
 
 
 class ModelError(RuntimeError):
@@ -66,10 +64,3 @@ def rk4_substeps(f, x: np.ndarray, u, h: float, n: int) -> np.ndarray:
         k4 = f(x + dt * k3, u)
         x = x + (dt / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
     return x
-
-
-def check_finite(name: str, value: float) -> float:
-    """Return ``value`` or raise :class:`ModelError` if it is NaN or infinite."""
-    if not math.isfinite(value):
-        raise ModelError(f"{name} became {value}")
-    return value

@@ -45,9 +45,8 @@ NS = {
     "ssv": "http://ssp-standard.org/SSP1/SystemStructureParameterValues",
     "osp": "http://opensimulationplatform.com/SSP/OSPAnnotations",
 }
-OSP_TYPE = "com.opensimulationplatform"
-_KIND_OF_CAUSALITY = {"input": "input", "output": "output", "parameter": "parameter",
-                      "calculatedParameter": "calculatedParameter"}
+#: the causalities a connector can have; its kind must equal the variable's causality
+_CONNECTOR_KINDS = ("input", "output", "parameter", "calculatedParameter")
 
 
 def _schema(name: str) -> etree.XMLSchema:
@@ -419,8 +418,7 @@ def _check_connector(comp: ComponentSpec, c, ssd_name: str) -> None:
     if var is None:
         raise UserError(f"{where}: FMU {comp.model_name} has no variable {name!r}"
                         f"{_did_you_mean(name, comp.variables)}")
-    expected = _KIND_OF_CAUSALITY.get(var.causality)
-    if kind != expected:
+    if var.causality not in _CONNECTOR_KINDS or kind != var.causality:
         raise UserError(f"{where}: kind {kind!r} does not match the variable's causality "
                         f"{var.causality!r}")
     for child in c:

@@ -25,15 +25,8 @@ needs no order and adds one sample of delay to every feedthrough connection.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 from aicosim.errors import UserError
 from aicosim.loading import SystemSpec
-
-
-@dataclass
-class Order:
-    names: list[str]                       # component names in step order
 
 
 def feedthrough_outputs(system: SystemSpec) -> dict[str, dict[str, list[str]]]:
@@ -82,8 +75,8 @@ def _variable_cycle(system: SystemSpec, ft, members: set[str]) -> list[str] | No
     return None
 
 
-def gauss_seidel_order(system: SystemSpec) -> Order:
-    """Step order for Gauss-Seidel; :class:`UserError` on an algebraic loop."""
+def gauss_seidel_order(system: SystemSpec) -> list[str]:
+    """Component names in Gauss-Seidel step order; :class:`UserError` on an algebraic loop."""
     names = [c.name for c in system.components]
     ft = feedthrough_outputs(system)
     hard: dict[str, set[str]] = {n: set() for n in names}      # node -> predecessors
@@ -114,7 +107,7 @@ def gauss_seidel_order(system: SystemSpec) -> Order:
                             "outputs, so no Gauss-Seidel order exists; run with --algorithm jacobi")
         order.append(ready[0])
         remaining.remove(ready[0])
-    return Order(order)
+    return order
 
 
 def is_state_connection(system: SystemSpec, conn, ft=None) -> bool:

@@ -27,9 +27,10 @@ from pathlib import Path
 import numpy as np
 from lxml import etree
 
+from aicosim.loading import NS
+
 PLOT_NS = "urn:aicosim:plot"
-_NS = {"ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription",
-       "ssc": "http://ssp-standard.org/SSP1/SystemStructureCommon", "aico": PLOT_NS}
+_NS = {**NS, "aico": PLOT_NS}
 
 
 @dataclass

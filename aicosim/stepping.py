@@ -82,7 +82,6 @@ class _Plan:
     name: str
     inst: Instance
     m: int
-    h: float
     copies: tuple            # ((dst, src), ...) bus indices, from feedthrough outputs
     tcopies: tuple           # ((dst, src, factor, offset), ...), from feedthrough outputs
     n_in: int
@@ -161,7 +160,7 @@ class Execution:
         # clock="accumulate" reproduces masters that add the step to a float time (ecos):
         # t_k+1 = t_k + h, and a component with multiple m steps with m*h.
         self._tacc = self.start
-        self.order = (gauss_seidel_order(system).names if algorithm == "gauss-seidel"
+        self.order = (gauss_seidel_order(system) if algorithm == "gauss-seidel"
                       else [c.name for c in system.components])
         self.tick = 0
         self.instances: dict[str, Instance] = {}
@@ -239,7 +238,7 @@ class Execution:
         m = self.multiples[c.name]
         in0 = self.index[(c.name, ins[0])] if ins else 0
         out0 = self.index[(c.name, outs[0])] if outs else 0
-        return _Plan(c.name, inst, m, (m * self._hn) / self._den, tuple(fresh[0]), tuple(fresh[1]),
+        return _Plan(c.name, inst, m, tuple(fresh[0]), tuple(fresh[1]),
                      len(ins), vr_array([c.variables[n].valueReference for n in ins]), self._ptr(in0),
                      len(outs), vr_array([c.variables[n].valueReference for n in outs]), self._ptr(out0),
                      tuple(latched[0]), tuple(latched[1]))

@@ -197,11 +197,6 @@ def write_rows(path: Path, header: list[str], rows: dict[int, list]) -> None:
     os.replace(tmp, path)
 
 
-def read_rows(path: Path) -> list[dict]:
-    with open(path, newline="") as f:
-        return list(csv.DictReader(f))
-
-
 # ----------------------------------------------------------------- sweep
 @dataclass
 class SweepSpec:

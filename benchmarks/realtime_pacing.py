@@ -52,7 +52,7 @@ def unpaced(ssp, seconds, repeat):
             per_step.append((time.perf_counter() - t0) / (ex.n_steps - 100) * 1e6)
             costs = {}
             for name, p in ex._plans.items():
-                inst = p.inst
+                inst, h = p.inst, p.m * ex.h
                 best = []
                 for r in range(repeat):
                     n = 200
@@ -60,7 +60,7 @@ def unpaced(ssp, seconds, repeat):
                     for k in range(n):
                         if p.n_in:
                             inst.raw_set_real(inst.component, p.in_vr, p.n_in, p.in_ptr)
-                        inst.raw_do_step(inst.component, seconds + (r * n + k) * p.h, p.h, 1)
+                        inst.raw_do_step(inst.component, seconds + (r * n + k) * h, h, 1)
                         if p.n_out:
                             inst.raw_get_real(inst.component, p.out_vr, p.n_out, p.out_ptr)
                     best.append((time.perf_counter() - t1) / n * 1e6)

@@ -61,17 +61,20 @@ def loop_dir(tmp_path, test_build):
 # pythonfmu 0.7's FMU libraries destroy their interpreter state twice at a normal process exit (a
 # static shared_ptr is destroyed by the C exit handlers, then the library destructor assigns to
 # it: valgrind shows the use after free; glibc sometimes aborts with "corrupted double-linked
-# list").  After pytest has reported everything, leave with os._exit and the session's status.
-_EXIT = {}
+# list").  After pytest has reported everything, leave with os._exit and the session's final status,
+# read from the session at the last moment (a later sessionfinish hook or plugin may still change
+# it after the exitstatus argument was passed).
+_SESSION = {}
 
 
-def pytest_sessionfinish(session, exitstatus):
-    _EXIT["status"] = int(exitstatus)
+def pytest_sessionstart(session):
+    _SESSION["session"] = session
 
 
 @pytest.hookimpl(trylast=True)
 def pytest_unconfigure(config):
-    if "status" in _EXIT and not hasattr(config, "workerinput"):
+    session = _SESSION.get("session")
+    if session is not None and not hasattr(config, "workerinput"):
         sys.stdout.flush()
         sys.stderr.flush()
-        os._exit(_EXIT["status"])
+        os._exit(int(session.exitstatus))

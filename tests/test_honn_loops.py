@@ -204,7 +204,8 @@ def test_section5_backstepping_against_honn_imc(scalar_pair, project_build):
         assert mse(run, "ref.y", "plant.y", 80, 100) > 10 * mse(bs, "ref.y", "plant.y", 80, 100)
         #                                                                   measured 0.021, 0.96, 0.59 vs 7.1e-5
         assert np.mean(run["honn.limited"]) > 0.1                         # measured 0.55, 0.36, 0.23
-        assert np.all(np.abs(run["honn.u"]) <= 0.5)
+        limited = run["honn.limited"] > 0
+        assert np.all(np.abs(run["honn.u"][limited]) == 0.5)              # a limited sample sits on a bound
     # sensitivity: a last-bit change of the time grid changes the HONN run, not backstepping's
     a, b = mse(hn, "ref.y", "plant.y"), mse(hn_float, "ref.y", "plant.y")
     assert max(a, b) > 2 * min(a, b)                                      # measured 0.045 vs 0.25

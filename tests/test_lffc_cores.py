@@ -190,9 +190,14 @@ def test_heat_exchanger_equals_lfilter_of_eqs_40_41_and_derived_properties():
             a = [1.0, A_COEF[i, 0], A_COEF[i, 1]]
             ref = lfilter([B_COEF[i, 0]], a, x[:, 0]) + lfilter([B_COEF[i, 1]], a, x[:, 1])
             np.testing.assert_allclose(y[:, i], ref, rtol=1e-12, atol=1e-9)
-    # plant_models.md 6.1 (derived): pole moduli, stationary point of x(u), x(1)
-    assert np.abs(np.roots([1, 0.82, 0.75])) == pytest.approx([0.866, 0.866], abs=1e-3)
-    assert np.abs(np.roots([1, 0.61, 0.53])) == pytest.approx([0.728, 0.728], abs=1e-3)
+    # the free response (u = 0, so x = 0) of each output decays with its pole modulus 0.866, 0.728: for
+    # y(k) = C r^k cos(w k + phi), y(k)^2 - y(k-1) y(k+1) = C^2 sin^2(w) r^(2k), measured on the plant
+    plant = HeatExchanger(y0=(1.0, 1.0), noise=False)
+    y = np.array([[1.0, 1.0]] + [plant.step([0.0, 0.0]) for _ in range(12)])
+    d = y[1:-1] ** 2 - y[:-2] * y[2:]
+    r = np.sqrt(d[10] / d[9])
+    np.testing.assert_allclose(r, [0.866, 0.728], atol=1e-3)          # measured 0.8660, 0.7280
+    # the stationary point of x(u) and x(1)
     grid = np.linspace(0, 1, 200001)
     assert grid[np.argmin(nonlinearity(grid, 1))] == pytest.approx(0.261, abs=1e-3)
     assert grid[np.argmin(nonlinearity(grid, -1))] == pytest.approx(0.346, abs=1e-3)

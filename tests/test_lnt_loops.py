@@ -87,8 +87,10 @@ def test_open_loop_identification_eq17(tmp_path, project_build):
     np.testing.assert_allclose(rho, ref, rtol=1e-14)
     np.testing.assert_allclose(rho[1:4], [6.0, 5.681, 5.257], atol=1e-3)
     assert rho[-1] == pytest.approx(3.6426, abs=1e-4)              # paper 3.65
-    t_sys = (3.6426 / 6.0) * 1e-3                                  # linear interpolation: 0.61 ms (paper 0.0006 s)
-    assert t_sys / rho[-1] == pytest.approx(0.00016, rel=0.05)     # eq. (17): paper beta_C = 0.00016
+    # t_SYS: when the response, interpolated linearly between its samples, first reaches its final value
+    t_sys = float(np.interp(rho[-1], rho[:2], mp["time"][:2]))
+    assert t_sys == pytest.approx(0.0006, rel=0.02)                # measured 0.607 ms (paper 0.0006 s)
+    assert t_sys / rho[-1] == pytest.approx(0.00016, rel=0.05)     # eq. (17): measured 1.67e-4, paper 0.00016
     # eq. (18): DC gain 2.5, 40 % overshoot; eq. (17) would give about 1.6, not the chosen 0.65
     tf = _open_loop(tmp_path, project_build, "tf_step",
                     [step, Comp("plant", "TransferFunction", ["u"], ["y"])],

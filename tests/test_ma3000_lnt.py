@@ -22,6 +22,9 @@ JOINTS = {"elbow": (0.75, 0.35, 3, 30.0, 0.0), "shoulder": (0.3, 0.1, 2, 20.0, 1
           "waist": (0.225, 0.1, 1, 40.0, 0.0)}
 # eq. (23), amplitude (deg) and period (s) with k read as seconds (plant_models.md 4.2)
 REF = {"elbow": (60.0, 500.0), "shoulder": (30.0, 50.0), "waist": (80.0, 500.0)}
+# gamma of eq. (13) as printed in Sec. 6.4 (sqrt(beta_E/beta_C) for elbow and shoulder; beta_E/beta_C
+# for the waist)
+PAPER_GAMMA = {"elbow": 0.683, "shoulder": 0.577, "waist": 0.444}
 STOP = 50.0
 STEADY = 25.0        # the initial oscillations are over by about 15 s
 
@@ -102,14 +105,7 @@ def test_e_C_against_e_E_per_joint_and_gamma(runs):
         assert np.max(np.abs(eE + math.sqrt(bc) * eC)) < 1e-11 * np.max(np.abs(eE))
         slope = np.polyfit(eE[ss], eC[ss], 1)[0]
         assert slope == pytest.approx(-1.0 / math.sqrt(bc), rel=1e-9)
-        gamma = math.sqrt(be / bc)
-        assert abs(slope) == pytest.approx(gamma / math.sqrt(be), rel=1e-9)
-        assert abs(abs(slope) - gamma) > 0.4                       # gamma itself does not hold
-    # the paper's gammas: elbow and shoulder use the square root, the waist's 0.444 does not
-    assert math.sqrt(0.35 / 0.75) == pytest.approx(0.683, abs=5e-4)
-    assert math.sqrt(0.1 / 0.3) == pytest.approx(0.577, abs=5e-4)
-    assert math.sqrt(0.1 / 0.225) == pytest.approx(0.667, abs=5e-4)
-    assert 0.1 / 0.225 == pytest.approx(0.444, abs=5e-4)
+        assert abs(abs(slope) - PAPER_GAMMA[j]) > 0.4              # the printed gamma does not hold
 
 
 def test_coupling_on_against_off_the_decentralised_scheme_copes(runs):

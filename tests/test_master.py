@@ -50,7 +50,7 @@ def test_feedback_jacobi_matches_delayed_recurrence_closed_form(test_build):
 
 def test_gauss_seidel_orders_by_dependencies_not_by_ssd_order(test_build):
     with load_system(test_build.ssps["chain"]) as system:
-        order = gauss_seidel_order(system).names
+        order = gauss_seidel_order(system)
         assert [c.name for c in system.components] == ["integrator", "g2", "g1", "ramp"]
         assert order.index("g1") < order.index("g2") < order.index("integrator")
     r = simulate(test_build.ssps["chain"])
