@@ -68,7 +68,8 @@ def test_ssd_failing_the_schema_names_the_line(capsys, loop_dir):
     code, _, err = run_cli(capsys, "run", folder)
     assert code == 2
     assert "does not validate against the SSP 1.0 schema" in err and "'version' is required" in err
-    assert "line 2" in err
+    root_tag_end = text[:text.index('name="x">')].count("\n") + 1   # libxml2 names the line a tag ends on
+    assert f"line {root_tag_end}:" in err
 
 
 def test_missing_fmu_file(capsys, loop_dir):

@@ -1,29 +1,55 @@
-"""Write the SSDs of the Ali et al. 2010 (U-model LFFC) loops into ssp/ (run once after editing this file).
+"""The generated loops of ``ssp/``: short descriptions of loops that repeat one pattern.
 
-The SSDs in ``ssp/lffc_heatex_*`` and ``ssp/robot_*`` are the source of truth and are committed;
-this script only saves typing the many identical robot parts by hand.  Each SSD says what it is
-in its header comment.  Usage: ``python examples/lffc_make_loops.py``.
+The SSDs they write are committed (they are what other importers read) and are the source of
+truth for running; this module is the source of truth for *editing* them.  After changing a
+description here, regenerate and commit both::
 
-Loops (see docs/reproduction.md, section "U-model LFFC"):
+    python ssp/generate.py            # rewrite every generated SSD
+    python ssp/generate.py --check    # exit 1 and name the SSDs that differ from what it writes
 
-* ``lffc_heatex_pi``       heat exchanger, PI (decoupled) alone
-* ``lffc_heatex_const``    PI + U-model LFFC, constant rate 0.05 (Fig. 4)
-* ``lffc_heatex_adaptive`` PI + U-model LFFC, rate at 95 % of the eq. (38) bound (Fig. 5)
-* ``lffc_heatex_oracle``   PI + the same control law with a well-identified model (true plant, frozen)
-* ``robot_pid_noload``, ``robot_pid_load``       2-link robot, PID alone (Figs. 9, 11)
-* ``robot_lffc_noload``, ``robot_lffc_load``     PID + U-model LFFC (Figs. 10, 12)
-* ``robot_npid_load``, ``robot_apd_load``, ``robot_aic_load``, ``robot_uimc_load``: Fig. 13 schemes
+``tests/test_generated_loops.py`` fails when a committed SSD is not what this module writes.
+The writer is :mod:`aicosim.ssdwrite`.  Generated here:
+
+* the Ali et al. 2010 (U-model LFFC) loops (see docs/reproduction.md, section "U-model LFFC"):
+
+  * ``lffc_heatex_pi``       heat exchanger, PI (decoupled) alone
+  * ``lffc_heatex_const``    PI + U-model LFFC, constant rate 0.05 (Fig. 4)
+  * ``lffc_heatex_adaptive`` PI + U-model LFFC, rate at 95 % of the eq. (38) bound (Fig. 5)
+  * ``lffc_heatex_oracle``   PI + the same control law with a well-identified model (true plant, frozen)
+  * ``robot_pid_noload``, ``robot_pid_load``       2-link robot, PID alone (Figs. 9, 11)
+  * ``robot_lffc_noload``, ``robot_lffc_load``     PID + U-model LFFC (Figs. 10, 12)
+  * ``robot_npid_load``, ``robot_apd_load``, ``robot_aic_load``, ``robot_uimc_load``: Fig. 13 schemes
+
+* the TQ MA3000 loops of Aftab & Shafiq 2015, Sec. 6: ``ma3000_lnt`` (three LNT controllers,
+  Fig. 18) and ``ma3000_stab`` (the stabilised joints alone), one joint chain per major axis.
+
+Parameter sets beside the SSDs (``amplifier.ssv``, ``variants/*.ssv``) are written by hand.
 """
 from __future__ import annotations
 
 import math
+import sys
 from pathlib import Path
-from xml.sax.saxutils import escape, quoteattr
+from xml.sax.saxutils import quoteattr
 
 import numpy as np
 
 ROOT = Path(__file__).resolve().parent.parent
 SSP = ROOT / "ssp"
+if str(ROOT) not in sys.path:
+    sys.path.insert(0, str(ROOT))
+
+from aicosim.ssdwrite import Comp, Conn, Note, ssd_text, vector  # noqa: E402
+
+
+def write_loop(folder: Path, name: str, comps, conns, **kw) -> Path:
+    """Collect the loop instead of writing it: :func:`loops` returns them all."""
+    _LOOPS[folder.name] = ssd_text(name, comps, conns, **kw)
+    return folder
+
+
+_LOOPS: dict[str, str] = {}
+
 
 # ------------------------------------------------------------------ plant data used in parameters
 A_COEF = np.array([[0.82, 0.75], [0.61, 0.53]])
@@ -34,96 +60,13 @@ DEG_PER_VOLT = 18.0                       # potentiometers: +-180 deg over the +
 RAD_PER_VOLT = DEG_PER_VOLT * math.pi / 180.0
 
 
-class Comp:
-    def __init__(self, name, fmu, inputs=(), outputs=(), params=None, comment=""):
-        self.name, self.fmu = name, fmu
-        self.inputs, self.outputs = list(inputs), list(outputs)
-        self.params = dict(params or {})
-        self.comment = comment
-
-
-def _value(v):
-    if isinstance(v, bool):
-        return f'<ssv:Boolean value="{str(v).lower()}"/>'
-    if isinstance(v, int):
-        return f'<ssv:Integer value="{v}"/>'
-    if isinstance(v, float):
-        return f'<ssv:Real value="{v!r}"/>'
-    return f"<ssv:String value={quoteattr(v)}/>"
-
-
-def _vec(name, values):
-    return {f"{name}[{i + 1}]": float(v) for i, v in enumerate(values)}
-
-
-def ssd(name, description, header, comps, connections, stop, plot):
-    out = ['<?xml version="1.0" encoding="UTF-8"?>', "<!-- " + escape(header.strip()).replace("--", "-") + " -->",
-           '<ssd:SystemStructureDescription xmlns:ssd="http://ssp-standard.org/SSP1/SystemStructureDescription"',
-           '    xmlns:ssc="http://ssp-standard.org/SSP1/SystemStructureCommon"',
-           '    xmlns:ssv="http://ssp-standard.org/SSP1/SystemStructureParameterValues"',
-           '    xmlns:osp="http://opensimulationplatform.com/SSP/OSPAnnotations"',
-           f'    version="1.0" name="{name}">',
-           f"  <ssd:System name=\"{name}\" description={quoteattr(description)}>",
-           "    <ssd:Elements>"]
-    for c in comps:
-        if c.comment:
-            out.append(f"      <!-- {escape(c.comment)} -->")
-        out.append(f'      <ssd:Component name="{c.name}" source="resources/{c.fmu}.fmu">')
-        out.append("        <ssd:Connectors>")
-        for n in c.inputs:
-            out.append(f'          <ssd:Connector name="{n}" kind="input"><ssc:Real/></ssd:Connector>')
-        for n in c.outputs:
-            out.append(f'          <ssd:Connector name="{n}" kind="output"><ssc:Real/></ssd:Connector>')
-        out.append("        </ssd:Connectors>")
-        if c.params:
-            out.append("        <ssd:ParameterBindings><ssd:ParameterBinding><ssd:ParameterValues>")
-            out.append('          <ssv:ParameterSet version="1.0" name="default"><ssv:Parameters>')
-            for k, v in c.params.items():
-                out.append(f'            <ssv:Parameter name="{k}">{_value(v)}</ssv:Parameter>')
-            out.append("          </ssv:Parameters></ssv:ParameterSet>")
-            out.append("        </ssd:ParameterValues></ssd:ParameterBinding></ssd:ParameterBindings>")
-        out.append("      </ssd:Component>")
-    out.append("    </ssd:Elements>")
-    out.append("    <ssd:Connections>")
-    for conn in connections:
-        a, b = conn[0], conn[1]
-        se, _, sc = a.partition(".")
-        ee, _, ec = b.partition(".")
-        head = (f'      <ssd:Connection startElement="{se}" startConnector="{sc}" '
-                f'endElement="{ee}" endConnector="{ec}"')
-        if len(conn) > 2:
-            f, o = conn[2]
-            out.append(head + ">")
-            out.append(f'        <ssc:LinearTransformation factor="{f!r}" offset="{o!r}"/>')
-            out.append("      </ssd:Connection>")
-        else:
-            out.append(head + "/>")
-    out.append("    </ssd:Connections>")
-    out.append("  </ssd:System>")
-    out.append(f'  <ssd:DefaultExperiment startTime="0.0" stopTime="{stop!r}">')
-    out.append('    <ssd:Annotations><ssc:Annotation type="com.opensimulationplatform">'
-               '<osp:Algorithm><osp:FixedStepAlgorithm baseStepSize="0.01"/></osp:Algorithm>'
-               "</ssc:Annotation></ssd:Annotations>")
-    out.append("  </ssd:DefaultExperiment>")
-    out.append("  <ssd:Annotations>")
-    out.append('    <ssc:Annotation type="org.aicosim">')
-    out += ["      " + line for line in plot]
-    out.append("    </ssc:Annotation>")
-    out.append("  </ssd:Annotations>")
-    out.append("</ssd:SystemStructureDescription>")
-    folder = SSP / name
-    folder.mkdir(parents=True, exist_ok=True)
-    (folder / "SystemStructure.ssd").write_text("\n".join(out) + "\n")
-    return folder
-
-
 # ------------------------------------------------------------------------------- heat exchanger
-HX_PI = {"p": 2, **_vec("kp", [0.05, 0.05]), **_vec("ki", [6.0, 6.0]), **_vec("kd", [0.0, 0.0]),
-         **_vec("G", np.pad(np.linalg.inv(G_DC) / 100.0, ((0, 2), (0, 2))).ravel()),
-         **_vec("tt", [0.05, 0.05]), "anti_windup": 2}
-HX_LFFC = {"p": 2, "M": 3, "n_rbf": 2, "width": 1.0, **_vec("centre_low", [0.0, 0.0]),
-           **_vec("centre_high", [35.0, 27.0]), "mu": 0.05, **_vec("u_min", [0.3, 0.3]),
-           **_vec("u_max", [1.0, 1.0]), "seed": 1, "init_scale": 0.1}
+HX_PI = {"p": 2, **vector("kp", [0.05, 0.05]), **vector("ki", [6.0, 6.0]), **vector("kd", [0.0, 0.0]),
+         **vector("G", np.pad(np.linalg.inv(G_DC) / 100.0, ((0, 2), (0, 2))).ravel()),
+         **vector("tt", [0.05, 0.05]), "anti_windup": 2}
+HX_LFFC = {"p": 2, "M": 3, "n_rbf": 2, "width": 1.0, **vector("centre_low", [0.0, 0.0]),
+           **vector("centre_high", [35.0, 27.0]), "mu": 0.05, **vector("u_min", [0.3, 0.3]),
+           **vector("u_max", [1.0, 1.0]), "seed": 1, "init_scale": 0.1}
 
 
 def _numbers(a):
@@ -136,16 +79,16 @@ def heatex(name, lffc_params=None, title="", header=""):
                comment="random reachable set-points, 3 s hold (the steady state of random input levels)")
     plant = Comp("plant", "HeatExchangerHammerstein", inputs=["u[1]", "u[2]"],
                  outputs=["y[1]", "y[2]", "y_true[1]", "y_true[2]"],
-                 params={"noise": True, "snr_db": 20.0, **_vec("signal_rms", [13.6, 10.5]), "seed": 5,
-                         **_vec("y0", G_DC @ np.full(2, X_COEF @ 0.65 ** np.arange(1, 5)))},
+                 params={"noise": True, "snr_db": 20.0, **vector("signal_rms", [13.6, 10.5]), "seed": 5,
+                         **vector("y0", G_DC @ np.full(2, X_COEF @ 0.65 ** np.arange(1, 5)))},
                  comment="A10 eqs 39-41 with x(t-1), output noise at 20 dB SNR (seeded); starts at the steady state of u = 0.65")
     comps = [ref, plant]
     conns = [("ref.r[1]", "pid.r[1]"), ("ref.r[2]", "pid.r[2]"),
              ("plant.y[1]", "pid.y[1]"), ("plant.y[2]", "pid.y[2]")]
     if lffc_params is None:
         pid = Comp("pid", "PIDController", inputs=["r[1]", "r[2]", "y[1]", "y[2]"], outputs=["u[1]", "u[2]"],
-                   params={**HX_PI, **_vec("u0", [0.65, 0.65]), **_vec("u_min", [0.3, 0.3]),
-                           **_vec("u_max", [1.0, 1.0])},
+                   params={**HX_PI, **vector("u0", [0.65, 0.65]), **vector("u_min", [0.3, 0.3]),
+                           **vector("u_max", [1.0, 1.0])},
                    comment="PI alone: e = G (r - y), G = inverse DC gain / 100 (decoupling), u = 0.65 + PI, in [0.3, 1]")
         comps.insert(1, pid)
         conns += [("pid.u[1]", "plant.u[1]"), ("pid.u[2]", "plant.u[2]")]
@@ -153,7 +96,7 @@ def heatex(name, lffc_params=None, title="", header=""):
         panels = []
     else:
         pid = Comp("pid", "PIDController", inputs=["r[1]", "r[2]", "y[1]", "y[2]"], outputs=["u[1]", "u[2]"],
-                   params={**HX_PI, **_vec("u_min", [-0.7, -0.7]), **_vec("u_max", [0.7, 0.7])},
+                   params={**HX_PI, **vector("u_min", [-0.7, -0.7]), **vector("u_max", [0.7, 0.7])},
                    comment="P_C: the same PI as the PI-alone loop, as the feedback part (u_fb in +-0.7)")
         lffc = Comp("lffc", "UModelLFFC", inputs=["r[1]", "r[2]", "y[1]", "y[2]", "u_fb[1]", "u_fb[2]"],
                     outputs=["u[1]", "u[2]", "u_ff[1]", "u_ff[2]", "y_m[1]", "y_m[2]", "err[1]", "err[2]",
@@ -176,16 +119,17 @@ def heatex(name, lffc_params=None, title="", header=""):
             f'  <aico:Tracking reference="ref.r[1]" output="plant.y[1]" control="{control}[1]" label="y1"/>',
             f'  <aico:Tracking reference="ref.r[2]" output="plant.y[2]" control="{control}[2]" label="y2"/>']
     plot += ["  " + p for p in panels] + ["</aico:Plot>"]
-    return ssd(name, title, header, comps, conns, 300.0, plot)
+    return write_loop(SSP / name, name, comps, conns, stop=300.0, step=0.01, description=title,
+                      header=header, plot=plot)
 
 
 # ---------------------------------------------------------------------------------- robot parts
-ROBOT_PID = {"p": 2, **_vec("kp", [20.0, 20.0]), **_vec("ki", [20.0, 40.0]), **_vec("kd", [1.0, 0.2]),
-             **_vec("tf", [0.02, 0.02]), **_vec("u_min", [-10.0, -10.0]), **_vec("u_max", [10.0, 10.0]),
-             **_vec("tt", [0.1, 0.1]), "anti_windup": 2}
-ROBOT_LFFC = {"p": 2, "M": 3, "n_rbf": 2, "width": 1.0, **_vec("centre_low", [0.0, -1.8]),
-              **_vec("centre_high", [0.5, -1.0]), "mu": 0.05, **_vec("u_min", [-10.0, -10.0]),
-              **_vec("u_max", [10.0, 10.0]), "seed": 1, "init_scale": 0.1}
+ROBOT_PID = {"p": 2, **vector("kp", [20.0, 20.0]), **vector("ki", [20.0, 40.0]), **vector("kd", [1.0, 0.2]),
+             **vector("tf", [0.02, 0.02]), **vector("u_min", [-10.0, -10.0]), **vector("u_max", [10.0, 10.0]),
+             **vector("tt", [0.1, 0.1]), "anti_windup": 2}
+ROBOT_LFFC = {"p": 2, "M": 3, "n_rbf": 2, "width": 1.0, **vector("centre_low", [0.0, -1.8]),
+              **vector("centre_high", [0.5, -1.0]), "mu": 0.05, **vector("u_min", [-10.0, -10.0]),
+              **vector("u_max", [10.0, 10.0]), "seed": 1, "init_scale": 0.1}
 Y_CONV = (RAD_PER_VOLT, 0.0)
 
 
@@ -214,7 +158,7 @@ def robot(name, load, controller, title, header):
         Comp("arm", "TwoLinkArm", inputs=["v[1]", "v[2]"],
              outputs=["theta[1]", "theta[2]", "omega[1]", "omega[2]", "current[1]", "current[2]", "tau_s[1]",
                       "tau_s[2]", "load_active"],
-             params={**_vec("theta0", [15.0, -80.0]), "load_on_time": 20.0 if load else -1.0,
+             params={**vector("theta0", [15.0, -80.0]), "load_on_time": 20.0 if load else -1.0,
                      "load_off_time": -1.0, "substeps": 10},
              comment=("A10 eqs 42-43, HN-GH27/HN-GH12 gearmotors; elastic strings attached at t = 20 s"
                       if load else "A10 eqs 42-43, HN-GH27/HN-GH12 gearmotors; no load")),
@@ -248,7 +192,8 @@ def robot(name, load, controller, title, header):
             '  <aico:Panel label="string torque (N m)">', '    <aico:Signal name="arm.tau_s[1]" label="joint 1"/>',
             '    <aico:Signal name="arm.tau_s[2]" label="joint 2"/>', '  </aico:Panel>']
     plot += ["  " + p for p in panels] + ["</aico:Plot>"]
-    return ssd(name, title, header, comps, conns, 60.0, plot)
+    return write_loop(SSP / name, name, comps, conns, stop=60.0, step=0.01, description=title,
+                      header=header, plot=plot)
 
 
 def _meas(dst):
@@ -335,12 +280,12 @@ def uimc():
 
 # Fig. 13 controllers: parameters from small tuning sweeps on this robot with the varying load
 # (60 s runs; the best MSE sum of a few grid points each; see docs/reproduction.md)
-NPID = {"p": 2, **_vec("kp", [8.0, 8.0]), **_vec("ki", [10.0, 20.0]), **_vec("kd", [1.0, 0.2]),
-        **_vec("a_p", [0.5, 0.5]), **_vec("a_i", [0.5, 0.5]), **_vec("a_d", [1.5, 1.5]),
-        **_vec("delta", [0.05, 0.05]), **_vec("tf", [0.02, 0.02])}
-APD = {"p": 2, **_vec("kD", [2.0, 0.4]), **_vec("lam", [10.0, 50.0]), **_vec("gamma_J", [1e-3, 1e-3]),
-       **_vec("gamma_b", [1e-2, 1e-2]), **_vec("gamma_k", [1.0, 1.0]), **_vec("gamma_d", [1.0, 1.0]),
-       **_vec("tf", [0.02, 0.02])}
+NPID = {"p": 2, **vector("kp", [8.0, 8.0]), **vector("ki", [10.0, 20.0]), **vector("kd", [1.0, 0.2]),
+        **vector("a_p", [0.5, 0.5]), **vector("a_i", [0.5, 0.5]), **vector("a_d", [1.5, 1.5]),
+        **vector("delta", [0.05, 0.05]), **vector("tf", [0.02, 0.02])}
+APD = {"p": 2, **vector("kD", [2.0, 0.4]), **vector("lam", [10.0, 50.0]), **vector("gamma_J", [1e-3, 1e-3]),
+       **vector("gamma_b", [1e-2, 1e-2]), **vector("gamma_k", [1.0, 1.0]), **vector("gamma_d", [1.0, 1.0]),
+       **vector("tf", [0.02, 0.02])}
 STAB_K = 20.0
 AIC = {"n": 2, "m": 2, "d": 1, "p": 10, "L": 5, "lam": 0.999, "mu": 0.5, "delta": 1000.0, "u_min": -3.0,
        "u_max": 3.0, "init_gain": 1.0}
@@ -348,7 +293,8 @@ UIMC = {"order": 3, "n_u": 3, "n_y": 1, "eta": 0.1, "u_scale": 2.0, "y_scale": 2
         "u_min": -3.0, "u_max": 3.0}
 
 
-def main():
+def lffc_loops():
+    """The Ali et al. 2010 (U-model LFFC) loops: four heat-exchanger loops, eight robot loops."""
     hx_head = ("Ali et al. 2010, Sec. 4: the 2x2 Hammerstein heat exchanger (eqs 39-41, x(t-1) timing, 20 dB output "
                "noise) tracking random reachable set-points (3 s hold), sample time 0.01 s (assumption). ")
     heatex("lffc_heatex_pi", None, "A10 heat exchanger: PI alone",
@@ -389,8 +335,178 @@ def main():
                      "around a proportional stabiliser per joint; strings attached at t = 20 s."))
 
 
-if __name__ == "__main__":
-    main()
-    from aicosim.fmi import exit_process  # pythonfmu FMUs may abort a normal exit
 
-    exit_process()
+
+# ----------------------------------------------------------------------------------- MA3000
+#: joint: (DAQ channel, potentiometer deg/V, potentiometer zero in deg)   [LNT] Sec. 6.2
+MA3000_JOINTS = {"waist": (1, 40.0, 0.0), "shoulder": (2, 20.0, 180.0), "elbow": (3, 30.0, 0.0)}
+#: the order of Fig. 19 (references, controllers and plot), against the channel order above
+FIG19 = ("elbow", "shoulder", "waist")
+#: eq. (23) in degrees, k read as time in seconds: offset, amplitude, period
+MA3000_REF = {"elbow": (0.0, 60.0, 500.0), "shoulder": (180.0, 30.0, 50.0), "waist": (0.0, 80.0, 500.0)}
+#: Sec. 6.4: beta_C, beta_E, seed of each joint's LNT controller
+MA3000_LNT = {"elbow": (0.75, 0.35, 3), "shoulder": (0.3, 0.1, 2), "waist": (0.225, 0.1, 1)}
+DAQ_T = 0.01                              # the MF624 sample time (StepSizeHint of the slow part)
+
+
+def _ma3000_chain(lnt: bool) -> tuple[list, list]:
+    """Feedback, card, amplifiers, arm, potentiometers of the three major axes (Sec. 6.3, Fig. 18).
+
+    The command of joint j enters ``fb_j.u``; returns the components and connections after it.
+    """
+    comps = [Note("stabilising feedback Delta = u - K theta_V (LNT Sec. 6.3, K = 10), before the D/A")]
+    comps += [Comp(f"fb_{j}", "OutputFeedback", ["u", "y"], ["u_new"], {"gain": 1.0, "K": 10.0, "form": 0},
+                   step=DAQ_T) for j in MA3000_JOINTS]
+    chans = range(1, len(MA3000_JOINTS) + 1)
+    comps += [Note("Humusoft MF624, D/A direction (channels 1..3)"),
+              Comp("daq_ao", "DAQCard", [f"ao_in[{i}]" for i in chans], [f"ao_out[{i}]" for i in chans],
+                   {"ao_channels": 3, "ai_channels": 0}, step=DAQ_T),
+              Note("AMC 30A8C servo amplifiers (voltage mode, 2.4 V/V, 24 V supply, 15 A current limit)")]
+    comps += [Comp(f"amp_{j}", "ServoAmplifier", ["v_cmd", "current"], ["v_a"], param_source="amplifier.ssv")
+              for j in MA3000_JOINTS]
+    arm_out = [f"{q}_{j}" for q in ("theta", "omega", "current") + (("angle",) if lnt else ()) for j in MA3000_JOINTS]
+    comps += [Note("the robot: docs/models.md#ma3000-arm defaults"),
+              Comp("arm", "MA3000Arm", [f"v_{j}" for j in MA3000_JOINTS], arm_out,
+                   {"coupling": 1, "substeps": 2}),
+              Note("conductive-plastic potentiometers: LNT Sec. 6.2 calibration.  A potentiometer is static and "
+                   "only the\nA/D reads it, so it is evaluated at the A/D's 10 ms sample times (same A/D readings "
+                   "as at 1 ms)")]
+    comps += [Comp(f"pot_{j}", "Potentiometer", ["angle"], ["v"], {"deg_per_volt": cal, "offset": zero},
+                   step=DAQ_T) for j, (_ch, cal, zero) in MA3000_JOINTS.items()]
+    comps += [Note("Humusoft MF624, A/D direction (channels 1..3)"),
+              Comp("daq_ai", "DAQCard", [f"ai_in[{i}]" for i in chans], [f"ai_out[{i}]" for i in chans],
+                   {"ao_channels": 0, "ai_channels": 3}, step=DAQ_T)]
+    J = MA3000_JOINTS
+    fb_order = FIG19 if lnt else tuple(J)
+    conns = [(f"daq_ai.ai_out[{J[j][0]}]", f"fb_{j}.y") for j in fb_order]
+    conns += [(f"fb_{j}.u_new", f"daq_ao.ao_in[{J[j][0]}]") for j in fb_order]
+    conns += [Note("D/A -> amplifiers -> motors; motor currents back to the amplifiers' current limit")]
+    conns += [(f"daq_ao.ao_out[{ch}]", f"amp_{j}.v_cmd") for j, (ch, _c, _z) in J.items()]
+    conns += [(f"amp_{j}.v_a", f"arm.v_{j}") for j in J]
+    conns += [(f"arm.current_{j}", f"amp_{j}.current") for j in J]
+    conns += [Note("joint angles -> potentiometers -> A/D")]
+    conns += [(f"arm.theta_{j}", f"pot_{j}.angle") for j in J]
+    conns += [(f"pot_{j}.v", f"daq_ai.ai_in[{ch}]") for j, (ch, _c, _z) in J.items()]
+    return comps, conns
+
+
+MA3000_LNT_HEADER = """\
+Aftab & Shafiq 2015, Sec. 6, Fig. 18: decentralised LNT position tracking of the TQ MA3000 major joints.
+
+Per joint (waist = DAQ channel 1, shoulder = 2, elbow = 3), the signal chain of Sec. 6.3:
+  ref_j (eq. 23, deg) -> lnt_j (LNT, 10 ms) -> u_j (V)
+  -> fb_j: Delta = u - K theta_V, K = 10 (discrete time, in the controller computer, BEFORE the D/A:
+     "the DT closed loop inputs Delta(k) = u(k) - theta(k) are converted into CT signals by the D/A")
+  -> daq_ao (MF624 D/A, 14 bit, +-10 V, zero-order hold) -> amp_j (AMC 30A8C, 2.4 V/V, 24 V)
+  -> arm (MA3000Arm, 1 ms, coupled) -> pot_j (40 / 20 / 30 deg/V; shoulder 0 V = 180 deg)
+  -> daq_ai (MF624 A/D, 14 bit) -> theta_V (V) -> fb_j.y and lnt_j.y
+The controllers work in volts, as the card delivers them (Sec. 6.2: the calibration is "used to
+convert the system response from volts to degrees"); the references of eq. (23) are given in
+degrees and converted to volts on their connection by the inverse calibration, (r - zero)/(deg/V).
+(Controllers fed in degrees make the LNT loop 20-40 times stiffer and it diverges with this arm
+model: docs/reproduction.md, examples/ma3000_figures.py.)
+The card is two instances (D/A and A/D directions; plants/hardware_fmu.py).  References,
+controllers, feedback and the card step at the 10 ms DAQ sample time (StepSizeHint); amplifiers
+and arm at the 1 ms base step.
+Variants: "decoupled" (arm.coupling = 0: three independent joints)."""
+
+MA3000_STAB_HEADER = """\
+TQ MA3000 major axes stabilised by output feedback alone (no LNT): the plant the LNT controllers
+of Aftab & Shafiq 2015 Sec. 6 see, for step responses (Remark 4.1, eq. 17) and the stability tests.
+
+Per joint (waist = channel 1, shoulder = 2, elbow = 3), as in Sec. 6.3 and Fig. 18:
+  cmd_j.y (u, V) -> fb_j: Delta = u - K theta_V (K = 10, in the controller computer)
+  -> daq_ao (MF624 D/A, 14 bit, +-10 V) -> amp_j (AMC 30A8C, 2.4 V/V, 24 V) -> arm
+  -> pot_j (40 / 20 / 30 deg/V, shoulder offset 180 deg) -> daq_ai (MF624 A/D) -> fb_j.y
+The card is two instances (D/A and A/D directions, plants/hardware_fmu.py).
+Commands, feedback and the card run at the 10 ms DAQ sample time (StepSizeHint); amplifiers
+and arm at the 1 ms base step.
+Variant "open": K = 0 (no stabilising feedback; the D/A gets u itself)."""
+
+
+def ma3000_lnt():
+    refs = [Note("references of LNT eq. (23) in degrees, k read as time in seconds "
+                 "(docs/models.md#sine-references)")]
+    refs += [Comp(f"ref_{j}", "SineSource", [], ["y"], {"offset": off, "a[1]": amp, "T[1]": period}, step=DAQ_T)
+             for j in FIG19 for off, amp, period in [MA3000_REF[j]]]
+    lnts = [Note("decentralised LNT controllers (Sec. 6.4 parameters; m = n = 4 and alpha = 1 as in Sec. 5)")]
+    lnts += [Comp(f"lnt_{j}", "LNTController", ["r", "y"], ["u", "u_C", "u_E", "e_C", "e_E"],
+                  {"m": 4, "n": 4, "alpha": 1.0, "x": 0.25, "beta_C": bc, "beta_E": be, "w_init": 1.0,
+                   "seed": seed, "ordering": 0}, step=DAQ_T)
+             for j in FIG19 for bc, be, seed in [MA3000_LNT[j]]]
+    chain, chain_conns = _ma3000_chain(lnt=True)
+    conns = [Note("controller computer, all in volts: reference (deg -> V) and A/D reading -> LNT -> u;\n"
+                  "Delta = u - K theta_V -> D/A")]
+    for j in FIG19:
+        ch, cal, zero = MA3000_JOINTS[j]
+        conns += [Conn(f"ref_{j}.y", f"lnt_{j}.r", 1.0 / cal, (0.0 - zero) / cal,
+                       f"deg -> V through the inverse calibration: (r - {zero:g}) / {cal:g}"),
+                  (f"daq_ai.ai_out[{ch}]", f"lnt_{j}.y"), (f"lnt_{j}.u", f"fb_{j}.u")]
+    plot = ['<aico:Plot xmlns:aico="urn:aicosim:plot" title="LNT Fig. 19: MA3000 elbow, shoulder, waist '
+            '(position in deg, u in V)">']
+    plot += [f'  <aico:Tracking reference="ref_{j}.y" output="arm.angle_{j}" control="lnt_{j}.u" label="{j}" '
+             'unit="deg" control_unit="V"/>' for j in FIG19]
+    plot += ['  <aico:Panel label="D/A command Delta (V)">']
+    plot += [f'    <aico:Signal name="daq_ao.ao_out[{MA3000_JOINTS[j][0]}]" label="{j}"/>' for j in FIG19]
+    plot += ["  </aico:Panel>"]
+    plot += [f'  <aico:XY x="lnt_{j}.e_E" y="lnt_{j}.e_C" label="{j}: e_C against e_E"/>' for j in FIG19]
+    plot += ["</aico:Plot>"]
+    return write_loop(SSP / "ma3000_lnt", "ma3000_lnt", refs + lnts + chain, conns + chain_conns, stop=500.0,
+                      step=0.001, header=MA3000_LNT_HEADER, plot=plot,
+                      description="MA3000 waist/shoulder/elbow, three LNT controllers through MF624, AMC 30A8C, "
+                                  "potentiometers")
+
+
+def ma3000_stab():
+    cmds = [Note("step commands u (V): 5 V at t = 1 s on every joint")]
+    cmds += [Comp(f"cmd_{j}", "SineSource", [], ["y"], {"step_time": 1.0, "step_value": 5.0}, step=DAQ_T)
+             for j in MA3000_JOINTS]
+    chain, chain_conns = _ma3000_chain(lnt=False)
+    conns = [Note("controller computer: command and A/D reading -> Delta -> D/A")]
+    conns += [(f"cmd_{j}.y", f"fb_{j}.u") for j in MA3000_JOINTS]
+    panels = [("A/D reading theta_V (V)", "daq_ai.ai_out[{ch}]"), ("D/A command Delta (V)", "daq_ao.ao_out[{ch}]"),
+              ("motor current (A)", "arm.current_{j}")]
+    plot = ['<aico:Plot xmlns:aico="urn:aicosim:plot" title="MA3000 stabilised by Delta = u - 10 theta_V: '
+            '5 V command steps">']
+    for label, signal in panels:
+        plot += [f"  <aico:Panel label={quoteattr(label)}>"]
+        plot += [f'    <aico:Signal name="{signal.format(ch=ch, j=j)}" label="{j}"/>'
+                 for j, (ch, _c, _z) in MA3000_JOINTS.items()]
+        plot += ["  </aico:Panel>"]
+    plot += ["</aico:Plot>"]
+    return write_loop(SSP / "ma3000_stab", "ma3000_stab", cmds + chain, conns + chain_conns, stop=20.0,
+                      step=0.001, header=MA3000_STAB_HEADER, plot=plot,
+                      description="MA3000 waist/shoulder/elbow with Delta = u - 10 theta_V, step commands")
+
+
+# ------------------------------------------------------------------------------------- main
+def loops() -> dict[str, str]:
+    """Every generated loop: name -> the text of its SystemStructure.ssd."""
+    _LOOPS.clear()
+    lffc_loops()
+    ma3000_lnt()
+    ma3000_stab()
+    return dict(_LOOPS)
+
+
+def main(argv: list[str]) -> int:
+    check = argv == ["--check"]
+    if argv and not check:
+        print("usage: python ssp/generate.py [--check]", file=sys.stderr)
+        return 2
+    stale = []
+    for name, text in loops().items():
+        path = SSP / name / "SystemStructure.ssd"
+        if path.is_file() and path.read_text() == text:
+            continue
+        stale.append(name)
+        if not check:
+            path.parent.mkdir(parents=True, exist_ok=True)
+            path.write_text(text)
+    verb = "differ from what ssp/generate.py writes" if check else "written"
+    print(f"{len(stale)} SSDs {verb}" + (": " + ", ".join(stale) if stale else ""))
+    return 1 if check and stale else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main(sys.argv[1:]))
