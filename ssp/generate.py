@@ -40,6 +40,7 @@ if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
 from aicosim.ssdwrite import Comp, Conn, Note, ssd_text, vector  # noqa: E402
+from plants.lffc_heatex import A_COEF, B_COEF, X_COEF  # noqa: E402  (eqs 39-41 of Ali et al. 2010)
 
 
 def write_loop(folder: Path, name: str, comps, conns, **kw) -> Path:
@@ -52,9 +53,6 @@ _LOOPS: dict[str, str] = {}
 
 
 # ------------------------------------------------------------------ plant data used in parameters
-A_COEF = np.array([[0.82, 0.75], [0.61, 0.53]])
-B_COEF = np.array([[0.81, 0.53], [0.62, 0.22]])
-X_COEF = np.array([-31.549, 41.732, 24.201, 68.634])
 G_DC = B_COEF / (1.0 + A_COEF.sum(axis=1))[:, None]
 DEG_PER_VOLT = 18.0                       # potentiometers: +-180 deg over the +-10 V A/D range
 RAD_PER_VOLT = DEG_PER_VOLT * math.pi / 180.0
@@ -204,11 +202,16 @@ def _ref(dst):
     return [(f"kin.theta_d[{i}]", f"{dst}.r[{i}]") for i in (1, 2)]
 
 
+def _direct(name, fmu, params, comment, extra_outputs=(), panels=()):
+    """One 2x2 controller between the joint set-points, the A/D reading and the D/A."""
+    c = Comp(name, fmu, inputs=["r[1]", "r[2]", "y[1]", "y[2]"], outputs=["u[1]", "u[2]", *extra_outputs],
+             params=params, comment=comment)
+    conns = _ref(name) + _meas(name) + [(f"{name}.u[1]", "dac.ao_in[1]"), (f"{name}.u[2]", "dac.ao_in[2]")]
+    return [c], conns, f"{name}.u", list(panels)
+
+
 def pid_only():
-    c = Comp("pid", "PIDController", inputs=["r[1]", "r[2]", "y[1]", "y[2]"], outputs=["u[1]", "u[2]"],
-             params=ROBOT_PID, comment="PID tuned by hand at no load (per joint; A10 Sec. 5.2)")
-    return [c], _ref("pid") + _meas("pid") + [("pid.u[1]", "dac.ao_in[1]"), ("pid.u[2]", "dac.ao_in[2]")], \
-        "pid.u", []
+    return _direct("pid", "PIDController", ROBOT_PID, "PID tuned by hand at no load (per joint; A10 Sec. 5.2)")
 
 
 def lffc_pid():
@@ -227,22 +230,16 @@ def lffc_pid():
 
 
 def npid():
-    c = Comp("npid", "NonlinearPIDController", inputs=["r[1]", "r[2]", "y[1]", "y[2]"], outputs=["u[1]", "u[2]"],
-             params=NPID, comment="Han's nonlinear PID (fal), tuned at no load")
-    return [c], _ref("npid") + _meas("npid") + [("npid.u[1]", "dac.ao_in[1]"), ("npid.u[2]", "dac.ao_in[2]")], \
-        "npid.u", []
+    return _direct("npid", "NonlinearPIDController", NPID, "Han's nonlinear PID (fal), tuned at no load")
 
 
 def apd():
-    c = Comp("apd", "AdaptivePDController", inputs=["r[1]", "r[2]", "y[1]", "y[2]"],
-             outputs=["u[1]", "u[2]", "a_k[1]", "a_k[2]", "a_d[1]", "a_d[2]"],
-             params=APD, comment="adaptive PD, decentralised Slotine-Li")
     panels = ['<aico:Panel label="adaptive stiffness and bias estimates">',
               '  <aico:Signal name="apd.a_k[1]" label="k 1"/>', '  <aico:Signal name="apd.a_k[2]" label="k 2"/>',
               '  <aico:Signal name="apd.a_d[1]" label="d 1"/>', '  <aico:Signal name="apd.a_d[2]" label="d 2"/>',
               '</aico:Panel>']
-    return [c], _ref("apd") + _meas("apd") + [("apd.u[1]", "dac.ao_in[1]"), ("apd.u[2]", "dac.ao_in[2]")], \
-        "apd.u", panels
+    return _direct("apd", "AdaptivePDController", APD, "adaptive PD, decentralised Slotine-Li",
+                   ["a_k[1]", "a_k[2]", "a_d[1]", "a_d[2]"], panels)
 
 
 def _imc(kind):
