@@ -19,7 +19,7 @@ from scipy.integrate import solve_ivp
 from scipy.signal import butter, cont2discrete, lfilter
 
 from controllers.imc import (AdaptiveIMC, DisturbanceFilter, RobustRLS, closed_loop_polynomial,
-                             condition7_margin, max_root_modulus)
+                             condition7_margin, max_root_modulus, random_initial_estimates)
 from plants.imc_plants import (ARMAPlant, CrouzetDCMotor, DelayedHold, HeatingProcess, PumpFlow, Setpoints,
                                pt326_discrete)
 
@@ -99,6 +99,30 @@ def test_closed_loop_polynomial_roots_are_the_frozen_loop_eigenvalues():
         assert np.min(np.abs(eig - z)) < 1e-8
     assert max_root_modulus(Dz) == pytest.approx(np.max(np.abs(eig)), rel=1e-9)
     assert np.sum(np.abs(eig) > 1e-6) == np.sum(np.abs(roots) > 1e-6)
+
+
+def test_core_keeps_the_delayed_reference_and_diagnoses_every_nth_sample():
+    """The core holds all of the controller's state: r(k+1-L) for the output after the sample, and
+    the closed-loop diagnosis of [S05] Sec. 4 with the true plant, refreshed every diag_every samples."""
+    alpha0, w0 = random_initial_estimates(2, 1, 6, seed=3, scale=0.1, gain=0.5)
+    again = random_initial_estimates(2, 1, 6, seed=3, scale=0.1, gain=0.5)
+    assert np.array_equal(alpha0, again[0]) and np.array_equal(w0, again[1]) and len(w0) == 7
+    L = 4
+    c = AdaptiveIMC(2, 1, 1, 6, L, alpha0=alpha0, w0=w0, plant=(A_TRUE, B_TRUE, 1), diag_every=3)
+    plant = ARMAPlant(A_TRUE[1:], B_TRUE, 1)
+    r = np.random.default_rng(6).uniform(-1.0, 1.0, 30)
+    y, rho_then = 0.0, c.rho               # diagnosed once at construction
+    for k in range(30):
+        c.step(r[k], y)
+        assert c.r_delayed == (r[k + 1 - L] if k + 1 >= L else 0.0)
+        if (k + 1) % 3 == 0:        # just diagnosed: rho from the current estimates and taps, independently
+            Dz = closed_loop_polynomial(A_TRUE, B_TRUE, 1, np.r_[1.0, c.rls.a], c.rls.b, 1, c.inv.W)
+            assert c.rho == max_root_modulus(Dz)
+            rho_then = c.rho
+        else:                       # in between, the last diagnosis is held
+            assert c.rho == rho_then
+        y = plant.step(c.u)
+    assert c.k == 30
 
 
 def test_condition7_margin_against_a_dense_grid():
