@@ -10,7 +10,7 @@ the parameters ``theta`` unknown.  Controller and estimator (tracking ``y_d``)::
     u = -c e + y_d' - phi(y)^T theta_hat                       (eq. 36)
     theta_hat' = Gamma phi(y) e                                (eq. 37)
 
-Reading (``plant_models.md`` 5.3): the dump prints eq. (36) as
+Reading (``docs/models.md#plant-models-inside-controllers``): the dump prints eq. (36) as
 ``u = c(y_d - y) + phi(y_d - y)^T theta_hat`` and (37) without its dot and with
 ``phi(y_d - y)``.  That cannot be the design: with ``V = e^2/2 + theta~^T Gamma^-1 theta~/2``
 (``theta~ = theta - theta_hat``) the law above gives ``V' = -c e^2``, and it needs the

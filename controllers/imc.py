@@ -2,7 +2,7 @@
 
 [S05] M. Shafiq, "Internal model control structure using adaptive inverse control
 strategy", ISA Transactions 44 (2005) 353-362 (``seed_papers.txt`` lines 630-749;
-plant readings in ``plant_models.md`` section 7).
+plant readings in ``docs/models.md#arma-simulation-plant`` and the sections after it).
 
 The scheme of [S05] Fig. 2, one sample ``k`` at a time:
 

@@ -2,8 +2,8 @@
 
 Reference: M.S. Aftab, M. Shafiq, "Neural networks for tracking of unknown SISO
 discrete-time nonlinear dynamic systems", ISA Transactions 59 (2015) 363-374
-(cited below as [LNT]; text in ``../shared/papers/seed_papers.txt`` lines 1-215,
-readings in ``../shared/plant_models.md`` sections 1-3 and 8).
+(cited below as [LNT]; readings of the printed text in ``docs/models.md``, sections
+``#reading-the-paper-text`` to ``#gdnn-baseline``).
 
 What is here (numpy only, no FMI):
 
@@ -29,7 +29,7 @@ output neuron::
     delta_N(k) = sqrt(beta) e_N(k-1) + d_N(k)
 
 with ``phi_j^-1(v) = atanh(v)/alpha``.  The dump drops the minus sign of eq.
-(4) (``plant_models.md``, dump rules); ``e_N = u_N - d_N`` is the only reading
+(4) (``docs/models.md#reading-the-paper-text``); ``e_N = u_N - d_N`` is the only reading
 under which eqs. (7)-(8) follow.  Within sample k the weights are first
 updated from ``delta_N(k)`` ((5), then (6), which uses the new ``w2_1j(k)``)
 and the output is then computed with the new weights ((3), (2)); that is the

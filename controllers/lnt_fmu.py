@@ -41,7 +41,7 @@ class LNTController(AicoSlave):
 
     Parameters are those of [LNT] Ex. 1 by default (m = n = 4, x = 0.5,
     beta_C = 2.8, beta_E = 0.985, weights U[-1, 1]); alpha = 1 is an
-    assumption (plant_models.md 1.4).
+    assumption (docs/models.md#lnt-controller-settings).
     """
 
     description = ("LNT controller (Aftab & Shafiq 2015, Fig. 3): NNC and NNE single-hidden-layer tanh "
@@ -152,7 +152,7 @@ class GDNNController(AicoSlave):
     """Conventional gradient-descent NN controller, [LNT] Sec. 5 baseline (specialised learning, sgn(J_p)).
 
     Online direct inverse control: ``w(k+1) = w(k) + eta e(k) sgn(J_p)
-    du(k-d)/dw`` with ``e = r - y`` (``plant_models.md`` section 8; the paper
+    du(k-d)/dw`` with ``e = r - y`` (``docs/models.md#gdnn-baseline``; the paper
     gives only "conventional gradient descent", eta and random initial
     weights).  The input set is a parameter (``inputs``: 0 taps of r and y
     scaled by 1/scale, 1 the constant excitation x), as is the credit delay d.

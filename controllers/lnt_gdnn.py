@@ -3,7 +3,7 @@
 [LNT] (Aftab & Shafiq 2015) compares its controller with a "conventional
 gradient descent neural network (GDNN) controller" with learning rate eta
 (0.001 in Ex. 1, 0.0001 in Ex. 2) and random initial weights, citing the
-backpropagation texts [27-29] and nothing else.  ``plant_models.md`` section 8
+backpropagation texts [27-29] and nothing else.  ``docs/models.md#gdnn-baseline``
 pins the standard reading, *specialised learning* (Psaltis, Sideris &
 Yamamura 1988; Saerens & Soquet 1991): the network is the controller, it is
 trained online on the plant output error backpropagated through the plant,
@@ -24,8 +24,8 @@ chooses:
 ``0`` taps
     ``[r(k), r(k-1), ..., y(k), y(k-1), ...] / scale`` -- the first
     ``m - m//2`` entries are reference taps, the rest output taps (m = 4:
-    ``r(k), r(k-1), y(k), y(k-1)``).  ``plant_models.md`` suggests
-    ``r(k+1)`` first; the controller only sees ``r(k)`` (assumption).
+    ``r(k), r(k-1), y(k), y(k-1)``).  A textbook inverse controller would take
+    ``r(k+1)`` first; this one only sees ``r(k)`` (assumption, ``docs/models.md#gdnn-baseline``).
 ``1`` constant
     every input is the constant ``x`` (the LNT's excitation); the network
     then learns its output level directly, like an adaptive integral action.

@@ -4,7 +4,7 @@ LNT Sec. 5, Example 1: ``u_new(k) = lambda3 * (u(k) - K y(k))`` (the arm is
 stabilised by output feedback before the LNT controller sees it); LNT Sec. 6.3
 uses the same form per MA3000 joint, ``Delta = u - K theta`` with K = 10.
 ``form = 1`` gives the other common form ``gain * K * (u - y)`` (same closed-loop
-pole, DC gain 1 instead of 1/K; ``plant_models.md`` 4.4).
+pole, DC gain 1 instead of 1/K; ``docs/models.md#ma3000-arm``).
 """
 from aicosim.facade import AicoSlave
 

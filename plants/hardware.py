@@ -1,7 +1,8 @@
 """Lab hardware between a controller and a plant (cores): DAQ converters, servo amplifier, potentiometer.
 
 Parameter sets for the cards and amplifiers of the papers are in
-``plant_models.md`` (4.3, 6.2, 7.3) and in :data:`DAQ_CARDS` / :data:`AMPLIFIERS`.
+``docs/models.md`` (``#daq-card``, ``#servo-amplifier``, ``#potentiometer``) and in
+:data:`DAQ_CARDS` / :data:`AMPLIFIERS`.
 
 * :class:`Converter` - one direction of a DAQ card: saturation at the range,
   uniform quantisation to ``bits`` over ``[vmin, vmax]`` (mid-tread: code
@@ -22,17 +23,17 @@ from aicosim.core import Core
 
 #: (bits, vmin, vmax) of the converters of the papers' DAQ cards
 DAQ_CARDS = {
-    # Humusoft MF624 (LNT Sec. 6): 14-bit A/D and D/A, +-10 V (plant_models.md 4.3)
+    # Humusoft MF624 (LNT Sec. 6): 14-bit A/D and D/A, +-10 V (docs/models.md#daq-card)
     "MF624": {"ai": (14, -10.0, 10.0), "ao": (14, -10.0, 10.0)},
     # Advantech PCI-1711 (A10, S05): 12-bit; A/D +-10 V; D/A 0-10 V with the internal reference,
-    # +-10 V through the external reference / interface module (plant_models.md 6.2)
+    # +-10 V through the external reference / interface module (docs/models.md#daq-card)
     "PCI-1711": {"ai": (12, -10.0, 10.0), "ao": (12, -10.0, 10.0)},
 }
 
 #: gain, supply, bandwidth (Hz, 0 = static), current limit (A, 0 = none)
 AMPLIFIERS = {
-    "AMC 30A8C": {"gain": 2.4, "v_supply": 24.0, "bandwidth": 0.0, "i_max": 15.0},   # plant_models.md 4.3/4.4
-    "SA150D": {"gain": 1.2, "v_supply": 12.0, "bandwidth": 0.0, "i_max": 2.0},       # plant_models.md 6.2
+    "AMC 30A8C": {"gain": 2.4, "v_supply": 24.0, "bandwidth": 0.0, "i_max": 15.0},   # docs/models.md#servo-amplifier
+    "SA150D": {"gain": 1.2, "v_supply": 12.0, "bandwidth": 0.0, "i_max": 2.0},       # docs/models.md#servo-amplifier
 }
 
 

@@ -1,11 +1,12 @@
 """Plants of Shafiq & Butt 2011 [SB11] (cores; facades in :mod:`plants.honn_plants_fmu`).
 
 [SB11] M. Shafiq, N.R. Butt, IJCAS 9(3) (2011) 489-496.  Readings of the garbled
-equations are those of ``plant_models.md`` section 5.
+equations are those of ``docs/models.md`` (``#hammerstein-plant``,
+``#dc-motor-speed-model``, ``#scalar-nonlinear-plant``).
 
 * :class:`Hammerstein` - eqs. (32)-(33), discrete, the cubic reading of (33).
 * :class:`DCMotorSpeed` - eq. (34), discrete, coefficients K1..K5 from the motor
-  parameters by the consistent discretisation of ``plant_models.md`` 5.2
+  parameters by the consistent discretisation of ``docs/models.md#dc-motor-speed-model``
   (:func:`dc_motor_coefficients`); the printed formulas
   (:func:`dc_motor_coefficients_as_printed`) are dimensionally inconsistent and
   give an unstable pole (1.23 at Ts = 10 ms).
@@ -51,7 +52,7 @@ def hammerstein_x(u: float) -> float:
 class Hammerstein(Core):
     """[SB11] eqs. (32)-(33): ``y(t) = 0.5 y(t-1) + x(t-1) + 0.1 x(t-2)``, ``x = 1 + u - u^2 + 0.2 u^3``.
 
-    Reading of (33) (``plant_models.md`` 5.1): the dump shows ``1 + u(t) - u(t) + 0.2u(t)``
+    Reading of (33) (``docs/models.md#hammerstein-plant``): the dump shows ``1 + u(t) - u(t) + 0.2u(t)``
     with two stray superscripts "2"; the cubic reading is taken (odd order, third-order
     HONN).  ``step(u_k)`` returns ``y_{k+1}``.  ``y0`` is ``y(0)``; ``u0`` the input
     before the start (``x(-1) = x(u0)``).
@@ -74,7 +75,7 @@ class Hammerstein(Core):
 
 
 def dc_motor_coefficients(Ra, La, J, D, K, xi, Ts) -> np.ndarray:
-    """K1..K5 of eq. (34) by the consistent discretisation of ``plant_models.md`` 5.2.
+    """K1..K5 of eq. (34) by the consistent discretisation of ``docs/models.md#dc-motor-speed-model``.
 
     From ``La J w'' + (Ra J + La D) w' + (Ra D + K^2) w = K v_a - Ra T_L - La dT_L/dt``,
     ``T_L = xi w^2 sign(w)``, with ``w''`` by a second difference and ``w'``, ``dT_L/dt``
@@ -147,7 +148,7 @@ def scalar_rhs(y: float, u: float) -> float:
 class ScalarNonlinear(Core):
     """[SB11] eq. (38), continuous time: ``y' = u + phi(y)^T theta``, ``phi = [log(|y|+0.1), y^2]``, theta = [-0.1, -0.1].
 
-    Reading (``plant_models.md`` 5.3): the dump drops the dot (eq. 35 is Krstic's
+    Reading (``docs/models.md#scalar-nonlinear-plant``): the dump drops the dot (eq. 35 is Krstic's
     scalar example ``y' = u + phi(y)^T theta``) and the bars of ``|y|``; log is natural.
     Integrated over the communication step with the input held (zero-order hold)
     by ``substeps`` classical RK4 steps.

@@ -25,7 +25,7 @@ def _disturbance(slave):
 class HammersteinPlant(AicoSlave):
     """[SB11] eqs. (32)-(33): y(t) = 0.5 y(t-1) + x(t-1) + 0.1 x(t-2), x = 1 + u - u^2 + 0.2 u^3.
 
-    Cubic reading of eq. (33) (``plant_models.md`` 5.1).  Static map y = 2.2 x(u),
+    Cubic reading of eq. (33) (``docs/models.md#hammerstein-plant``).  Static map y = 2.2 x(u),
     invertible for u < 0.613 (local maximum of x).  Outputs after the step at ``t_k``:
     ``y = y_{k+1} + d``, ``y_p = y_{k+1}``, ``x = x(u_k)``.
     """
@@ -66,7 +66,7 @@ class DCMotorSpeed(AicoSlave):
     The coefficient formulas printed under eq. (34) are dimensionally inconsistent
     (powers of Ts and minus signs lost) and, with the motor parameters below, put a
     pole at 1.23 (unstable) for Ts = 10 ms.  This FMU uses the consistent
-    discretisation of ``plant_models.md`` 5.2 (:func:`plants.honn_plants.dc_motor_coefficients`),
+    discretisation of ``docs/models.md#dc-motor-speed-model`` (:func:`plants.honn_plants.dc_motor_coefficients`),
     which keeps the exact steady state ``(Ra D + K^2) w = K v_a - Ra xi w^2``; the
     default parameters (the Weerasooriya/Rubaai candidate set, an unverified
     assumption) give K1..K5 = 1.2816, -0.42023, -5.72e-4, 2.41e-4, 0.039045 and poles
@@ -116,7 +116,7 @@ class DCMotorSpeed(AicoSlave):
 class ScalarNonlinearPlant(AicoSlave):
     """[SB11] eq. (38), continuous time: y' = u - 0.1 log(|y| + 0.1) - 0.1 y^2 (RK4, input held).
 
-    Reading (``plant_models.md`` 5.3): derivative and |y| restored, natural log.
+    Reading (``docs/models.md#scalar-nonlinear-plant``): derivative and |y| restored, natural log.
     Only locally stable (equilibria +-0.599 for u = 0); below the unstable one it
     escapes to -inf in finite time, which this FMU reports as an error
     (``|y| > y_limit``) naming the time, instead of overflowing.

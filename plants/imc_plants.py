@@ -2,8 +2,8 @@
 
 [S05] M. Shafiq, "Internal model control structure using adaptive inverse control
 strategy", ISA Trans. 44 (2005) 353-362.  The paper gives the simulation plant
-(eqs. 8-9) and only names the lab processes; ``plant_models.md`` section 7 pins
-the models used here (labels there: paper / derived / public / assumption).
+(eqs. 8-9) and only names the lab processes; ``docs/models.md`` (from
+``#arma-simulation-plant`` on) pins the models used here (labels: paper / derived / datasheet / assumption).
 
 * :class:`ARMAPlant` - ``A(q) y(k) = B(q) u(k-d)`` plus optional seeded output
   noise and an optional sinusoidal output disturbance; default eqs. (8)-(9).
@@ -13,7 +13,7 @@ the models used here (labels there: paper / derived / public / assumption).
 * :class:`PumpFlow` - Shurflo 8000 diaphragm pump, turbine flow sensor and F/V
   converter (7.4): dead zone, saturation, lag, transport delay, ripple.
 * :class:`Setpoints` - cyclic piecewise-constant set-points (the step/square
-  references of the paper's figures; ``plant_models.md`` 7.4 last paragraph).
+  references of the paper's figures; ``docs/models.md#imc-set-points``).
 
 Continuous plants integrate over the communication step with the input held
 (zero-order hold): exactly (matrix exponential via ``scipy.signal.cont2discrete``)
@@ -141,7 +141,7 @@ def pt326_discrete(K: float, tau1: float, tau2: float, theta: float, h: float):
     """ZOH discretisation of ``K e^{-theta s} / ((tau1 s + 1)(tau2 s + 1))`` for ``theta`` a multiple of ``h``.
 
     Returns ``(a, b, d)`` with ``y(k) = -a_1 y(k-1) - a_2 y(k-2) + b_0 u(k-d) + b_1 u(k-d-1)``
-    (``plant_models.md`` 7.2 "derived": at h = 0.1 s, theta = 0.2 s: 1.29222, -0.39985,
+    (``docs/models.md#pt326-heating-process`` "derived": at h = 0.1 s, theta = 0.2 s: 1.29222, -0.39985,
     0.05267, 0.03881 and d = 3).  Computed from the closed-form ZOH of two real poles.
     """
     p1, p2 = math.exp(-h / tau1), math.exp(-h / tau2)
@@ -160,7 +160,7 @@ def pt326_discrete(K: float, tau1: float, tau2: float, theta: float, h: float):
 
 
 class HeatingProcess(Core):
-    """Feedback PT326 process trainer ([S05] Sec. 6, Fig. 8; ``plant_models.md`` 7.2).
+    """Feedback PT326 process trainer ([S05] Sec. 6, Fig. 8; ``docs/models.md#pt326-heating-process``).
 
     ``G(s) = K e^{-theta s} / ((tau1 s + 1)(tau2 s + 1))`` as two lags in series::
 
@@ -175,8 +175,8 @@ class HeatingProcess(Core):
     eq. 1, which has no constant term, exact at every operating point when the
     drift is off).
 
-    Operating-point drift (optional, ``drift = True``; assumption, ``plant_models.md``
-    7.2 "optionally make K and tau depend on the temperature level"):
+    Operating-point drift (optional, ``drift = True``; assumption, ``docs/models.md#pt326-heating-process``:
+    the paper reports parameters that change with the temperature level):
     ``K(x1) = K (1 + drift_K (x1 - x_ref))`` and
     ``tau1(x1) = tau1 (1 + drift_tau (x1 - x_ref))``, each factor kept >= 0.1.
     The plant is then nonlinear and is integrated with RK4; otherwise exactly.
@@ -247,7 +247,7 @@ class HeatingProcess(Core):
 
 
 class CrouzetDCMotor(Core):
-    """Crouzet 82 850 0 brush DC motor with tachometer ([S05] Sec. 6, Fig. 13; ``plant_models.md`` 7.3).
+    """Crouzet 82 850 0 brush DC motor with tachometer ([S05] Sec. 6, Fig. 13; ``docs/models.md#crouzet-dc-motor``).
 
     Armature inductance neglected (``tau_e ~ 0.4 ms`` against ``Ts = 10 ms``)::
 
@@ -315,7 +315,7 @@ class CrouzetDCMotor(Core):
 
 
 class PumpFlow(Core):
-    """Diaphragm pump, turbine flow sensor and F/V converter ([S05] Sec. 6; ``plant_models.md`` 7.4).
+    """Diaphragm pump, turbine flow sensor and F/V converter ([S05] Sec. 6; ``docs/models.md#pump-flow-loop``).
 
     ::
 

@@ -30,7 +30,7 @@ class ARMAPlant(AicoSlave):
     def define(self):
         self.parameter_vector("a", [0.5, 0.1, 0.0, 0.0], "1", "a_i of A(q) = 1 + a_1 q^-1 + ... (eq. 8)")
         self.parameter_vector("b", [1.0, 1.2, 0.0, 0.0, 0.0], "1", "b_(i-1) of B(q) = b_0 + b_1 q^-1 + ... (eq. 9)")
-        self.parameter("d", 1, "1", "input delay d in samples (plant_models.md 7.1: d = 1)", low=1, high=200)
+        self.parameter("d", 1, "1", "input delay d in samples (docs/models.md#arma-simulation-plant: d = 1)", low=1, high=200)
         self.parameter("noise_std", 0.0, "1", "standard deviation of the output noise", low=0.0)
         self.parameter("noise_ma", 0.0, "1", "MA(1) colouring c of the noise: (e(k) + c e(k-1))/sqrt(1+c^2)",
                        low=-1.0, high=1.0)
@@ -59,7 +59,7 @@ class ARMAPlant(AicoSlave):
 class HeatingProcess(AicoSlave):
     """Feedback PT326 process trainer: K e^(-theta s)/((tau1 s + 1)(tau2 s + 1)), unipolar heater, optional drift."""
 
-    description = ("Heating process (Feedback PT326, Shafiq 2005 Sec. 6; plant_models.md 7.2): "
+    description = ("Heating process (Feedback PT326, Shafiq 2005 Sec. 6; docs/models.md#pt326-heating-process): "
                    "K e^(-theta s)/((tau1 s+1)(tau2 s+1)), heater input clipped to [u_min, u_max] V, "
                    "optional operating-point-dependent K and tau1")
     default_step_size = 0.1
@@ -105,7 +105,7 @@ class HeatingProcess(AicoSlave):
 class CrouzetDCMotor(AicoSlave):
     """Crouzet 82 850 0 brush DC motor (24 V) with tachometer: speed from armature voltage."""
 
-    description = ("Crouzet 82 850 0 brush DC motor with tachometer (Shafiq 2005 Sec. 6; plant_models.md 7.3): "
+    description = ("Crouzet 82 850 0 brush DC motor with tachometer (Shafiq 2005 Sec. 6; docs/models.md#crouzet-dc-motor): "
                    "i = (v - Ke w)/R, J w' = Ke i - B w - Tc tanh(w/w_c) - T_load, tacho 10 V at 3200 rpm, 5 ms filter")
     default_step_size = 0.01
     default_stop_time = 30.0
@@ -145,7 +145,7 @@ class PumpFlow(AicoSlave):
     """Diaphragm pump with turbine flow sensor and F/V converter: dead zone, saturation, lag, delay, ripple."""
 
     description = ("Pump flow loop plant (Shurflo 8000 pump, RS 256-225 turbine, F/V converter; Shafiq 2005 Sec. 6, "
-                   "plant_models.md 7.4): dead zone, saturation, lag, transport delay, pulsation, sensor stall")
+                   "docs/models.md#pump-flow-loop): dead zone, saturation, lag, transport delay, pulsation, sensor stall")
     default_step_size = 0.01
     default_stop_time = 40.0
 
@@ -186,7 +186,7 @@ class IMCSetpoints(AicoSlave):
     """Cyclic piecewise-constant set-points (levels[1..n_levels], each held `hold` s)."""
 
     description = ("Set-point generator: levels[1], ..., levels[n_levels] each held `hold` s, cyclic "
-                   "(square waves and staircases of the Shafiq 2005 figures; plant_models.md 7.4)")
+                   "(square waves and staircases of the Shafiq 2005 figures; docs/models.md#imc-set-points)")
     default_step_size = 1.0
     default_stop_time = 2000.0
 

@@ -1,7 +1,7 @@
 """Two-link planar robot of Ali et al. 2010 ([A10] Sec. 5.1) with geared DC motors and elastic strings (cores).
 
 Dynamics ([A10] eqs 42-43, horizontal plane so ``g(theta) = 0``), in the standard form of
-``plant_models.md`` 6.2 (the printed M12 and C contain ``L2`` where ``Lc2`` belongs)::
+``docs/models.md#two-link-arm`` (the printed M12 and C contain ``L2`` where ``Lc2`` belongs)::
 
     M11 = m1 Lc1^2 + I1 + m_e L1^2 + m2 (L1^2 + Lc2^2 + 2 L1 Lc2 cos th2) + I2 + Jm1
     M12 = M21 = m2 (Lc2^2 + L1 Lc2 cos th2) + I2
@@ -13,15 +13,15 @@ Dynamics ([A10] eqs 42-43, horizontal plane so ``g(theta) = 0``), in the standar
 
 * ``m_e``: the elbow gearmotor and potentiometer as a point mass at the end of link 1.
 * ``Jm_i``: rotor inertia reflected through the gear (``n^2 J_rotor``) on the output side;
-  not in ``plant_models.md`` (assumption: small 27 mm and 12 mm gearmotors, rotor inertias of
+  see ``docs/models.md#two-link-arm`` (assumption: small 27 mm and 12 mm gearmotors, rotor inertias of
   about 2e-7 and 3e-9 kg m^2 through 50:1 and 188:1 give 5e-4 and 1e-4 kg m^2).
 * Geared DC motors (output-side model, armature inductance neglected)::
 
       i_i = (v_i - Ke_i th_i') / R_i,       tau_m,i = Ke_i i_i          (Kt = Ke in SI units)
 
-  with ``Ke = 0.57, 1.9 V s/rad`` and ``R = 15, 85 Ohm`` (``plant_models.md`` 6.2: 12 V,
+  with ``Ke = 0.57, 1.9 V s/rad`` and ``R = 15, 85 Ohm`` (``docs/models.md#two-link-arm``: 12 V,
   no-load 21 and 6.3 rad/s, stall 0.45 and 0.27 N m).
-* Elastic strings (``plant_models.md`` 6.2, assumption): a preloaded antagonistic pair acts as
+* Elastic strings (``docs/models.md#two-link-arm``, assumption): a preloaded antagonistic pair acts as
   a torsional spring ``tau_s,i = k_i th_i + k3_i th_i^3`` ("tension increases with increasing
   rotation angle"); ``lambda(t)`` switches the load (0 = no load, 1 = strings attached).
 * Joint limits: a hard, inelastic stop at ``+-theta_max_i`` (60 deg on the primary link,
@@ -43,7 +43,7 @@ __all__ = ["ArmParameters", "TwoLinkArm", "inverse_kinematics", "forward_kinemat
 
 
 class ArmParameters:
-    """Mechanical and motor data (defaults: ``plant_models.md`` 6.2)."""
+    """Mechanical and motor data (defaults: ``docs/models.md#two-link-arm``)."""
 
     def __init__(self, L1=0.30, L2=0.19, m1=0.131, Lc1=0.15, I1=9.8e-4, m_e=0.05, m2=0.023, Lc2=0.095,
                  I2=6.8e-5, Jm=(5e-4, 1e-4), F=(0.02, 0.01), Ke=(0.57, 1.9), R=(15.0, 85.0),

@@ -10,7 +10,7 @@ Linear dynamics ([A10] eqs 40-41)::
     y1(t) = -0.82 y1(t-1) - 0.75 y1(t-2) + 0.81 x1(.) + 0.53 x2(.)
     y2(t) = -0.61 y2(t-1) - 0.53 y2(t-2) + 0.62 x1(.) + 0.22 x2(.)
 
-Readings (``plant_models.md`` 6.1):
+Readings (``docs/models.md#heat-exchanger``):
 
 * ``cubic_sign`` switches the sign of the cubic term: +1 as printed in [A10] (default),
   -1 as the later literature on Eskinat's exchanger writes it (unverified).

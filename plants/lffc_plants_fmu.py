@@ -1,7 +1,7 @@
 """FMU facades of the plants of Ali et al. 2010 ([A10]): heat exchanger, two-link robot, kinematics.
 
 * :class:`HeatExchangerHammerstein` -- eqs 39-41 with the one-sample input delay the U-model
-  assumes, ``x(.) = x(t-1) = f(u(t-1))`` (``plant_models.md`` 6.1): a discrete plant whose
+  assumes, ``x(.) = x(t-1) = f(u(t-1))`` (``docs/models.md#heat-exchanger``): a discrete plant whose
   outputs are state outputs (after ``do_step(t_k)`` they are ``y(t_k+1)``).
 * :class:`HeatExchangerHammersteinDirect` -- the same equations read as printed,
   ``x(t) = f(u(t))`` enters ``y(t)``: direct feedthrough from ``u`` to ``y``.  The timing is a
@@ -63,7 +63,7 @@ class _HeatExchangerBase(AicoSlave):
 
 
 class HeatExchangerHammerstein(_HeatExchangerBase):
-    """2x2 Hammerstein heat exchanger, [A10] eqs 39-41, with x(t-1) = f(u(t-1)) (plant_models.md 6.1).
+    """2x2 Hammerstein heat exchanger, [A10] eqs 39-41, with x(t-1) = f(u(t-1)) (docs/models.md#heat-exchanger).
 
     ``do_step(t_k)`` applies ``u(t_k)`` and advances to ``y(t_k+1) = -a1 y(t_k) - a2 y(t_k-1)
     + B x(u(t_k))``; the outputs are state outputs.  Measurement noise at ``snr_db`` (see
@@ -171,7 +171,7 @@ class TwoLinkArm(AicoSlave):
     ``load_on_time <= t < load_off_time`` (negative ``load_on_time``: never; negative
     ``load_off_time``: until the end), evaluated at the start of each step: the varying-load
     experiment of [A10] Sec. 5.3.  Outputs are state outputs.  Model and parameter sources in
-    :mod:`plants.lffc_arm` and ``plant_models.md`` 6.2; RK4 with ``substeps`` per step.
+    :mod:`plants.lffc_arm` and ``docs/models.md#two-link-arm``; RK4 with ``substeps`` per step.
     """
 
     description = ("Two-link horizontal robot (Ali et al. 2010 eqs 42-43) with geared DC motors, elastic-string "

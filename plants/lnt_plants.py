@@ -6,10 +6,10 @@
   in the tests).  In the loops the paper's stabilised input ``u_new(k) =
   lambda3 (u(k) - K y(k))`` is the right-hand side ``lambda3 * u_arm`` of eq.
   (19) with ``u_arm = u - K y`` supplied by the shared ``OutputFeedback``
-  (gain 1, K = 3, ``plant_models.md`` 1.2), so lambda3 is applied exactly once.
+  (gain 1, K = 3, ``docs/models.md#single-link-arm``), so lambda3 is applied exactly once.
 * :class:`NoisyNonlinearMap` -- [LNT] eq. (21), ``rho(k+1) = sin rho(k) +
   u(k) (5 + cos(rho(k) u(k)))``, ``y(k) = rho(k) + zeta(k)`` with ``zeta``
-  i.i.d. uniform in ``[-noise, noise]`` from a seed (``plant_models.md`` 2.1:
+  i.i.d. uniform in ``[-noise, noise]`` from a seed (``docs/models.md#noisy-nonlinear-map``:
   the paper says only "random, bounded |zeta| <= 0.1").
 * :class:`TransferFunction` -- a continuous strictly proper SISO transfer
   function from its coefficients, discretised exactly for a held input

@@ -1,15 +1,15 @@
 """TQ MA3000 major axes (waist, shoulder, elbow): coupled 3-link arm driven by DC gearmotors (core).
 
 [LNT] = Aftab & Shafiq, ISA Trans. 59 (2015) 363-374, Sec. 6, Table 1; the numbers are those
-of ``plant_models.md`` 4.4 (all mechanical and electrical values there are *assumptions*:
+of ``docs/models.md#ma3000-arm`` (all mechanical and electrical values there are *assumptions*:
 no public MA3000 data exist; they are engineered so that full command gives the Table 1 slew
 rate and the 2 kg / 0.75 m payload specification holds).
 
 Joint order everywhere: 1 = waist roll theta_WR, 2 = shoulder pitch theta_SP, 3 = elbow pitch
 theta_EP.  Angles are in rad, in the paper's joint convention: the potentiometer zero
-``theta0`` is 0, 180 deg and 0 (``plant_models.md`` 4.2: theta_SP = 180 deg + 20 deg/V * v).
+``theta0`` is 0, 180 deg and 0 (``docs/models.md#potentiometer``: theta_SP = 180 deg + 20 deg/V * v).
 
-Model (``plant_models.md`` 4.4, "full model, joint i"), state
+Model (``docs/models.md#ma3000-arm``, "full model, joint i"), state
 ``x = [theta_1..3, omega_1..3, i_1..3]``::
 
     L di_i/dt      = v_a,i - R i_i - K_e N_i omega_i                       (armature)
@@ -21,7 +21,7 @@ Model (``plant_models.md`` 4.4, "full model, joint i"), state
   shoulder; the shoulder angle theta_2 is the elevation of the upper arm measured from the
   horizontal (so the paper's 180 deg is the upper arm horizontal, pointing backwards, where
   gravity is largest); the elbow angle theta_3 is relative to the upper arm.  Upper arm: uniform
-  rod (m_ua, l_ua).  Forearm + wrist + payload (``plant_models.md`` "m_fw"): uniform forearm rod
+  rod (m_ua, l_ua).  Forearm + wrist + payload (the "m_fw" of ``docs/models.md#ma3000-arm``): uniform forearm rod
   (m_fa, l_fa), wrist and gripper as a point mass m_w at l_w, payload m_p at l_p, all on the
   forearm line, lumped into mass m3, centre-of-mass distance lc3 and inertia I3 about it.
 * **Link inertia** (Lagrange; thin collinear bodies, so a link's inertia about the vertical is
@@ -31,7 +31,7 @@ Model (``plant_models.md`` 4.4, "full model, joint i"), state
       M22 = m2 lc2^2 + I2 + m3 (l2^2 + lc3^2 + 2 l2 lc3 cos q3) + I3
       M23 = m3 (lc3^2 + l2 lc3 cos q3) + I3,   M33 = m3 lc3^2 + I3,   M12 = M13 = 0
 * **Coriolis and centrifugal terms** ``h_i = sum_jk (dM_ij/dq_k - 1/2 dM_jk/dq_i) w_j w_k``.
-* **Gravity** on shoulder and elbow only (``plant_models.md`` 4.4)::
+* **Gravity** on shoulder and elbow only (``docs/models.md#ma3000-arm``)::
 
       tau_g2 = g [(m2 lc2 + m3 l2) cos q2 + m3 lc3 cos(q2 + q3)],   tau_g3 = g m3 lc3 cos(q2 + q3)
 * **Coupling switch.**  ``coupling = True`` is the model above.  ``coupling = False`` removes
@@ -48,7 +48,7 @@ Model (``plant_models.md`` 4.4, "full model, joint i"), state
   (``k_stop``, ``c_stop``) that only pushes back.
 * **Slew rates** are not imposed: they follow from the motor and gear ratio.  The no-load speed
   at the full amplifier voltage is V/(K_e N): 24 V / (0.08 * 750) = 0.4 rad/s = 22.9 deg/s, the
-  Table 1 major-axis slew rate of 22.5 deg/s (``plant_models.md`` 4.1 reading; the alternative
+  Table 1 major-axis slew rate of 22.5 deg/s (``docs/models.md#ma3000-arm`` reading; the alternative
   reading waist 22.5, shoulder 45, elbow 90 deg/s is N = 750, 375, 190).
 
 Integration: fixed-substep classical RK4 over the communication step with the armature voltages
@@ -66,7 +66,7 @@ from aicosim.core import Core, ModelError, rk4_substeps
 G = 9.81
 JOINTS = ("waist", "shoulder", "elbow")
 
-#: plant_models.md 4.4 (assumptions); per-joint entries in the order waist, shoulder, elbow
+#: docs/models.md#ma3000-arm (assumptions); per-joint entries in the order waist, shoulder, elbow
 DEFAULTS = dict(
     R=2.0, L=3e-3, K_t=0.08, K_e=0.08, J_m=6e-5, B_m=1e-5, eta=0.6,
     N=(750.0, 750.0, 750.0), tau_f=(2.0, 2.0, 2.0), omega_s=1e-3,

@@ -1,6 +1,6 @@
 """FMU facade of the TQ MA3000 major axes (see :mod:`plants.ma3000` for the equations and readings).
 
-[LNT] Aftab & Shafiq 2015, Sec. 6 and Table 1; numbers of ``plant_models.md`` 4.4.  Per-joint
+[LNT] Aftab & Shafiq 2015, Sec. 6 and Table 1; numbers of ``docs/models.md#ma3000-arm``.  Per-joint
 parameters are vectors in the order 1 = waist, 2 = shoulder, 3 = elbow; signals are named per
 joint.  Every output is a function of the state (``dependencies=""``): after ``doStep(t, h)`` it
 is the value at ``t + h``.  Angles are given in rad (``theta_*``, what the potentiometers read) and,
@@ -19,7 +19,7 @@ class MA3000Arm(AicoSlave):
 
     description = ("TQ MA3000 major axes (LNT Sec. 6, Table 1): waist/shoulder/elbow RRR arm with gravity on "
                    "shoulder and elbow, DC gearmotors (armature voltage in, N = 750), +-135 deg end stops, "
-                   "coupling switchable; RK4 substeps with held voltages (plant_models.md 4.4)")
+                   "coupling switchable; RK4 substeps with held voltages (docs/models.md#ma3000-arm)")
     default_step_size = 1e-3
     default_stop_time = 10.0
 

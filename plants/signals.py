@@ -2,7 +2,7 @@
 
 * :class:`SineSum` - ``offset + step_value*[t >= step_time] + sum_i a_i sin(2 pi t / T_i + phi_i)``,
   periods in seconds.  This is how the LNT paper's references are read
-  (eqs. 20, 22, 23 with k as time in seconds, ``plant_models.md`` 1.3, 4.2).
+  (eqs. 20, 22, 23 with k as time in seconds, ``docs/models.md#sine-references``).
 * :class:`RandomLevels` - seeded random piecewise-constant levels, uniform in
   ``[low, high]``, a new level every ``hold`` seconds (the random set-points of
   Ali et al. 2010, 3 s hold).

@@ -51,3 +51,195 @@ def test_main_job_command_works_shortened(tmp_path, project_build, capsys):
     assert len(r) == 5001 and np.isfinite(r["plant.y"]).all()
     assert png.stat().st_size > 20_000
     capsys.readouterr()
+
+
+# ---------------------------------------------------------------- docs/models.md and references
+
+# Spelled in pieces so that this file does not contain what it forbids.
+_FORBIDDEN = ("../" + "shared", "plant" + "_models", "shared" + "/design.md", "shared" + "/papers",
+              "shared" + "/fmi_notes")
+
+
+def _tracked_files():
+    import subprocess
+
+    try:
+        out = subprocess.run(["git", "ls-files", "-z"], cwd=ROOT, capture_output=True, check=True).stdout
+        names = [n for n in out.decode().split("\0") if n]
+    except (OSError, subprocess.CalledProcessError):      # not a git checkout: every source file
+        names = [str(p.relative_to(ROOT)) for p in ROOT.rglob("*") if p.is_file()
+                 and not {".git", "fmus", "_build", "__pycache__"} & set(p.relative_to(ROOT).parts)]
+    return [ROOT / n for n in names if (ROOT / n).is_file()]
+
+
+def _text(path):
+    try:
+        return path.read_text(encoding="utf-8")
+    except (UnicodeDecodeError, OSError):
+        return ""
+
+
+def test_nothing_in_the_repository_refers_to_files_outside_it():
+    hits = [f"{p.relative_to(ROOT)}:{i}: {line.strip()[:100]}"
+            for p in _tracked_files() for i, line in enumerate(_text(p).splitlines(), 1)
+            if any(s in line for s in _FORBIDDEN)]
+    assert not hits, "references to files outside the repository:\n" + "\n".join(hits)
+
+
+def _slug(heading: str) -> str:
+    """GitHub's anchor of a Markdown heading: lower case, punctuation dropped, spaces to hyphens."""
+    s = re.sub(r"[^\w\- ]", "", heading.strip().lower())
+    return s.replace(" ", "-")
+
+
+def _models_sections():
+    """{anchor: section text} of docs/models.md, one per '## ' heading."""
+    text = (ROOT / "docs" / "models.md").read_text()
+    parts = re.split(r"^## (.+)$", text, flags=re.M)
+    return {_slug(parts[i]): parts[i + 1] for i in range(1, len(parts), 2)}
+
+
+def test_every_models_md_anchor_that_is_cited_exists():
+    anchors = set(_models_sections())
+    assert len(anchors) >= 25, sorted(anchors)       # 30 sections today
+    cited = []
+    for p in _tracked_files():
+        text = _text(p)
+        cited += [(p, a) for a in re.findall(r"models\.md#([A-Za-z0-9_\-]+)", text)]
+        if p.name == "models.md":
+            cited += [(p, a) for a in re.findall(r"\]\(#([A-Za-z0-9_\-]+)\)", text)]
+    missing = sorted({f"{p.relative_to(ROOT)}: #{a}" for p, a in cited if a not in anchors})
+    assert not missing, "cited anchors without a heading in docs/models.md:\n" + "\n".join(missing)
+    # the code does point at it: FMU descriptions, docstrings and SSD comments (about 90 today)
+    assert len(cited) >= 50, len(cited)
+
+
+def _plant_facades():
+    import importlib
+    import inspect
+
+    from aicosim.facade import AicoSlave
+
+    out = []
+    for f in sorted((ROOT / "plants").glob("*_fmu.py")):
+        mod = importlib.import_module(f"plants.{f.stem}")
+        for _, cls in inspect.getmembers(mod, inspect.isclass):
+            if (issubclass(cls, AicoSlave) and cls.__module__ == mod.__name__
+                    and not cls.__dict__.get("abstract", False)):
+                out.append(cls)
+    return out
+
+
+def _facade_defaults(cls):
+    """{parameter name (vector elements as name[i]): default} of a facade, without 'decimation'."""
+    import tempfile
+
+    with tempfile.TemporaryDirectory() as res:
+        slave = cls(instance_name="docs", resources=res)
+    return {v.name: v.getter() for v in slave.vars.values()
+            if v.causality.name == "parameter" and v.name != "decimation"}
+
+
+def _number(item: str):
+    tok = item.strip().split(" ")[0]
+    if tok in ("true", "false"):
+        return tok == "true"
+    if re.fullmatch(r"[-+]?\d+(\.\d+)?(e[-+]?\d+)?/\d+(\.\d+)?", tok):
+        a, b = tok.split("/")
+        return float(a) / float(b)
+    try:
+        return float(tok)
+    except ValueError:
+        return None
+
+
+def _table_defaults(section: str):
+    """{name or name[i]: value} from the rows '| `name`, ... | value, ... | source |' of a section."""
+    out = {}
+    for row in re.findall(r"^\| (`[^|]+) \| ([^|]+) \|", section, flags=re.M):
+        names, values = row
+        items = [_number(v) for v in values.split(", ")]
+        vec = re.fullmatch(r"`(\w+)\[1\]`\.\.`\1\[(\d+)\]`", names.strip())
+        if vec:
+            keys = [f"{vec.group(1)}[{i}]" for i in range(1, int(vec.group(2)) + 1)]
+        else:
+            keys = re.findall(r"`(\w+(?:\[\d+\])?)`", names)
+        if len(items) == 1 and len(keys) > 1:
+            items = items * len(keys)
+        if len(items) == len(keys):
+            out.update({k: v for k, v in zip(keys, items) if v is not None})
+    return out
+
+
+def test_every_plant_and_hardware_fmu_has_its_parameters_and_defaults_in_models_md():
+    """Each FMU of plants/ is named in one section of docs/models.md ('FMU: `Name`' or 'FMUs: ...'),
+    and that section's tables give every parameter with the facade's default value."""
+    import math
+
+    sections = _models_sections()
+    facades = _plant_facades()
+    assert len(facades) >= 20, [c.__name__ for c in facades]         # 22 today
+    problems, checked = [], 0
+    for cls in facades:
+        name = cls.__name__
+        home = [a for a, text in sections.items()
+                if re.search(rf"^FMUs?: [^\n]*`{name}`", text, flags=re.M)]
+        if len(home) != 1:
+            problems.append(f"{name}: named in {len(home)} sections of docs/models.md ({home})")
+            continue
+        table = _table_defaults(sections[home[0]])
+        for pname, default in _facade_defaults(cls).items():
+            if pname not in table:
+                problems.append(f"{name}.{pname}: no table row in docs/models.md#{home[0]}")
+                continue
+            doc = table[pname]
+            ok = (doc == default) if isinstance(default, (bool, str)) else math.isclose(
+                float(doc), float(default), rel_tol=1e-9, abs_tol=1e-12)
+            checked += 1
+            if not ok:
+                problems.append(f"{name}.{pname}: docs/models.md#{home[0]} says {doc}, the FMU's default is "
+                                f"{default}")
+    assert not problems, "\n".join(problems)
+    assert checked >= 200, checked        # every parameter of the 22 FMUs
+
+
+def _drive(slave, u, steps, h):
+    slave.setup_experiment(0.0, None, None)
+    slave.u = u
+    slave.exit_initialization_mode()
+    ys = []
+    for k in range(steps):
+        assert slave.do_step(k * h, h)
+        ys.append((slave.y, slave.dy))
+    return ys
+
+
+def test_developing_md_facade_example_runs_and_matches_the_real_fmu(tmp_path):
+    """The Python block of docs/developing.md is real: it imports, defines a facade whose variables
+    are those of plants.lnt_plants_fmu.SingleLinkArm (same names, starts, units), and stepped like an
+    importer would step it, it gives bit-identical outputs to the real FMU."""
+    from plants.lnt_plants_fmu import SingleLinkArm as Real
+
+    text = (ROOT / "docs" / "developing.md").read_text()
+    blocks = re.findall(r"```python\n(.*?)```", text, flags=re.S)
+    assert len(blocks) == 1
+    namespace = {"__name__": "developing_example"}
+    exec(compile(blocks[0], "docs/developing.md", "exec"), namespace)
+    Example = namespace["SingleLinkArm"]
+    ex, real = (cls(instance_name="dev", resources=str(tmp_path)) for cls in (Example, Real))
+    real_vars = {v.name: v for v in real.vars.values()}
+    for v in ex.vars.values():
+        assert v.name in real_vars, v.name
+        r = real_vars[v.name]
+        assert (v.causality, v.start, ex._units.get(v.name)) == (r.causality, r.start, real._units.get(v.name))
+    got = _drive(ex, 1.0, 2000, 1e-3)
+    want = _drive(real, 1.0, 2000, 1e-3)
+    assert got == want
+    # and it is the arm of docs/models.md#single-link-arm: y'' + y' + sin y = u, u = 1 held, from rest,
+    # against scipy's solve_ivp at tight tolerance (RK4 at 1 ms: measured difference 9e-14 rad at 2 s)
+    from scipy.integrate import solve_ivp
+    import math
+
+    sol = solve_ivp(lambda t, x: [x[1], 1.0 - x[1] - math.sin(x[0])], (0.0, 2.0), [0.0, 0.0],
+                    rtol=1e-12, atol=1e-14)
+    assert abs(got[-1][0] - sol.y[0, -1]) < 1e-9, (got[-1][0], sol.y[0, -1])

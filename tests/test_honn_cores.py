@@ -20,7 +20,7 @@ from controllers.honn_umodel import HONN, HONNUModelIMC, honn_terms, newton_umod
 from plants.honn_plants import (DCMotorSpeed, Hammerstein, ScalarNonlinear, dc_motor_coefficients,
                                 dc_motor_coefficients_as_printed, hammerstein_x, scalar_rhs)
 
-MOTOR = dict(Ra=7.56, La=0.055, J=0.068, D=0.03475, K=3.475, xi=0.0039)   # plant_models.md 5.2 candidate set
+MOTOR = dict(Ra=7.56, La=0.055, J=0.068, D=0.03475, K=3.475, xi=0.0039)   # docs/models.md#dc-motor-speed-model candidate set
 
 
 # ----------------------------------------------------------------------------- HONN and U-model
@@ -216,7 +216,7 @@ def test_hammerstein_against_the_recurrence_and_its_static_map():
         xp = x(v)
         ref.append(yp)
     np.testing.assert_allclose(y, ref, rtol=1e-14)
-    # plant_models.md 5.1: local max 1.283 at u = 0.613, steady state y = 2.2 x
+    # docs/models.md#hammerstein-plant: local max 1.283 at u = 0.613, steady state y = 2.2 x
     um = brentq(lambda v: 1 - 2 * v + 0.6 * v * v, 0.0, 1.0)
     assert um == pytest.approx(0.613, abs=1e-3) and hammerstein_x(um) == pytest.approx(1.283, abs=1e-3)
     q = Hammerstein()
@@ -235,7 +235,7 @@ def test_dc_motor_coefficients_poles_and_steady_state():
     # the printed formulas: an unstable pole of 1.23 at Ts = 10 ms
     kp = dc_motor_coefficients_as_printed(**MOTOR, Ts=0.01)
     assert max(abs(np.roots([1.0, -kp[0], -kp[1]]))) == pytest.approx(1.229, abs=2e-3)
-    # exact steady state (Ra D + K^2) w = K v - Ra xi w^2 (plant_models.md: 54.8 rad/s at 220 V)
+    # exact steady state (Ra D + K^2) w = K v - Ra xi w^2 (docs/models.md#dc-motor-speed-model: 54.8 rad/s at 220 V)
     m = DCMotorSpeed(k10)
     for _ in range(3000):
         w = m.step(220.0)
@@ -279,7 +279,7 @@ def test_scalar_plant_rk4_matches_solve_ivp_with_held_input():
         yk = float(s.y[0, -1])
         ref.append(yk)
     assert np.max(np.abs(y - np.array(ref))) < 1e-12    # measured ~1e-16 (RK4 error O(h^5) per step)
-    # equilibria for u = 0 (plant_models.md 5.3): +0.599 stable, -0.599 unstable, y'(0) = 0.230
+    # equilibria for u = 0 (docs/models.md#scalar-nonlinear-plant): +0.599 stable, -0.599 unstable, y'(0) = 0.230
     assert scalar_rhs(0.0, 0.0) == pytest.approx(0.2303, abs=1e-4)
     eq = brentq(lambda z: scalar_rhs(z, 0.0), 0.3, 1.0)
     assert eq == pytest.approx(0.599, abs=1e-3)

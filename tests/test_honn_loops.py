@@ -138,7 +138,7 @@ def test_dcmotor_identification_and_tracking_after_learning(dcmotor):
     assert u.min() >= -220.0 and u.max() <= 220.0
     assert 50 < u[late].min() and u[late].max() < 180                      # measured 55.2, 177.0 V
     assert np.max(np.abs(np.diff(u[late]))) < 0.25                         # V per 10 ms; measured 0.19
-    # the motor's coefficients, computed inside the FMU (plant_models.md 5.2)
+    # the motor's coefficients, computed inside the FMU (docs/models.md#dc-motor-speed-model)
     np.testing.assert_allclose([r[f"motor.K{i}"][-1] for i in range(1, 6)],
                                [1.2816, -0.42023, -5.72e-4, 2.41e-4, 0.039045], rtol=2e-3)
 

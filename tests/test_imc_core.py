@@ -6,7 +6,7 @@
   controller and plant code itself; eq. (7) against a dense polyval grid;
 * the tracking floor the zero at -1.2 imposes: the least-squares order-p inverse
   against the closed form ``|z0|^-(L-d) sqrt(1 - |z0|^-2)`` for a white reference;
-* the plants: PT326 ZOH model against plant_models.md 7.2 and cont2discrete, every
+* the plants: PT326 ZOH model against docs/models.md#pt326-heating-process and cont2discrete, every
   continuous plant against ``solve_ivp`` at tight tolerance, the delayed hold.
 """
 from __future__ import annotations
@@ -140,9 +140,9 @@ def test_tracking_floor_of_the_zero_at_minus_1_2(L):
     assert ls_tracking_floor(r, 4, L) > floor                # a short inverse cannot reach it
 
 
-def test_pt326_discrete_model_matches_plant_models_and_cont2discrete():
+def test_pt326_discrete_model_matches_models_md_and_cont2discrete():
     a, b, d = pt326_discrete(0.85, 0.4, 0.15, 0.2, 0.1)
-    # plant_models.md 7.2: y(k) = 1.29222 y(k-1) - 0.39985 y(k-2) + 0.05267 u(k-3) + 0.03881 u(k-4)
+    # docs/models.md#pt326-heating-process: y(k) = 1.29222 y(k-1) - 0.39985 y(k-2) + 0.05267 u(k-3) + 0.03881 u(k-4)
     np.testing.assert_allclose([-a[0], -a[1], b[0], b[1]], [1.29222, -0.39985, 0.05267, 0.03881], atol=6e-6)
     assert d == 3
     num, den, _ = cont2discrete(([0.85], np.polymul([0.4, 1], [0.15, 1])), 0.1, method="zoh")
@@ -199,7 +199,7 @@ def test_heating_exact_zoh_with_fractional_delay_and_rk4_with_drift_match_solve_
 
 
 def test_heating_step_response_matches_the_derived_times():
-    # plant_models.md 7.2: 10 %, 63 % and 90 % of the final value at 0.33, 0.77 and 1.31 s (theta included)
+    # docs/models.md#pt326-heating-process: 10 %, 63 % and 90 % of the final value at 0.33, 0.77 and 1.31 s (theta included)
     plant = HeatingProcess(K=0.85, theta=0.2, tau1=0.4, tau2=0.15)
     t = np.arange(1, 401) * 0.005
     y = np.array([plant.step(1.0, 0.005) for _ in t]) / 0.85
@@ -218,7 +218,7 @@ def test_dc_motor_rk4_matches_solve_ivp_and_the_derived_constants():
     ref = _held_input_reference(CrouzetDCMotor().rhs, [0.0, 0.0], v, 0.01, 0.0)
     scale = np.max(np.abs(ref), axis=0)
     assert np.max(np.abs(np.array(got) - ref) / scale) < 1e-6       # measured 1.1e-7
-    # tau_m = R J / Ke^2 = 21 ms (plant_models.md 7.3): 63 % of the no-friction speed change after ~21 ms
+    # tau_m = R J / Ke^2 = 21 ms (docs/models.md#crouzet-dc-motor): 63 % of the no-friction speed change after ~21 ms
     m = CrouzetDCMotor(B=0.0, Tc=0.0, tau_t=0.0)
     t = np.arange(1, 601) * 5e-4
     w = np.array([(m.step(24.0, 5e-4), m.x[0])[1] for _ in t])

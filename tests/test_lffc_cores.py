@@ -190,7 +190,7 @@ def test_heat_exchanger_equals_lfilter_of_eqs_40_41_and_derived_properties():
             a = [1.0, A_COEF[i, 0], A_COEF[i, 1]]
             ref = lfilter([B_COEF[i, 0]], a, x[:, 0]) + lfilter([B_COEF[i, 1]], a, x[:, 1])
             np.testing.assert_allclose(y[:, i], ref, rtol=1e-12, atol=1e-9)
-    # plant_models.md 6.1 (derived): pole moduli, stationary point of x(u), x(1)
+    # docs/models.md#heat-exchanger (derived): pole moduli, stationary point of x(u), x(1)
     assert np.abs(np.roots([1, 0.82, 0.75])) == pytest.approx([0.866, 0.866], abs=1e-3)
     assert np.abs(np.roots([1, 0.61, 0.53])) == pytest.approx([0.728, 0.728], abs=1e-3)
     grid = np.linspace(0, 1, 200001)
@@ -248,7 +248,7 @@ def test_arm_mass_matrix_and_motor_model():
         assert M[0, 0] == pytest.approx(m11, rel=1e-14)
         assert M[0, 1] == pytest.approx(par.m2 * (par.Lc2 ** 2 + par.L1 * par.Lc2 * c) + par.I2, rel=1e-14)
         assert np.all(np.linalg.eigvalsh(M) > 0)
-    # stall torque and no-load speed of plant_models.md 6.2: 0.45 / 0.27 N m, 21 / 6.3 rad/s at 12 V
+    # stall torque and no-load speed of docs/models.md#two-link-arm: 0.45 / 0.27 N m, 21 / 6.3 rad/s at 12 V
     assert par.Ke[0] * 12 / par.R[0] == pytest.approx(0.456, abs=0.01)
     assert par.Ke[1] * 12 / par.R[1] == pytest.approx(0.268, abs=0.01)
     assert 12 / par.Ke[0] == pytest.approx(21.0, abs=0.1) and 12 / par.Ke[1] == pytest.approx(6.3, abs=0.05)

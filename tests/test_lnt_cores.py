@@ -253,7 +253,7 @@ def test_arm_divergence_bound():
 def test_map_matches_eq21_and_noise_is_seeded_uniform():
     p = NoisyNonlinearMap(noise=0.0)
     rhos = [p.rho] + [p.step(1.0)[1] for _ in range(60)]
-    # independent recurrence, and the step response of plant_models.md 2.2
+    # independent recurrence, and the step response of docs/models.md#noisy-nonlinear-map
     r, ref = 0.0, [0.0]
     for _ in range(60):
         r = math.sin(r) + 1.0 * (5.0 + math.cos(r * 1.0))

@@ -75,7 +75,7 @@ def test_open_loop_identification_eq17(tmp_path, project_build):
     assert t90 - t10 == pytest.approx(0.63, abs=0.01)              # measured 0.632 s (10-90 %)
     assert t95 - t05 == pytest.approx(0.74, abs=0.01)              # measured 0.744 s (5-95 %); paper 0.7 s
     assert (t95 - t05) / y_ss == pytest.approx(2.96, abs=0.05)     # eq. (17): 2.96 (paper: 0.7/0.25 = 2.8)
-    assert np.max(y) / y_ss == pytest.approx(1.44, abs=0.01)       # 44 % overshoot (plant_models.md 1.2)
+    assert np.max(y) / y_ss == pytest.approx(1.44, abs=0.01)       # 44 % overshoot (docs/models.md#single-link-arm)
     # noisy map, unit step, noise off: DC gain 3.6426 reached from the first sample 6.0 (Fig. 12)
     mp = _open_loop(tmp_path, project_build, "map_step",
                     [step, Comp("plant", "NoisyNonlinearMap", ["u"], ["y", "rho"], {"noise": 0.0})],

@@ -20,7 +20,7 @@ from aicosim.stepping import Execution, simulate
 # joint: (beta_C, beta_E, DAQ channel, deg/V, pot zero in deg)   [LNT] Sec. 6.2, 6.4
 JOINTS = {"elbow": (0.75, 0.35, 3, 30.0, 0.0), "shoulder": (0.3, 0.1, 2, 20.0, 180.0),
           "waist": (0.225, 0.1, 1, 40.0, 0.0)}
-# eq. (23), amplitude (deg) and period (s) with k read as seconds (plant_models.md 4.2)
+# eq. (23), amplitude (deg) and period (s) with k read as seconds (docs/models.md#sine-references)
 REF = {"elbow": (60.0, 500.0), "shoulder": (30.0, 50.0), "waist": (80.0, 500.0)}
 STOP = 50.0
 STEADY = 25.0        # the initial oscillations are over by about 15 s

@@ -1,4 +1,4 @@
-"""MA3000 plant and lab hardware (Aftab & Shafiq 2015 Sec. 6; plant_models.md 4.3-4.4).
+"""MA3000 plant and lab hardware (Aftab & Shafiq 2015 Sec. 6; docs/models.md#ma3000-arm).
 
 * the arm core: fixed-substep RK4 against solve_ivp, RK4 order, Lagrangian consistency (energy
   conservation, Coriolis terms against finite-difference Christoffel symbols), Table 1 slew rate,
@@ -153,7 +153,7 @@ def test_full_command_gives_the_table1_slew_rate():
     np.testing.assert_allclose(slew, 22.5, rtol=0.02)
     assert slew[0] == pytest.approx(math.degrees(arm.no_load_speed(24.0, 0)), rel=1e-3)
     # gravity is a small velocity droop on shoulder and elbow (measured up 23.98 / down 21.39 deg/s
-    # at the shoulder, plant_models.md 4.4 "about 6 % of stall"), none on the waist
+    # at the shoulder, docs/models.md#ma3000-arm "about 6 % of stall"), none on the waist
     assert abs(up[0] - down[0]) < 0.01 and 1.0 < up[1] - down[1] < 4.0
     # alternative Table 1 reading (waist 22.5, shoulder 45, elbow 90 deg/s): gear ratios 750, 375, 190
     alt, _, _ = _slew(N=(750.0, 375.0, 190.0))
@@ -300,7 +300,7 @@ def test_step_response_figures_of_remark_4_1(stab_runs):
     """eq. (17) beta_C = t_SYS / y_SYS from our model's step responses, beside the paper's choices."""
     fig = step_figures(stab_runs["K10"])
     # measured t_SYS: waist 3.89 s, shoulder 1.90 s, elbow 2.89 s (2.2 tau with tau = 1/(10 g) = 1.78,
-    # 0.89, 1.33 s as plant_models.md 4.4 derives); y_SYS 3.99, 2.08, 3.05 deg/V
+    # 0.89, 1.33 s as docs/models.md#ma3000-arm derives); y_SYS 3.99, 2.08, 3.05 deg/V
     assert fig["waist"][0] == pytest.approx(2.2 * 1.78, rel=0.05)
     assert fig["shoulder"][0] == pytest.approx(2.2 * 0.89, rel=0.05)
     assert fig["elbow"][0] == pytest.approx(2.2 * 1.33, rel=0.05)
