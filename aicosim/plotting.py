@@ -16,7 +16,8 @@ importers ignore (``type="org.aicosim"``)::
       </ssc:Annotation>
     </ssd:Annotations>
 
-``Tracking`` gives three panels (reference with output, control, error
+A ``Signal`` with ``reference="true"`` (and any tracking reference shown in a ``Panel``) is drawn
+as a reference.  ``Tracking`` gives three panels (reference with output, control, error
 ``reference - output``); several ``Tracking`` elements (one per channel or
 joint) give a column each; ``zoom="t0 t1"`` adds a panel with reference and
 output over that window at full resolution.  ``Panel`` plots signals against
@@ -58,7 +59,9 @@ _NS = {"ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription",
 #: a series with more samples than this is drawn as a min-max envelope of ENVELOPE_BINS columns
 ENVELOPE_ABOVE = 20000
 ENVELOPE_BINS = 1200
-#: robust limits apply when the full range exceeds the central range by this factor
+#: robust limits cut a side where the samples beyond the central range reach farther than this
+#: fraction of it (XY panels: when the full range exceeds the central one by CLIP_FACTOR)
+CLIP_BEYOND = 0.3
 CLIP_FACTOR = 3.0
 #: the central range: these quantiles of the data
 CLIP_QUANTILES = (0.002, 0.998)
@@ -86,6 +89,8 @@ class PlotSpec:
     panels: list[tuple[str, list[tuple[str, str, str | None]], str | None]] = field(default_factory=list)
     #: (x, y, title, x label, y label)
     xy: list[tuple[str, str, str, str, str]] = field(default_factory=list)
+    #: panel signals drawn as references (``<aico:Signal ... reference="true"/>``)
+    references: set[str] = field(default_factory=set)
     #: column name -> (unit, description), from the FMUs' modelDescriptions
     info: dict[str, tuple[str, str]] = field(default_factory=dict)
 
@@ -146,6 +151,7 @@ def read_plot_spec(ssd_file: Path, system=None) -> PlotSpec | None:
     for p in el.iterfind("aico:Panel", _NS):
         spec.panels.append((p.get("label", ""), [(s.get("name"), s.get("label", ""), s.get("unit"))
                                                  for s in p.iterfind("aico:Signal", _NS)], p.get("unit")))
+        spec.references.update(s.get("name") for s in p.iterfind("aico:Signal[@reference='true']", _NS))
     for x in el.iterfind("aico:XY", _NS):
         spec.xy.append((x.get("x"), x.get("y"), x.get("label", ""), x.get("xlabel", ""), x.get("ylabel", "")))
     if system is not None:
@@ -258,22 +264,28 @@ def robust_limits(ax, series, keep=()):
         if k.size:
             q_lo, q_hi = min(q_lo, float(k.min())), max(q_hi, float(k.max()))
     central = q_hi - q_lo
-    if central <= 0 or (full_hi - full_lo) <= CLIP_FACTOR * central:
+    if central <= 0:
         return None
-    pad = 0.08 * central
-    ax.set_ylim(q_lo - pad, q_hi + pad)
+    # clip a side only where the few samples beyond the central range reach far beyond it
+    lo = q_lo if (q_lo - full_lo) > CLIP_BEYOND * central else full_lo
+    hi = q_hi if (full_hi - q_hi) > CLIP_BEYOND * central else full_hi
+    if (lo, hi) == (full_lo, full_hi):
+        return None
+    pad = 0.06 * (hi - lo)
+    ax.set_ylim(lo - pad, hi + pad)
     ax.text(0.995, 0.02, f"clipped; range [{full_lo:.3g}, {full_hi:.3g}]", transform=ax.transAxes,
             ha="right", va="bottom", fontsize=6, color="0.35", zorder=10)
     return full_lo, full_hi
 
 
 def legend_outside(ax, ncol=None):
-    """A legend above the axes, outside the data."""
+    """A legend above the axes (right-aligned), outside the data."""
     handles, labels = ax.get_legend_handles_labels()
     if not handles:
         return None
     n = len(handles)
-    return ax.legend(handles, labels, loc="lower left", bbox_to_anchor=(0.0, 1.0), borderaxespad=0.2,
+    # above the right end: the top left is where matplotlib puts the y axis' scale factor (1e-3)
+    return ax.legend(handles, labels, loc="lower right", bbox_to_anchor=(1.0, 1.0), borderaxespad=0.2,
                      ncol=ncol or min(n, 6), fontsize=7, frameon=False, handlelength=1.8,
                      columnspacing=1.0)
 
@@ -364,17 +376,19 @@ def make_figure(result: np.ndarray, spec: PlotSpec | None = None, title: str = "
                 ax.plot(t[m], np.asarray(y)[m], color="tab:blue", lw=1.0, zorder=OUTPUT_ZORDER, label="output y")
                 ax.plot(t[m], np.asarray(r)[m], label="reference r", **REFERENCE_STYLE)
                 ax.set_ylabel(with_unit(what, unit))
-                ax.set_title(f"zoom: {z0:g}-{z1:g} s", fontsize=8, loc="right")
-                if k == 0:
-                    legend_outside(ax)
+                ax.set_title(f"zoom: {z0:g}-{z1:g} s", fontsize=8)      # same lines as above: no legend
                 _time_axis(ax, t[m])
                 _compact_ticks(ax)
     for i, (label, sigs, punit) in enumerate(extra):
         ax = fig.add_subplot(grid[rows + i, :])
-        colours = _colours(len(sigs))
         units = {_unit_of(n, info, su if su is not None else punit) or "" for n, _, su in sigs}
-        for (n, sl, _), c in zip(sigs, colours):
-            draw_series(ax, t, result[n], label=sl or _describe(n, info), color=c, lw=0.9)
+        refs = {tr.reference for tr in tracks} | (spec.references if spec is not None else set())
+        colours = _colours(sum(n not in refs for n, _, _ in sigs))[::-1]
+        for n, sl, _ in sigs:
+            if n in refs:          # a reference is drawn as one: dashed black, on top
+                draw_series(ax, t, result[n], label=sl or "reference r", **REFERENCE_STYLE)
+            else:
+                draw_series(ax, t, result[n], label=sl or _describe(n, info), color=colours.pop(), lw=0.9)
         unit = punit if punit is not None else (units.pop() if len(units) == 1 else None)
         ax.set_ylabel(with_unit(label or "value", unit))
         robust_limits(ax, [result[n] for n, _, _ in sigs])
