@@ -383,12 +383,18 @@ def make_figure(result: np.ndarray, spec: PlotSpec | None = None, title: str = "
         ax = fig.add_subplot(grid[rows + i, :])
         units = {_unit_of(n, info, su if su is not None else punit) or "" for n, _, su in sigs}
         refs = {tr.reference for tr in tracks} | (spec.references if spec is not None else set())
-        colours = _colours(sum(n not in refs for n, _, _ in sigs))[::-1]
-        for n, sl, _ in sigs:
-            if n in refs:          # a reference is drawn as one: dashed black, on top
-                draw_series(ax, t, result[n], label=sl or "reference r", **REFERENCE_STYLE)
+        plain = [k for k, (n, _, _) in enumerate(sigs) if n not in refs]
+        colour_of = dict(zip(plain, _colours(len(plain))))
+        several = sum(n in refs for n, _, _ in sigs) > 1
+        for k, (n, sl, _) in enumerate(sigs):
+            if n in refs:          # a reference is drawn as one: dashed, on top; black, or with its output's
+                style = dict(REFERENCE_STYLE)      # colour (the signal after it) when a panel has several
+                if several:
+                    after = [j for j in plain if j > k] or plain[-1:]
+                    style["color"] = colour_of[after[0]] if after else "black"
+                draw_series(ax, t, result[n], label=sl or "reference r", **style)
             else:
-                draw_series(ax, t, result[n], label=sl or _describe(n, info), color=colours.pop(), lw=0.9)
+                draw_series(ax, t, result[n], label=sl or _describe(n, info), color=colour_of[k], lw=0.9)
         unit = punit if punit is not None else (units.pop() if len(units) == 1 else None)
         ax.set_ylabel(with_unit(label or "value", unit))
         robust_limits(ax, [result[n] for n, _, _ in sigs])

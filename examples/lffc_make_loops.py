@@ -242,8 +242,8 @@ def robot(name, load, controller, title, header):
             'label="primary link" unit="rad" control_unit="V"/>',
             f'  <aico:Tracking reference="kin.theta_d[2]" output="arm.theta[2]" control="{controls[1]}" '
             'label="secondary link" unit="rad" control_unit="V"/>',
-            '  <aico:Panel label="end effector (m)">', '    <aico:Signal name="refx.y" label="x target"/>',
-            '    <aico:Signal name="kin.x_eff" label="x"/>', '    <aico:Signal name="refy.y" label="y target"/>',
+            '  <aico:Panel label="end effector (m)">', '    <aico:Signal name="refx.y" label="x target" reference="true"/>',
+            '    <aico:Signal name="kin.x_eff" label="x"/>', '    <aico:Signal name="refy.y" label="y target" reference="true"/>',
             '    <aico:Signal name="kin.y_eff" label="y"/>', '  </aico:Panel>',
             '  <aico:Panel label="string torque (N m)">', '    <aico:Signal name="arm.tau_s[1]" label="joint 1"/>',
             '    <aico:Signal name="arm.tau_s[2]" label="joint 2"/>', '  </aico:Panel>']
