@@ -37,7 +37,7 @@ is dashed black and drawn on top of the output; every time axis is labelled
 ``time (s)``; legends sit above their axes, outside the data; the lines of one
 panel have distinct colours; a signal denser than the figure can show (more
 than :data:`ENVELOPE_ABOVE` samples) is drawn as its min-max envelope per pixel
-column with its mean, so a band stays readable and the reference stays visible;
+column with its local mean, so a band stays readable and the reference stays visible;
 and where a few samples (a start-up spike) exceed the bulk of the data by far,
 the axis limits follow robust percentiles of the data (never cutting the
 reference) and the axis says which range it clips.
@@ -58,7 +58,8 @@ _NS = {"ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription",
 
 #: a series with more samples than this is drawn as a min-max envelope of ENVELOPE_BINS columns
 ENVELOPE_ABOVE = 20000
-ENVELOPE_BINS = 1200
+ENVELOPE_BINS = 1000
+ENVELOPE_SMOOTH = 3
 #: robust limits cut a side where the samples beyond the central range reach farther than this
 #: fraction of it (XY panels: when the full range exceeds the central one by CLIP_FACTOR)
 CLIP_BEYOND = 0.3
@@ -226,7 +227,12 @@ def _envelope(t: np.ndarray, y: np.ndarray, bins: int = ENVELOPE_BINS):
     tc = 0.5 * (t[idx] + t[np.minimum(edges[1:] - 1, n - 1)])
     lo = np.minimum.reduceat(y, idx)
     hi = np.maximum.reduceat(y, idx)
-    mean = np.add.reduceat(y, idx) / np.diff(edges)
+    count = np.diff(edges).astype(float)
+    total = np.add.reduceat(y, idx)
+    # the centre line: the mean over ENVELOPE_SMOOTH neighbouring bins, so an oscillation a few bins
+    # long (which the band shows) does not alias into a jagged line
+    k = np.ones(ENVELOPE_SMOOTH)
+    mean = np.convolve(total, k, mode="same") / np.convolve(count, k, mode="same")
     return tc, lo, hi, mean
 
 
@@ -410,7 +416,7 @@ def make_figure(result: np.ndarray, spec: PlotSpec | None = None, title: str = "
         ax.set_title(lab, fontsize=9)
         from matplotlib.ticker import MaxNLocator
 
-        ax.xaxis.set_major_locator(MaxNLocator(nbins=4))
+        ax.xaxis.set_major_locator(MaxNLocator(nbins=5, min_n_ticks=4))
         ax.yaxis.set_major_locator(MaxNLocator(nbins=5))
         ax.ticklabel_format(axis="both", style="sci", scilimits=(-3, 4), useOffset=False)
         # robust limits on both axes (the start-up transient is a few points far off)
