@@ -101,7 +101,7 @@ def _models_sections():
 
 def test_every_models_md_anchor_that_is_cited_exists():
     anchors = set(_models_sections())
-    assert len(anchors) >= 25, sorted(anchors)       # 30 sections today
+    assert len(anchors) >= 25, sorted(anchors)       # 28 sections today
     cited = []
     for p in _tracked_files():
         text = _text(p)
@@ -110,7 +110,7 @@ def test_every_models_md_anchor_that_is_cited_exists():
             cited += [(p, a) for a in re.findall(r"\]\(#([A-Za-z0-9_\-]+)\)", text)]
     missing = sorted({f"{p.relative_to(ROOT)}: #{a}" for p, a in cited if a not in anchors})
     assert not missing, "cited anchors without a heading in docs/models.md:\n" + "\n".join(missing)
-    # the code does point at it: FMU descriptions, docstrings and SSD comments (about 90 today)
+    # the code does point at it: FMU descriptions, docstrings and SSD comments (133 today)
     assert len(cited) >= 50, len(cited)
 
 
@@ -178,7 +178,7 @@ def test_every_plant_and_hardware_fmu_has_its_parameters_and_defaults_in_models_
 
     sections = _models_sections()
     facades = _plant_facades()
-    assert len(facades) >= 20, [c.__name__ for c in facades]         # 22 today
+    assert len(facades) >= 20, [c.__name__ for c in facades]         # 23 today
     problems, checked = [], 0
     for cls in facades:
         name = cls.__name__
@@ -200,7 +200,7 @@ def test_every_plant_and_hardware_fmu_has_its_parameters_and_defaults_in_models_
                 problems.append(f"{name}.{pname}: docs/models.md#{home[0]} says {doc}, the FMU's default is "
                                 f"{default}")
     assert not problems, "\n".join(problems)
-    assert checked >= 200, checked        # every parameter of the 22 FMUs
+    assert checked >= 200, checked        # every parameter of the 23 FMUs: 238 today
 
 
 def _drive(slave, u, steps, h):
