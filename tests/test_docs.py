@@ -243,3 +243,31 @@ def test_developing_md_facade_example_runs_and_matches_the_real_fmu(tmp_path):
     sol = solve_ivp(lambda t, x: [x[1], 1.0 - x[1] - math.sin(x[0])], (0.0, 2.0), [0.0, 0.0],
                     rtol=1e-12, atol=1e-14)
     assert abs(got[-1][0] - sol.y[0, -1]) < 1e-9, (got[-1][0], sol.y[0, -1])
+
+
+def test_every_loop_that_uses_a_plant_fmu_is_named_in_its_models_md_section():
+    """docs/models.md says which loops use each model (by name, or by a pattern such as `robot_*`)."""
+    import fnmatch
+
+    from lxml import etree
+
+    ns = {"ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription"}
+    sections = _models_sections()
+    home = {}
+    for cls in _plant_facades():
+        for anchor, text in sections.items():
+            if re.search(rf"^FMUs?: [^\n]*`{cls.__name__}`", text, flags=re.M):
+                home[cls.__name__] = text
+    missing, pairs = [], 0
+    for ssd in sorted((ROOT / "ssp").glob("*/SystemStructure.ssd")):
+        loop = ssd.parent.name
+        for fmu in sorted({c.get("source", "").rsplit("/", 1)[-1].removesuffix(".fmu")
+                           for c in etree.parse(str(ssd)).getroot().iterfind(".//ssd:Component", ns)}):
+            if fmu not in home:
+                continue                           # a controller
+            pairs += 1
+            names = set(re.findall(r"`([a-z0-9_*]+)`", home[fmu]))
+            if not any(fnmatch.fnmatch(loop, n) for n in names):
+                missing.append(f"{loop} uses {fmu}, not named in its section")
+    assert not missing, "\n".join(missing)
+    assert pairs >= 100, pairs            # (loop, plant FMU) pairs: 105 today
