@@ -29,7 +29,7 @@ from __future__ import annotations
 import numpy as np
 
 from aicosim.core import Core
-from plants.signals import RandomLevels
+from aicosim.plants.signals import RandomLevels
 
 __all__ = ["HeatExchanger", "ReachableSetpoints", "nonlinearity", "A_COEF", "B_COEF", "X_COEF"]
 

@@ -40,7 +40,7 @@ if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
 from aicosim.ssdwrite import Comp, Conn, Note, ssd_text, vector  # noqa: E402
-from plants.lffc_heatex import A_COEF, B_COEF, X_COEF  # noqa: E402  (eqs 39-41 of Ali et al. 2010)
+from aicosim.plants.lffc_heatex import A_COEF, B_COEF, X_COEF  # noqa: E402  (eqs 39-41 of Ali et al. 2010)
 
 
 def write_loop(folder: Path, name: str, comps, conns, **kw) -> Path:

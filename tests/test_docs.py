@@ -218,7 +218,7 @@ def test_developing_md_facade_example_runs_and_matches_the_real_fmu(tmp_path):
     """The Python block of docs/developing.md is real: it imports, defines a facade whose variables
     are those of plants.lnt_plants_fmu.SingleLinkArm (same names, starts, units), and stepped like an
     importer would step it, it gives bit-identical outputs to the real FMU."""
-    from plants.lnt_plants_fmu import SingleLinkArm as Real
+    from aicosim.plants.lnt_plants_fmu import SingleLinkArm as Real
 
     text = (ROOT / "docs" / "developing.md").read_text()
     blocks = re.findall(r"```python\n(.*?)```", text, flags=re.S)
