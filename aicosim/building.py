@@ -131,6 +131,8 @@ def _ensure_importable(packages: dict[str, Path]) -> None:
 # -------------------------------------------------------- import closure
 def _module_file(module: str, packages: dict[str, Path]) -> Path | None:
     parts = module.split(".")
+    if parts[:1] == ["aicosim"] and parts[1:2] in (["controllers"], ["plants"]):
+        parts = parts[1:]   # the checkout's top-level folders (see aicosim/__init__.py)
     if parts[0] not in packages:
         return None
     base = packages[parts[0]].joinpath(*parts[1:])
