@@ -1,9 +1,17 @@
 """Build: facades -> self-contained FMUs, loop folders -> self-contained SSPs.
 
 ``aicosim build`` turns every FMU facade class (an :class:`~aicosim.facade.AicoSlave`
-subclass in a ``*_fmu.py`` module of ``controllers/`` or ``plants/``) into
-``fmus/<Name>.fmu`` and every loop folder ``ssp/<loop>/`` into
-``fmus/<loop>.ssp``.
+subclass in a ``*_fmu.py`` module of :mod:`aicosim.controllers` or
+:mod:`aicosim.plants`) into ``<Name>.fmu`` and every loop folder ``<loop>/`` of
+the loops folder into ``<loop>.ssp``, in the build folder.
+
+Where things are (:func:`project_root`, :func:`default_packages`,
+:func:`ssp_dir`, :func:`build_dir`): in a checkout the models are the
+top-level folders ``controllers/`` and ``plants/``, the loops ``ssp/`` and the
+build folder ``fmus/``.  Installed, the models are ``aicosim/controllers`` and
+``aicosim/plants``, the loops ``aicosim/ssp`` (package data), and the build
+folder is a per-user cache (``$AICOSIM_CACHE``, else the platform's user cache
+folder from platformdirs): nothing is ever written into site-packages.
 
 What the build guarantees:
 
@@ -58,24 +66,60 @@ NS = {
 }
 
 
+MODEL_PACKAGES = ("aicosim.controllers", "aicosim.plants")
+CACHE_ENV = "AICOSIM_CACHE"
+
+
 def project_root() -> Path:
-    """The source tree: ``$AICOSIM_ROOT``, else the folder holding the ``aicosim`` package."""
-    env = os.environ.get("AICOSIM_ROOT")
-    if env:
-        return Path(env).resolve()
+    """The folder holding the ``aicosim`` package: a checkout's root, or site-packages when installed."""
     return Path(__file__).resolve().parent.parent
 
 
+def is_installed(root: Path) -> bool:
+    """True for the installed layout (the models inside the ``aicosim`` package), False for a checkout."""
+    return (root / "aicosim" / "controllers").is_dir()
+
+
 def default_packages(root: Path) -> dict[str, Path]:
-    """Project packages that facades live in or import from."""
-    return {name: root / name for name in ("aicosim", "controllers", "plants")}
+    """Project packages that facades live in or import from: dotted name -> folder.
+
+    A checkout keeps the models in the top-level folders ``controllers/`` and
+    ``plants/`` (see ``aicosim/__init__.py``); installed they are subfolders of
+    ``aicosim/``.
+    """
+    packages = {"aicosim": root / "aicosim"}
+    for name in MODEL_PACKAGES:
+        leaf = name.rpartition(".")[2]
+        inside = root / "aicosim" / leaf
+        packages[name] = inside if inside.is_dir() else root / leaf
+    return packages
+
+
+def ssp_dir(root: Path) -> Path:
+    """The folder of the project's loops: ``ssp/`` in a checkout, ``aicosim/ssp`` installed."""
+    return root / "aicosim" / "ssp" if is_installed(root) else root / "ssp"
+
+
+def cache_dir() -> Path:
+    """The per-user build folder of an installed aicosim: ``$AICOSIM_CACHE``, else the user cache folder."""
+    env = os.environ.get(CACHE_ENV)
+    if env:
+        return Path(env).expanduser().resolve()
+    from platformdirs import user_cache_dir
+
+    return Path(user_cache_dir("aicosim", appauthor=False)) / "build"
+
+
+def build_dir(root: Path) -> Path:
+    """Where built FMUs and SSPs go: ``fmus/`` in a checkout, :func:`cache_dir` when installed."""
+    return cache_dir() if is_installed(root) else root / "fmus"
 
 
 # ---------------------------------------------------------------- discovery
 @dataclass
 class Facade:
     name: str            # model identifier = class name
-    module: str          # e.g. "controllers.gain_fmu"
+    module: str          # e.g. "aicosim.plants.signals_fmu"
     file: Path
     cls: type = field(repr=False)
 
@@ -123,19 +167,26 @@ def discover_facades(packages: dict[str, Path], facade_packages: list[str]) -> l
 
 
 def _ensure_importable(packages: dict[str, Path]) -> None:
-    for parent in {str(p.parent) for p in packages.values()}:
+    for parent in {str(p.parent) for name, p in packages.items() if "." not in name}:
         if parent not in sys.path:
             sys.path.insert(0, parent)
 
 
 # -------------------------------------------------------- import closure
-def _module_file(module: str, packages: dict[str, Path]) -> Path | None:
+def _package_of(module: str, packages: dict[str, Path]) -> str | None:
+    """The longest package name in ``packages`` that is ``module`` or a parent of it."""
     parts = module.split(".")
-    if parts[:1] == ["aicosim"] and parts[1:2] in (["controllers"], ["plants"]):
-        parts = parts[1:]   # the checkout's top-level folders (see aicosim/__init__.py)
-    if parts[0] not in packages:
+    for i in range(len(parts), 0, -1):
+        if ".".join(parts[:i]) in packages:
+            return ".".join(parts[:i])
+    return None
+
+
+def _module_file(module: str, packages: dict[str, Path]) -> Path | None:
+    pkg = _package_of(module, packages)
+    if pkg is None:
         return None
-    base = packages[parts[0]].joinpath(*parts[1:])
+    base = packages[pkg].joinpath(*module.split(".")[pkg.count(".") + 1:])
     if base.with_suffix(".py").is_file():
         return base.with_suffix(".py")
     if (base / "__init__.py").is_file():
@@ -144,12 +195,13 @@ def _module_file(module: str, packages: dict[str, Path]) -> Path | None:
 
 
 def _module_name(file: Path, packages: dict[str, Path]) -> str:
-    for pkg, base in packages.items():
+    # the most specific package folder wins (installed, aicosim/plants is inside aicosim/)
+    for pkg, base in sorted(packages.items(), key=lambda kv: -len(kv[1].parts)):
         try:
             rel = file.relative_to(base)
         except ValueError:
             continue
-        parts = [pkg, *rel.with_suffix("").parts]
+        parts = [*pkg.split("."), *rel.with_suffix("").parts]
         if parts[-1] == "__init__":
             parts.pop()
         return ".".join(parts)
@@ -219,7 +271,7 @@ def entry_script(facade: Facade, packages: list[str]) -> str:
         "_here = _os.path.dirname(_os.path.abspath(__file__))\n"
         f"for _pkg in {tuple(packages)!r}:\n"
         "    _mod = _sys.modules.get(_pkg)\n"
-        "    _dir = _os.path.join(_here, _pkg)\n"
+        "    _dir = _os.path.join(_here, *_pkg.split('.'))\n"
         "    if _mod is not None and _os.path.isdir(_dir) and _dir not in list(getattr(_mod, '__path__', [])):\n"
         "        _mod.__path__.append(_dir)\n\n"
         f"from {facade.module} import {facade.name} as _Facade  # noqa: E402\n\n\n"
@@ -255,21 +307,28 @@ def _build_lock(out: Path):
             fcntl.flock(lock, fcntl.LOCK_UN)
 
 
-def build_fmu(facade: Facade, packages: dict[str, Path], out: Path, force: bool = False) -> tuple[Path, bool]:
-    """Build one FMU; returns (path, rebuilt)."""
+def build_fmu(facade: Facade, packages: dict[str, Path], out: Path, force: bool = False,
+              announce=None) -> tuple[Path, bool]:
+    """Build one FMU; returns (path, rebuilt).  ``announce(path)`` is called before a (re)build."""
     import pythonfmu
     from pythonfmu import FmuBuilder
 
     files = import_closure(facade.file, packages)
-    used_pkgs = sorted({_module_name(f, packages).split(".")[0] for f in files})
+    names = {f: _module_name(f, packages) for f in files}
+    # every package the FMU bundles (its entry script extends their __path__ in a shared process)
+    used_pkgs = sorted({n if f.name == "__init__.py" else n.rpartition(".")[0] for f, n in names.items()} - {""})
     script = entry_script(facade, used_pkgs)
-    root_of = {f: packages[_module_name(f, packages).split(".")[0]].parent for f in files}
-    rels = [str(f.relative_to(root_of[f])) for f in files]
+    # inside the FMU every module sits at the path of its dotted name (aicosim/plants/signals.py)
+    rels = [str(Path(*names[f].split("."), "__init__.py") if f.name == "__init__.py"
+                else Path(*names[f].split(".")).with_suffix(".py")) for f in files]
+    tops = sorted({n.split(".")[0] for n in names.values()})
     digest = _hash([BUILD_FORMAT.encode(), pythonfmu.__version__.encode(), script.encode()]
                    + [r.encode() + b"\0" + f.read_bytes() for r, f in zip(rels, files)])
     target = out / f"{facade.name}.fmu"
     if not force and target.is_file() and fmu_build_hash(target) == digest:
         return target, False
+    if announce:
+        announce(target)
 
     with tempfile.TemporaryDirectory(prefix="aicosim_build_") as tmp:
         tmp = Path(tmp)
@@ -280,7 +339,7 @@ def build_fmu(facade: Facade, packages: dict[str, Path], out: Path, force: bool 
             dst.write_bytes(f.read_bytes())
         entry = tmp / f"{ENTRY_PREFIX}{facade.name}.py"
         entry.write_text(script)
-        built = FmuBuilder.build_FMU(entry, dest=tmp / "out", project_files=[stage / p for p in used_pkgs])
+        built = FmuBuilder.build_FMU(entry, dest=tmp / "out", project_files=[stage / p for p in tops])
         sys.modules.pop(entry.stem, None)
         with zipfile.ZipFile(built, "a") as zf:
             zf.writestr(MANIFEST, json.dumps({"hash": digest, "facade": f"{facade.module}.{facade.name}",
@@ -316,8 +375,11 @@ def ssp_build_hash(ssp: Path) -> str | None:
     return c[len(SSP_COMMENT_PREFIX):].decode() if c.startswith(SSP_COMMENT_PREFIX) else None
 
 
-def build_ssp(loop: Path, fmu_dir: Path, out: Path, force: bool = False) -> tuple[Path, bool]:
-    """Pack ``loop/SystemStructure.ssd``, its ``.ssv`` files and its FMUs into ``out/<loop>.ssp``."""
+def build_ssp(loop: Path, fmu_dir: Path, out: Path, force: bool = False, announce=None) -> tuple[Path, bool]:
+    """Pack ``loop/SystemStructure.ssd``, its ``.ssv`` files and its FMUs into ``out/<loop>.ssp``.
+
+    ``announce(path)`` is called before a (re)build.
+    """
     from aicosim.loading import validate_ssd_schema
 
     ssd = loop / "SystemStructure.ssd"
@@ -342,6 +404,8 @@ def build_ssp(loop: Path, fmu_dir: Path, out: Path, force: bool = False) -> tupl
     target = out / f"{loop.name}.ssp"
     if not force and target.is_file() and ssp_build_hash(target) == digest:
         return target, False
+    if announce:
+        announce(target)
     tmp_target = target.with_name(f".{target.name}.{os.getpid()}.tmp")
     with zipfile.ZipFile(tmp_target, "w") as zf:
         zf.write(ssd, "SystemStructure.ssd")
@@ -364,23 +428,24 @@ class BuildReport:
 
 def build(root: Path | None = None, out: Path | None = None, *, extra_packages: dict[str, Path] | None = None,
           ssp_roots: list[Path] | None = None, force: bool = False, only: list[str] | None = None,
-          progress=None) -> BuildReport:
+          progress=None, announce=None) -> BuildReport:
     """Build every facade and every loop (incrementally).
 
     ``extra_packages`` adds facade packages (e.g. the tests' ``testfmus``);
     their names are checked for uniqueness together with the project's.
-    ``ssp_roots`` are folders of loop folders (default ``root/ssp``).  ``only``
+    ``ssp_roots`` are folders of loop folders (default :func:`ssp_dir`).  ``only``
     restricts the build to the named FMUs/loops (names are still checked
-    across everything).
+    across everything).  ``progress(path, rebuilt)`` is called after each
+    artefact, ``announce(path)`` before each one that is (re)built.
     """
     root = project_root() if root is None else Path(root)
-    out = (root / "fmus") if out is None else Path(out)
+    out = build_dir(root) if out is None else Path(out)
     packages = default_packages(root)
-    facade_pkgs = ["controllers", "plants"]
+    facade_pkgs = list(MODEL_PACKAGES)
     if extra_packages:
         packages.update(extra_packages)
         facade_pkgs += list(extra_packages)
-    ssp_roots = [root / "ssp"] if ssp_roots is None else ssp_roots
+    ssp_roots = [ssp_dir(root)] if ssp_roots is None else ssp_roots
     report = BuildReport()
     with _build_lock(out):
         facades = discover_facades(packages, facade_pkgs)
@@ -394,7 +459,7 @@ def build(root: Path | None = None, out: Path | None = None, *, extra_packages: 
                     f"resources/{f.name}.fmu" in ssd_sources(d / "SystemStructure.ssd")
                     for d in loops if d.name in only):
                 continue
-            path, rebuilt = build_fmu(f, packages, out, force)
+            path, rebuilt = build_fmu(f, packages, out, force, announce)
             report.fmus[f.name] = path
             if rebuilt:
                 report.rebuilt.append(path.name)
@@ -403,7 +468,7 @@ def build(root: Path | None = None, out: Path | None = None, *, extra_packages: 
         for d in loops:
             if only and d.name not in only:
                 continue
-            path, rebuilt = build_ssp(d, out, out, force)
+            path, rebuilt = build_ssp(d, out, out, force, announce)
             report.ssps[d.name] = path
             if rebuilt:
                 report.rebuilt.append(path.name)

@@ -28,7 +28,7 @@ def _root():
 
 # -------------------------------------------------------------------- build
 def cmd_build(args) -> int:
-    from aicosim.building import build
+    from aicosim.building import build, build_dir
 
     root = _root()
     out = Path(args.out) if args.out else None
@@ -40,21 +40,21 @@ def cmd_build(args) -> int:
     report = build(root, out, force=args.force, only=args.names or None, progress=progress)
     n = len(report.fmus) + len(report.ssps)
     print(f"{len(report.rebuilt)} of {n} artefacts rebuilt "
-          f"({len(report.fmus)} FMUs, {len(report.ssps)} SSPs) in {out or root / 'fmus'}")
+          f"({len(report.fmus)} FMUs, {len(report.ssps)} SSPs) in {out or build_dir(root)}")
     return 0
 
 
 # ---------------------------------------------------------------------- run
 def resolve_loop(arg: str, build_first: bool = True) -> tuple[Path, list[Path]]:
     """A loop argument -> (path to load, FMU folders); builds project loops first."""
-    from aicosim.building import build
+    from aicosim.building import build, build_dir, ssp_dir
     from aicosim.loading import find_loop
 
     root = _root()
-    fmus = root / "fmus"
-    path = find_loop(arg, [root / "ssp"])
+    fmus = build_dir(root)
+    path = find_loop(arg, [ssp_dir(root)])
     resolved = path.resolve()
-    project_loop = resolved.parent == (root / "ssp").resolve() and resolved.is_dir()
+    project_loop = resolved.parent == ssp_dir(root).resolve() and resolved.is_dir()
     if project_loop and build_first:
         report = build(root, fmus, only=[resolved.name])
         return report.ssps[resolved.name], [fmus]
@@ -240,10 +240,10 @@ def cmd_validate(args) -> int:
     root = _root()
     paths = [Path(p) for p in args.paths]
     if not paths:
-        from aicosim.building import build, loop_dirs
+        from aicosim.building import build, build_dir, loop_dirs, ssp_dir
 
         build(root)
-        paths = sorted((root / "fmus").glob("*.fmu")) + loop_dirs(root / "ssp")
+        paths = sorted(build_dir(root).glob("*.fmu")) + loop_dirs(ssp_dir(root))
     problems = 0
     for p in paths:
         if p.suffix == ".fmu":
@@ -273,11 +273,15 @@ def cmd_validate(args) -> int:
 def cmd_list(args) -> int:
     from lxml import etree
 
-    from aicosim.building import loop_dirs
+    from aicosim.building import loop_dirs, ssp_dir
     from aicosim.loading import NS
 
-    root = _root()
-    loops = loop_dirs(root / "ssp")
+    folder = ssp_dir(_root())
+    loops = loop_dirs(folder)
+    if not loops:
+        raise UserError(f"no loops found: {folder} holds no <loop>/SystemStructure.ssd "
+                        f"({'it does not exist' if not folder.is_dir() else 'it is empty'}); "
+                        "a broken installation?")
     width = max((len(d.name) for d in loops), default=4)
     for d in loops:
         try:
@@ -318,8 +322,10 @@ def cmd_docs(args) -> int:
     from aicosim.fmudocs import update
 
     root = _root()
-    report = build(root)
     doc = root / "docs" / "using-the-fmus.md"
+    if not doc.is_file():
+        raise UserError(f"{doc}: no such file; 'aicosim docs' updates the document of a checkout")
+    report = build(root)
     ok = update(doc, list(report.fmus.values()), check=args.check)
     if args.check:
         if not ok:
