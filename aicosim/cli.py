@@ -7,7 +7,6 @@ with a traceback, the only case that shows one); 130 interrupted.
 from __future__ import annotations
 
 import argparse
-import logging
 import os
 import sys
 import traceback
@@ -45,8 +44,8 @@ def cmd_build(args) -> int:
 
 
 # ---------------------------------------------------------------------- run
-def resolve_loop(arg: str, build_first: bool = True) -> tuple[Path, list[Path]]:
-    """A loop argument -> (path to load, FMU folders); builds project loops first."""
+def resolve_loop(arg: str, build_first: bool = True, quiet: bool = False) -> tuple[Path, list[Path]]:
+    """A loop argument -> (path to load, FMU folders); builds project loops first (progress on stderr)."""
     from aicosim.building import build, build_dir, ssp_dir
     from aicosim.loading import find_loop
 
@@ -56,7 +55,11 @@ def resolve_loop(arg: str, build_first: bool = True) -> tuple[Path, list[Path]]:
     resolved = path.resolve()
     project_loop = resolved.parent == ssp_dir(root).resolve() and resolved.is_dir()
     if project_loop and build_first:
-        report = build(root, fmus, only=[resolved.name])
+        from aicosim.console import BuildProgress
+
+        announce = BuildProgress(f"the FMUs and the SSP of {resolved.name}", quiet=quiet)
+        report = build(root, fmus, only=[resolved.name], announce=announce)
+        announce.done()
         return report.ssps[resolved.name], [fmus]
     return path, [fmus]
 
@@ -67,7 +70,7 @@ def cmd_run(args) -> int:
     from aicosim.plotting import plot_result, read_plot_spec
     from aicosim.stepping import Execution
 
-    path, fmu_dirs = resolve_loop(args.loop)
+    path, fmu_dirs = resolve_loop(args.loop, quiet=args.quiet)
     out = Path(args.output) if args.output else Path(f"{Path(args.loop).stem or 'result'}.csv")
     check_writable(out)
     if args.plot:
@@ -75,7 +78,8 @@ def cmd_run(args) -> int:
     real_time = args.real_time
     with load_system(path, fmu_dirs=fmu_dirs, variant=args.variant, overrides=args.set) as system:
         ex = Execution(system, algorithm=args.algorithm, start_time=args.start_time,
-                       stop_time=args.stop_time, step_size=args.step_size, record=args.record)
+                       stop_time=args.stop_time, step_size=args.step_size, record=args.record,
+                       record_every=args.record_every)
         spec = read_plot_spec(system.ssd_file)
         failure: AicoError | None = None
         interrupted = False
@@ -345,7 +349,7 @@ def cmd_sweep(args) -> int:
                                   summarise, sweep)
     from aicosim.metrics import parse as parse_metric
 
-    path, fmu_dirs = resolve_loop(args.loop)
+    path, fmu_dirs = resolve_loop(args.loop, quiet=args.quiet)
     if not str(path).endswith(".ssp"):
         raise UserError(f"{args.loop}: a sweep runs a built .ssp archive (a loop name in ssp/ or an .ssp file)")
     axes = [parse_vary(v) for v in args.vary]
@@ -374,7 +378,8 @@ def cmd_sweep(args) -> int:
         spec = SweepSpec(ssp=Path(path), axes=axes, metrics=metrics, pairs=pairs, seed_targets=seeds,
                          n_seeds=args.seeds, seed_base=args.seed_base, fixed=list(args.set),
                          options={k: v for k, v in (("stop_time", args.stop_time), ("step_size", args.step_size),
-                                                    ("algorithm", args.algorithm), ("variant", args.variant))
+                                                    ("algorithm", args.algorithm), ("variant", args.variant),
+                                                    ("record_every", args.record_every))
                                   if v is not None})
         runs = make_runs(axes, seeds, args.seeds, args.seed_base)
         for o in runs[0].overrides + runs[-1].overrides:     # fail early on a bad target or value
@@ -383,8 +388,9 @@ def cmd_sweep(args) -> int:
             comp, _, var = col.partition(".")
             if var not in system.component(comp).variables:
                 raise UserError(f"metric signal {col!r}: component {comp!r} has no variable {var!r}")
-    print(f"sweep of {system.name}: {len(runs)} runs ({len(runs) // max(1, args.seeds or 1)} grid points"
-          f"{f' x {args.seeds} seeds' if args.seeds else ''}) -> {out}")
+    say = (lambda *a, **k: None) if args.quiet else print     # -q: nothing on stdout
+    say(f"sweep of {system.name}: {len(runs)} runs ({len(runs) // max(1, args.seeds or 1)} grid points"
+        f"{f' x {args.seeds} seeds' if args.seeds else ''}) -> {out}")
     t0 = __import__("time").perf_counter()
     try:
         runs, rows, raw = sweep(spec, out, workers=args.workers, scheduler=args.scheduler, progress=not args.quiet)
@@ -393,20 +399,41 @@ def cmd_sweep(args) -> int:
         return 130
     wall = __import__("time").perf_counter() - t0
     table = summarise(spec, runs, raw)
-    print(format_summary(spec, table))
+    say(format_summary(spec, table))
     failed = sum(1 for o in raw.values() if o["status"] != "ok")
-    print(f"{len(raw)} runs, {failed} failed, {wall:.1f} s wall; rows in {out}")
+    say(f"{len(raw)} runs, {failed} failed, {wall:.1f} s wall; rows in {out}")
     if args.plot:
         plot_sweep(spec, table, Path(args.plot), title=f"{system.name}: sweep", raw=raw)
-        print(f"plot {args.plot}")
+        say(f"plot {args.plot}")
     return 0
 
 
 # --------------------------------------------------------------------- main
+LOOP_HELP = "a loop name (see 'aicosim list'), a loop folder with SystemStructure.ssd, or an .ssp file"
+
+
+def _version() -> str:
+    from aicosim import __version__
+
+    return f"aicosim {__version__} (Python {sys.version.split()[0]})"
+
+
+def _steps(text: str) -> int:
+    """A whole number of steps >= 1 (argparse type)."""
+    try:
+        n = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a whole number of steps >= 1, got {text!r}") from None
+    if n < 1:
+        raise argparse.ArgumentTypeError(f"expected a whole number of steps >= 1, got {text!r}")
+    return n
+
+
 def _parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="aicosim", description="Adaptive inverse tracking controllers as FMUs: "
                                 "build FMUs and SSP loops, run and inspect them.")
     p.add_argument("-v", "--verbose", action="store_true", help="show FMU info messages too")
+    p.add_argument("--version", action="version", version=_version())
     sub = p.add_subparsers(dest="command", required=True)
 
     b = sub.add_parser("build", help="build FMUs (controllers/, plants/) and SSPs (ssp/) incrementally")
@@ -416,11 +443,12 @@ def _parser() -> argparse.ArgumentParser:
     b.set_defaults(func=cmd_build)
 
     r = sub.add_parser("run", help="run a loop (name in ssp/, loop folder or .ssp file)")
-    r.add_argument("loop")
+    r.add_argument("loop", help=LOOP_HELP)
     r.add_argument("--start-time", type=float, help="default: the SSD's DefaultExperiment")
     r.add_argument("--stop-time", type=float, help="default: the SSD's DefaultExperiment")
     r.add_argument("--step-size", type=float, help="base communication step (default: the SSD's)")
-    r.add_argument("--algorithm", choices=["gauss-seidel", "jacobi"], default="gauss-seidel")
+    r.add_argument("--algorithm", choices=["gauss-seidel", "jacobi"], default="gauss-seidel",
+                   help="default: gauss-seidel (see the README for both)")
     r.add_argument("--set", action="append", default=[], metavar="COMP.VAR=VALUE",
                    help="override a parameter or input start value (repeatable)")
     r.add_argument("--variant", help="apply the loop's variants/<VARIANT>.ssv parameter set")
@@ -431,11 +459,14 @@ def _parser() -> argparse.ArgumentParser:
     r.add_argument("--plot", help="PNG file with reference, output, control and error")
     r.add_argument("--real-time", type=float, nargs="?", const=1.0, metavar="FACTOR",
                    help="pace the run to the wall clock (FACTOR x real time, default 1) and report overruns")
-    r.add_argument("-q", "--quiet", action="store_true", help="no progress bar or summary")
+    r.add_argument("--record-every", type=_steps, default=1, metavar="N",
+                   help="record every N-th step (rows at t0, t0 + N h, ...; default 1: every step)")
+    r.add_argument("-q", "--quiet", action="store_true",
+                   help="no build progress, progress bar or summary (warnings and errors still show)")
     r.set_defaults(func=cmd_run)
 
     i = sub.add_parser("info", help="describe an FMU or a loop")
-    i.add_argument("path")
+    i.add_argument("path", help="an .fmu file, or a loop: " + LOOP_HELP)
     i.set_defaults(func=cmd_info)
 
     v = sub.add_parser("validate", help="validate FMUs (fmpy) and loops (SSP schemas + semantic checks)")
@@ -443,7 +474,7 @@ def _parser() -> argparse.ArgumentParser:
     v.set_defaults(func=cmd_validate)
 
     sw = sub.add_parser("sweep", help="run a family of runs of a loop (grid x seeds) on Dask, with metrics")
-    sw.add_argument("loop")
+    sw.add_argument("loop", help=LOOP_HELP + " (a folder is not enough: a sweep runs the .ssp)")
     sw.add_argument("--vary", action="append", default=[], metavar="COMP.VAR=V1,V2,...|START:STOP:NUM[:log]",
                     help="a grid axis (repeatable; several axes combine as a product)")
     sw.add_argument("--seeds", type=int, help="runs per grid point with independent seeds for every seed parameter")
@@ -456,23 +487,26 @@ def _parser() -> argparse.ArgumentParser:
     sw.add_argument("--reference", help="reference signal comp.var (default: the SSD's tracking pairs)")
     sw.add_argument("--output-signal", help="output signal comp.var (default: the SSD's tracking pairs)")
     sw.add_argument("--set", action="append", default=[], metavar="COMP.VAR=VALUE", help="fixed override")
-    sw.add_argument("--variant")
-    sw.add_argument("--stop-time", type=float)
-    sw.add_argument("--step-size", type=float)
-    sw.add_argument("--algorithm", choices=["gauss-seidel", "jacobi"])
+    sw.add_argument("--variant", help="apply the loop's variants/<VARIANT>.ssv parameter set to every run")
+    sw.add_argument("--stop-time", type=float, help="default: the SSD's DefaultExperiment")
+    sw.add_argument("--step-size", type=float, help="base communication step (default: the SSD's)")
+    sw.add_argument("--algorithm", choices=["gauss-seidel", "jacobi"], help="default: gauss-seidel")
+    sw.add_argument("--record-every", type=_steps, metavar="N",
+                    help="record every N-th step for the metrics (default 1: every step)")
     sw.add_argument("-o", "--output", help="result CSV (default: <loop>_sweep.csv)")
     sw.add_argument("--plot", help="PNG: metric against the first varied parameter, spread over seeds")
     sw.add_argument("--workers", type=int, help="local worker processes (default: one per core)")
     sw.add_argument("--scheduler", metavar="ADDRESS", help="use an existing Dask scheduler instead")
-    sw.add_argument("-q", "--quiet", action="store_true")
+    sw.add_argument("-q", "--quiet", action="store_true",
+                    help="print nothing on stdout (no table, no summary) and no progress; warnings still show")
     sw.set_defaults(func=cmd_sweep)
 
     ex = sub.add_parser("export", help="pack a loop into one co-simulation FMU (fmpy container, Jacobi)")
-    ex.add_argument("loop")
+    ex.add_argument("loop", help=LOOP_HELP)
     ex.add_argument("-o", "--output", help="FMU file (default: <loop>.fmu)")
     ex.add_argument("--set", action="append", default=[], metavar="COMP.VAR=VALUE",
                     help="override a parameter before export (repeatable)")
-    ex.add_argument("--variant")
+    ex.add_argument("--variant", help="apply the loop's variants/<VARIANT>.ssv parameter set")
     ex.add_argument("--step-size", type=float, help="the container's fixed step (default: the SSD's base step)")
     ex.add_argument("--stop-time", type=float, help="the FMU's DefaultExperiment stop time")
     ex.set_defaults(func=cmd_export)
@@ -481,7 +515,7 @@ def _parser() -> argparse.ArgumentParser:
     dc.add_argument("--check", action="store_true", help="only check that the document is up to date")
     dc.set_defaults(func=cmd_docs)
 
-    lst = sub.add_parser("list", help="the loops in ssp/")
+    lst = sub.add_parser("list", help="the loops that come with aicosim (ssp/), one line each")
     lst.set_defaults(func=cmd_list)
     return p
 
@@ -489,10 +523,14 @@ def _parser() -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> int:
     parser = _parser()
     args = parser.parse_args(argv)
-    logging.basicConfig(level=logging.INFO if args.verbose else logging.WARNING,
-                        format="%(name)s: %(message)s", stream=sys.stderr)
+    from aicosim.console import configure_logging, stdout_closed
+
+    configure_logging(args.verbose)
     try:
         return args.func(args)
+    except BrokenPipeError:          # the reader went away (aicosim list | head -1): not an error
+        stdout_closed()
+        return 0
     except AicoError as e:
         print(f"aicosim: error: {e}", file=sys.stderr)
         return e.exit_code
@@ -515,9 +553,15 @@ def console_main() -> None:
     after all output was written).  Once every file is written and the streams
     are flushed, the command leaves with ``os._exit``, which runs neither.
     """
+    from aicosim.console import stdout_closed
     from aicosim.fmi import exit_process
 
-    exit_process(main())
+    code = main()
+    try:
+        sys.stdout.flush()           # what is still buffered goes now, while a closed pipe can be handled
+    except BrokenPipeError:
+        stdout_closed()
+    exit_process(code)
 
 
 if __name__ == "__main__":

@@ -68,6 +68,8 @@ class LogSink:
         name = instance.decode(errors="replace") if instance else "?"
         text = message.decode(errors="replace") if message else ""
         cat = category.decode(errors="replace") if category else ""
+        if text.startswith(f"[{name}] "):   # our facades name the instance for other hosts; we do below
+            text = text[len(name) + 3:]
         self.messages.append((name, status, cat, text))
         log.log(_LEVEL.get(status, logging.ERROR), "%s: %s", name, text)
 

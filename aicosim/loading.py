@@ -249,7 +249,14 @@ def find_loop(path: str | os.PathLike, loop_roots: list[Path] | None = None) -> 
             return r / str(path)
     if p.is_dir():
         raise UserError(f"{p}: folder has no SystemStructure.ssd")
-    raise UserError(f"{path}: no such .ssp file, loop folder or loop name")
+    import difflib
+
+    names = sorted({d.name for r in loop_roots or [] if r.is_dir() for d in r.iterdir()
+                    if (d / "SystemStructure.ssd").is_file()})
+    close = difflib.get_close_matches(str(path), names, n=3, cutoff=0.6)
+    hint = f"; did you mean {', '.join(close)}?" if close else ""
+    raise UserError(f"{path}: no such .ssp file, loop folder or loop name{hint} "
+                    "('aicosim list' shows the loops)")
 
 
 def load_system(path: str | os.PathLike, *, fmu_dirs: list[Path] | None = None,

@@ -27,11 +27,17 @@ CHUNK = 512
 
 
 class Recorder:
-    """Records chosen bus columns at every macro step."""
+    """Records chosen bus columns at every macro step.
+
+    ``every = n`` keeps only the rows of ticks that are multiples of ``n``
+    (``--record-every``): the full recording's rows ``0, n, 2n, ...``, with
+    the same values; every step is still sampled and checked for NaN and Inf.
+    """
 
     def __init__(self, names: list[str], columns: list[int], bus_np: np.ndarray, expected_rows: int,
-                 check_columns: np.ndarray | None = None):
+                 check_columns: np.ndarray | None = None, every: int = 1):
         self.names = names
+        self.every = int(every)
         self.columns = np.asarray(columns, dtype=np.intp)
         self.bus = bus_np
         self.all_columns = (len(columns) == bus_np.size
@@ -40,7 +46,7 @@ class Recorder:
         self.chunk = np.empty((CHUNK, self.width))
         self.ticks = np.empty(CHUNK, dtype=np.int64)
         self.fill = 0
-        cap = max(1, expected_rows)
+        cap = max(1, expected_rows if self.every == 1 else (expected_rows - 1) // self.every + 1)
         self.data = np.empty((cap, len(columns)))
         self.data_ticks = np.empty(cap, dtype=np.int64)
         self.rows = 0
@@ -71,6 +77,11 @@ class Recorder:
             c = int(np.nonzero(~finite[r])[0][0])
             bad = (int(self.ticks[r]), c, float(block[r, c]))
             n = r
+        keep = None
+        if self.every > 1:
+            keep = np.flatnonzero(self.ticks[:n] % self.every == 0)
+            block = block[keep]
+            n = keep.size
         need = self.rows + n
         if need > self.data.shape[0]:
             grow = max(need, 2 * self.data.shape[0])
@@ -81,10 +92,16 @@ class Recorder:
                 self.data[self.rows:need] = block[:n]
             else:
                 np.take(block[:n], self.columns, axis=1, out=self.data[self.rows:need])
-            self.data_ticks[self.rows:need] = self.ticks[:n]
+            self.data_ticks[self.rows:need] = self.ticks[:n] if keep is None else self.ticks[keep]
         self.rows = need
         self.fill = 0
         return bad
+
+    def pending(self) -> int:
+        """Rows the chunk adds when flushed."""
+        if self.every == 1:
+            return self.fill
+        return int(np.count_nonzero(self.ticks[:self.fill] % self.every == 0))
 
     def result(self, t0, hn, den: float = 1.0) -> np.ndarray:
         """The rows so far; the time of tick k is ``(t0 + k*hn) / den`` (see stepping's clock)."""

@@ -128,13 +128,16 @@ class Execution:
     def __init__(self, system: SystemSpec, *, algorithm: str = "gauss-seidel",
                  start_time: float | None = None, stop_time: float | None = None,
                  step_size: float | None = None, record: list[str] | None = None, slow_outputs: str = "end",
-                 clock: str = "nanoseconds"):
+                 clock: str = "nanoseconds", record_every: int = 1):
         if slow_outputs not in ("end", "start"):
             raise UserError(f"slow_outputs must be 'end' or 'start' (got {slow_outputs!r})")
         if clock not in CLOCKS:
             raise UserError(f"clock must be one of {', '.join(CLOCKS)} (got {clock!r})")
         self.slow_outputs = slow_outputs
         self.clock = clock
+        if isinstance(record_every, bool) or not isinstance(record_every, (int, np.integer)) or record_every < 1:
+            raise UserError(f"the recording interval must be a whole number of steps >= 1 (got {record_every!r})")
+        self.record_every = int(record_every)
         if algorithm not in ALGORITHMS:
             raise UserError(f"unknown algorithm {algorithm!r} (choose {' or '.join(ALGORITHMS)})")
         self.system = system
@@ -218,7 +221,7 @@ class Execution:
         self.bus_np = np.frombuffer(self.bus, dtype=np.float64)[:pos]
         self.record_names = [f"{c}.{v}" for c, v in rec_pairs]
         self.recorder = Recorder(self.record_names, [index[p] for p in rec_pairs], self.bus_np,
-                                 self.n_steps + 1)
+                                 self.n_steps + 1, every=self.record_every)
         self._names_of_column = {i: f"{c}.{v}" for (c, v), i in index.items()}
 
     def _ptr(self, offset: int):
@@ -522,7 +525,7 @@ class Execution:
     # ------------------------------------------------------------ rollback
     def save(self) -> Snapshot:
         """Save the state of every FMU, the bus and the time (for rollback)."""
-        rows_before = self.recorder.rows + self.recorder.fill
+        rows_before = self.recorder.rows + self.recorder.pending()
         try:
             states = {n: inst.get_state() for n, inst in self.instances.items()}
         except FMUCallFailed as e:
@@ -578,8 +581,11 @@ def simulate(path, *, algorithm: str = "gauss-seidel", stop_time: float | None =
              step_size: float | None = None, start_time: float | None = None,
              overrides: list[str] | None = None, variant: str | None = None,
              record: list[str] | None = None, fmu_dirs: list[Path] | None = None,
-             progress=None, real_time: float | None = None, slow_outputs: str = "end") -> np.ndarray:
+             progress=None, real_time: float | None = None, slow_outputs: str = "end",
+             record_every: int = 1) -> np.ndarray:
     """Load, run and close a loop; return the structured result array.
+
+    ``record_every = n`` keeps every n-th row of the full recording (rows 0, n, 2n, ...).
 
     Raises :class:`~aicosim.errors.SimulationError` (with ``.result``) if the
     run fails and :class:`~aicosim.errors.UserError` for bad input.
@@ -588,6 +594,7 @@ def simulate(path, *, algorithm: str = "gauss-seidel", stop_time: float | None =
 
     with load_system(path, fmu_dirs=fmu_dirs, variant=variant, overrides=overrides) as system:
         with Execution(system, algorithm=algorithm, start_time=start_time, stop_time=stop_time,
-                       step_size=step_size, record=record, slow_outputs=slow_outputs) as ex:
+                       step_size=step_size, record=record, slow_outputs=slow_outputs,
+                       record_every=record_every) as ex:
             ex.advance(progress=progress, real_time=real_time)
             return ex.result()

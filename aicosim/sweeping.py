@@ -144,9 +144,35 @@ def _exit_quietly_at_shutdown() -> None:
     atexit.register(os._exit, 0)     # registered late, so it runs first; the interpreter is shutting down
 
 
+class _KeepWarnings:
+    """Collect the ``aicosim.fmu`` log lines of one run (instead of printing them in the worker).
+
+    The caller prints them with the run they come from (see :func:`sweep`).
+    """
+
+    def __enter__(self):
+        import logging
+
+        self.lines: list[str] = []
+        self.logger = logging.getLogger("aicosim.fmu")
+        self.handler = logging.Handler(logging.WARNING)
+        self.handler.emit = lambda record: self.lines.append(f"{record.levelname.lower()}: {record.getMessage()}")
+        self.propagate = self.logger.propagate
+        self.logger.addHandler(self.handler)
+        self.logger.propagate = False
+        return self
+
+    def __exit__(self, *exc):
+        self.logger.removeHandler(self.handler)
+        self.logger.propagate = self.propagate
+
+
 def run_one(ssp: bytes | str, digest: str, overrides: list[str], options: dict, metrics: list[str],
             pairs: list[tuple[str, str]]) -> dict:
-    """Run one point and compute its metrics (executed on a worker)."""
+    """Run one point and compute its metrics (executed on a worker).
+
+    The FMUs' warnings of the run are returned (``"warnings"``), not printed.
+    """
     from aicosim.errors import SimulationError
     from aicosim.errors import UserError as _UserError
     from aicosim.metrics import compute
@@ -156,18 +182,26 @@ def run_one(ssp: bytes | str, digest: str, overrides: list[str], options: dict, 
     path = _local_ssp(ssp, digest) if isinstance(ssp, (bytes, bytearray)) else ssp
     record = sorted({c for pair in pairs for c in pair})
     t0 = time.perf_counter()
-    try:
-        result = simulate(path, overrides=overrides, record=record, **options)
-    except SimulationError as e:
-        return {"status": STATUS_FAILED, "error": str(e), "fail_time": e.time, "wall": time.perf_counter() - t0}
-    except _UserError as e:
-        return {"status": STATUS_FAILED, "error": str(e), "fail_time": None, "wall": time.perf_counter() - t0}
+    with _KeepWarnings() as kept:
+        try:
+            result = simulate(path, overrides=overrides, record=record, **options)
+        except SimulationError as e:
+            return {"status": STATUS_FAILED, "error": str(e), "fail_time": e.time,
+                    "wall": time.perf_counter() - t0, "warnings": kept.lines}
+        except _UserError as e:
+            return {"status": STATUS_FAILED, "error": str(e), "fail_time": None,
+                    "wall": time.perf_counter() - t0, "warnings": kept.lines}
     values = {}
     for spec in metrics:
         for j, (r, y) in enumerate(pairs):
             values[_metric_column(spec, j, len(pairs))] = compute(result, spec, r, y)
     return {"status": STATUS_OK, "error": "", "fail_time": None, "metrics": values,
-            "wall": time.perf_counter() - t0}
+            "wall": time.perf_counter() - t0, "warnings": kept.lines}
+
+
+def run_label(run: Run) -> str:
+    """``run 3 (plant.k=0.1, noise.seed=123)``: how a sweep names one of its runs."""
+    return f"run {run.index} ({', '.join(run.overrides)})" if run.overrides else f"run {run.index}"
 
 
 def _metric_column(spec: str, j: int, n: int) -> str:
@@ -236,8 +270,13 @@ def row_of(spec: SweepSpec, run: Run, out: dict) -> list:
 
 
 def sweep(spec: SweepSpec, output: Path, *, workers: int | None = None, scheduler: str | None = None,
-          progress: bool = True) -> tuple[list[Run], dict[int, list], dict[int, dict]]:
-    """Run the sweep on Dask; write rows to ``output`` as they finish; return (runs, rows, raw outputs)."""
+          progress: bool = True, warn=None) -> tuple[list[Run], dict[int, list], dict[int, dict]]:
+    """Run the sweep on Dask; write rows to ``output`` as they finish; return (runs, rows, raw outputs).
+
+    ``warn(text)`` receives the FMUs' warnings of each finished run, prefixed with
+    :func:`run_label` (default: printed on stderr above the progress bar).
+    """
+    import sys
     from dask.distributed import Client, LocalCluster, as_completed
 
     runs = make_runs(spec.axes, spec.seed_targets, spec.n_seeds, spec.seed_base)
@@ -278,6 +317,14 @@ def sweep(spec: SweepSpec, output: Path, *, workers: int | None = None, schedule
             except Exception as e:  # noqa: BLE001 - a worker died: the run is a failed row
                 out = {"status": STATUS_FAILED, "error": f"task failed: {e!r}", "fail_time": None}
             raw[r.index] = out
+            for line in out.get("warnings", ()):
+                text = f"aicosim: {run_label(r)}: {line}"
+                if warn is not None:
+                    warn(text)
+                elif bar is not None:
+                    bar.write(text, file=sys.stderr)
+                else:
+                    print(text, file=sys.stderr, flush=True)
             rows[r.index] = row_of(spec, r, out)
             write_rows(output, header, rows)
             if bar:

@@ -62,7 +62,7 @@ def test_a_diverging_point_is_a_failed_row_and_the_others_complete(loop_dir, tmp
     out = tmp_path / "nan.csv"
     code = main(["sweep", str(ssp), "--vary", "ramp.fault=0,1,0", "--vary", "gain.k=1.0,2.0",
                  "--metric", "mse", "--reference", "ramp.y", "--output-signal", "gain.y",
-                 "--workers", "2", "-o", str(out), "-q", "--plot", str(tmp_path / "nan.png")])
+                 "--workers", "2", "-o", str(out), "--plot", str(tmp_path / "nan.png")])   # not -q: the summary
     assert code == 0
     rows = _rows(out)
     assert len(rows) == 6
