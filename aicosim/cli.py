@@ -438,7 +438,8 @@ def _parser() -> argparse.ArgumentParser:
 
     b = sub.add_parser("build", help="build FMUs (controllers/, plants/) and SSPs (ssp/) incrementally")
     b.add_argument("names", nargs="*", help="only these FMUs or loops (default: all)")
-    b.add_argument("--out", help="output folder (default: fmus/ in the project)")
+    b.add_argument("--out", help="output folder (default: fmus/ in a checkout; installed, $AICOSIM_CACHE "
+                                 "or the user cache folder)")
     b.add_argument("--force", action="store_true", help="rebuild even if up to date")
     b.set_defaults(func=cmd_build)
 

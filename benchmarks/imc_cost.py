@@ -6,7 +6,7 @@ Usage::
 
 Prints microseconds per controller sample for
 
-* the core alone (``controllers.imc.AdaptiveIMC.step``: RLS + internal model + NLMS + control);
+* the core alone (``aicosim.controllers.imc.AdaptiveIMC.step``: RLS + internal model + NLMS + control);
 * the closed-loop diagnosis alone (``D(z)`` roots and the eq. (7) margin);
 * the FMU through FMI (fmpy, raw ctypes calls with pre-allocated arrays: ``fmi2SetReal`` of r, y,
   ``fmi2DoStep``, ``fmi2GetReal`` of u), with the diagnosis every sample and never, for p = 10 and 30;

@@ -246,7 +246,7 @@ class TwoLinkArm(AicoSlave):
     def step(self, t, h):
         lam = self._load_factor(t)
         # h rounded to 1e-12 s: importers counting time in ns pass it as a difference of double
-        # time points, which varies in its last bits (see controllers.lffc_controllers_fmu.nominal)
+        # time points, which varies in its last bits (see aicosim.controllers.lffc_controllers_fmu.nominal)
         self.model.step(self.v, round(h, 12), lam * self.load)
         self._publish(self._load_factor(t + h))
 
