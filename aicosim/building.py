@@ -298,8 +298,13 @@ def fmu_build_hash(fmu: Path) -> str | None:
 
 @contextmanager
 def _build_lock(out: Path):
-    out.mkdir(parents=True, exist_ok=True)
-    with open(out / ".build.lock", "w") as lock:
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        lock = open(out / ".build.lock", "w")
+    except OSError as e:
+        raise BuildError(f"cannot write the build folder {out}: {e.strerror or e}"
+                         f" (an installed aicosim builds into ${CACHE_ENV} if set)") from None
+    with lock:
         fcntl.flock(lock, fcntl.LOCK_EX)
         try:
             yield

@@ -181,3 +181,15 @@ def test_building_before_a_run_is_shown_on_stderr_unless_quiet(capsys, monkeypat
     code, out, err = run_cli(capsys, "run", "lnt_ex2_map", "--stop-time", "0.01", "-o", tmp_path / "c.csv", "-q")
     assert (code, out, err) == (0, "", "")
     assert (tmp_path / "cache" / "SineSource.fmu").is_file()
+
+
+def test_an_unwritable_cache_is_a_clear_error(capsys, monkeypatch, tmp_path):
+    import aicosim.building
+
+    blocker = tmp_path / "file"
+    blocker.write_text("")
+    monkeypatch.setattr(aicosim.building, "build_dir", lambda root: blocker / "cache")   # under a file
+    code, out, err = run_cli(capsys, "run", "lnt_ex2_map", "--stop-time", "0.01", "-o", tmp_path / "a.csv")
+    assert code == 2
+    assert f"cannot write the build folder {blocker / 'cache'}" in err and "$AICOSIM_CACHE" in err
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["file"]
