@@ -193,3 +193,12 @@ def test_an_unwritable_cache_is_a_clear_error(capsys, monkeypatch, tmp_path):
     assert code == 2
     assert f"cannot write the build folder {blocker / 'cache'}" in err and "$AICOSIM_CACHE" in err
     assert sorted(p.name for p in tmp_path.iterdir()) == ["file"]
+
+
+def test_docs_outside_a_checkout_says_so(capsys, monkeypatch, tmp_path):
+    import aicosim.building
+
+    monkeypatch.setattr(aicosim.building, "project_root", lambda: tmp_path)
+    code, out, err = run_cli(capsys, "docs", "--check")
+    assert code == 2 and f"{tmp_path / 'docs' / 'using-the-fmus.md'}: no such file" in err
+    assert list(tmp_path.iterdir()) == []
