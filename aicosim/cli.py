@@ -284,7 +284,7 @@ def cmd_list(args) -> int:
     loops = loop_dirs(folder)
     if not loops:
         raise UserError(f"no loops found: {folder} holds no <loop>/SystemStructure.ssd "
-                        f"({'it does not exist' if not folder.is_dir() else 'it is empty'}); "
+                        f"({'it does not exist' if not folder.is_dir() else 'no folder in it has one'}); "
                         "a broken installation?")
     width = max((len(d.name) for d in loops), default=4)
     for d in loops:

@@ -30,7 +30,7 @@ def test_list_that_finds_no_loops_is_an_error_naming_the_folder(capsys, monkeypa
     assert f"no loops found: {tmp_path / 'ssp'}" in err and "does not exist" in err
     (tmp_path / "ssp").mkdir()
     code, out, err = run_cli(capsys, "list")
-    assert code == 2 and "is empty" in err
+    assert code == 2 and "no folder in it has one" in err
 
 
 def test_build_folders_of_a_checkout_and_of_an_installed_layout(tmp_path, monkeypatch):
