@@ -122,7 +122,7 @@ def _plant_facades():
 
     out = []
     for f in sorted((ROOT / "plants").glob("*_fmu.py")):
-        mod = importlib.import_module(f"plants.{f.stem}")
+        mod = importlib.import_module(f"aicosim.plants.{f.stem}")
         for _, cls in inspect.getmembers(mod, inspect.isclass):
             if (issubclass(cls, AicoSlave) and cls.__module__ == mod.__name__
                     and not cls.__dict__.get("abstract", False)):
