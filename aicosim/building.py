@@ -37,7 +37,6 @@ import inspect
 import json
 import os
 import sys
-import tempfile
 import zipfile
 from contextlib import contextmanager
 from dataclasses import dataclass, field
@@ -269,8 +268,9 @@ def build_fmu(facade: Facade, packages: dict[str, Path], out: Path, force: bool 
     if not force and target.is_file() and fmu_build_hash(target) == digest:
         return target, False
 
-    with tempfile.TemporaryDirectory(prefix="aicosim_build_") as tmp:
-        tmp = Path(tmp)
+    from aicosim.safety import private_dir
+
+    with private_dir("build") as tmp:
         stage = tmp / "stage"
         for rel, f in zip(rels, files):
             dst = stage / rel

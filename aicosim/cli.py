@@ -61,6 +61,23 @@ def resolve_loop(arg: str, build_first: bool = True) -> tuple[Path, list[Path]]:
     return path, [fmus]
 
 
+def check_outputs(system, outputs: list[tuple[str, str | None]]) -> None:
+    """Exit 2 before anything runs if an output is an input of the run or not a regular file.
+
+    The inputs are the files the load read (the archive, or the loop folder's
+    files and the FMUs it uses) and, for a project loop run from its built
+    archive, the source folder ``ssp/<loop>``.
+    """
+    from aicosim.safety import check_outputs as check
+
+    dirs = list(system.input_dirs)
+    root = _root()
+    p = Path(system.path)
+    if p.suffix == ".ssp" and p.resolve().parent == (root / "fmus").resolve() and (root / "ssp" / p.stem).is_dir():
+        dirs.append(root / "ssp" / p.stem)
+    check([(o, Path(v)) for o, v in outputs if v], system.inputs, dirs)
+
+
 def cmd_run(args) -> int:
     from aicosim.loading import load_system
     from aicosim.observing import check_writable, write_csv
@@ -74,6 +91,7 @@ def cmd_run(args) -> int:
         check_writable(Path(args.plot))
     real_time = args.real_time
     with load_system(path, fmu_dirs=fmu_dirs, variant=args.variant, overrides=args.set) as system:
+        check_outputs(system, [("--output", str(out)), ("--plot", args.plot)])
         ex = Execution(system, algorithm=args.algorithm, start_time=args.start_time,
                        stop_time=args.stop_time, step_size=args.step_size, record=args.record)
         spec = read_plot_spec(system.ssd_file)
@@ -176,14 +194,9 @@ def cmd_info(args) -> int:
 
 
 def _info_fmu(p: Path) -> int:
-    from fmpy import read_model_description
+    from aicosim.loading import read_fmu_description
 
-    if not p.is_file():
-        raise UserError(f"{p}: no such FMU")
-    try:
-        md = read_model_description(str(p), validate=True)
-    except Exception as e:  # noqa: BLE001
-        raise UserError(f"{p}: cannot read modelDescription.xml: {e}") from e
+    md = read_fmu_description(p)
     print(f"{md.modelName}  (FMI {md.fmiVersion} co-simulation, {md.generationTool})")
     if md.description:
         print(f"  {md.description}")
@@ -234,7 +247,7 @@ def _info_system(system) -> None:
 def cmd_validate(args) -> int:
     from fmpy.validation import validate_fmu
 
-    from aicosim.loading import load_system
+    from aicosim.loading import load_system, read_fmu_description
     from aicosim.ordering import gauss_seidel_order
 
     root = _root()
@@ -249,6 +262,12 @@ def cmd_validate(args) -> int:
         if p.suffix == ".fmu":
             if not p.is_file():
                 print(f"FAIL {p}: no such file")
+                problems += 1
+                continue
+            try:
+                read_fmu_description(p)
+            except UserError as e:
+                print(f"FAIL {e}")
                 problems += 1
                 continue
             found = validate_fmu(str(p))
@@ -304,6 +323,7 @@ def cmd_export(args) -> int:
     out = Path(args.output) if args.output else Path(f"{Path(args.loop).stem}.fmu")
     check_writable(out)
     with load_system(path, fmu_dirs=fmu_dirs, variant=args.variant, overrides=args.set) as system:
+        check_outputs(system, [("--output", str(out))])
         export_container(system, out, step_size=args.step_size, stop_time=args.stop_time)
     problems = validate_fmu(str(out))
     if problems:
@@ -353,6 +373,7 @@ def cmd_sweep(args) -> int:
     if args.plot:
         check_writable(Path(args.plot))
     with load_system(path, variant=args.variant, overrides=args.set) as system:
+        check_outputs(system, [("--output", str(out)), ("--plot", args.plot)])
         if args.reference or args.output_signal:
             if not (args.reference and args.output_signal):
                 raise UserError("give both --reference and --output-signal")

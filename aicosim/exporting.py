@@ -31,7 +31,6 @@ third-party FMU without that parameter is refused.
 from __future__ import annotations
 
 import shutil
-import tempfile
 from pathlib import Path
 
 from aicosim.errors import UserError
@@ -141,7 +140,9 @@ def export_container(system: SystemSpec, out: Path, step_size: float | None = No
     config = Configuration(parallelDoStep=False, modelDescription=md, components=components,
                            connections=connections, variableMappings=mappings)
     out = Path(out)
-    with tempfile.TemporaryDirectory(prefix="aicosim_export_") as tmp:
+    from aicosim.safety import private_dir
+
+    with private_dir("export") as tmp:
         target = Path(tmp) / "container.fmu"
         (Path(tmp) / "unzip").mkdir()
         create_container_fmu(config, Path(tmp) / "unzip", target)

@@ -18,12 +18,13 @@ import logging
 from ctypes import c_double, c_int, c_uint
 from pathlib import Path
 
-from fmpy import extract
 from fmpy.fmi1 import FMICallException
 from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
                        fmi2CallbackFunctions, fmi2CallbackLoggerTYPE)
 
+from aicosim.errors import UserError
 from aicosim.loading import ComponentSpec
+from aicosim.safety import Budget, extract
 
 log = logging.getLogger("aicosim.fmu")
 STATUS = {0: "ok", 1: "warning", 2: "discard", 3: "error", 4: "fatal", 5: "pending"}
@@ -78,14 +79,23 @@ class LogSink:
 class Instance:
     """An instantiated FMU component of the system."""
 
-    def __init__(self, spec: ComponentSpec, unzip_root: Path, sink: LogSink, unzipped: dict):
+    def __init__(self, spec: ComponentSpec, unzip_root: Path, sink: LogSink, unzipped: dict,
+                 budget: Budget | None = None):
         self.spec = spec
         self.name = spec.name
         self.sink = sink
         key = str(spec.fmu)
         if key not in unzipped:
-            unzipped[key] = extract(str(spec.fmu), unzipdir=str(unzip_root / f"{len(unzipped)}_{spec.fmu.stem}"))
+            # bounded, checked extraction (aicosim.safety) into a plain-named folder: the path reaches
+            # the FMU as its resource location, and pythonfmu 0.7 crashes on non-ASCII paths
+            unzipped[key] = str(extract(spec.fmu, unzip_root / f"fmu{len(unzipped)}", f"FMU {spec.source}",
+                                        budget or Budget()))
         md = spec.md
+        from fmpy import platform, sharedLibraryExtension
+
+        lib = Path(unzipped[key]) / "binaries" / platform / (md.coSimulation.modelIdentifier + sharedLibraryExtension)
+        if not lib.is_file() or lib.is_symlink():
+            raise UserError(f"FMU {spec.source} has no library binaries/{platform}/{lib.name}")
         self.fmu = FMU2Slave(guid=md.guid, unzipDirectory=unzipped[key],
                              modelIdentifier=md.coSimulation.modelIdentifier, instanceName=spec.name)
         self.fmu.instantiate(visible=False, callbacks=sink.callbacks, loggingOn=True)

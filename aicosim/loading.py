@@ -29,8 +29,7 @@ from __future__ import annotations
 import fnmatch
 import math
 import os
-import shutil
-import tempfile
+import re
 import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -38,6 +37,7 @@ from pathlib import Path
 from lxml import etree
 
 from aicosim.errors import UserError
+from aicosim.safety import Budget, extract, parse_xml, private_dir, read_member, resolve_inside
 
 NS = {
     "ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription",
@@ -71,12 +71,8 @@ def _validate(tree, schema_name: str, where: str) -> None:
 
 
 def _parse(path: Path, where: str):
-    try:
-        return etree.parse(str(path))
-    except OSError as e:
-        raise UserError(f"{where}: cannot read: {e}") from e
-    except etree.XMLSyntaxError as e:
-        raise UserError(f"{where}: malformed XML: {e}") from e
+    """Parse an XML file of bounded size, without DTDs or entities (see :mod:`aicosim.safety`)."""
+    return parse_xml(path, where)
 
 
 def validate_ssd_schema(ssd: Path, where: str | None = None):
@@ -139,7 +135,10 @@ class SystemSpec:
     variants: dict[str, Path] = field(default_factory=dict)
     description: str | None = None
     ssd_file: Path | None = None   # the SSD on disk (inside the extracted archive for an .ssp)
-    _tmp: str | None = None
+    inputs: list[Path] = field(default_factory=list)   # the user's files this load read (outputs must differ)
+    input_dirs: list[Path] = field(default_factory=list)   # the loop folder (none of its files is an output)
+    budget: Budget | None = None   # what the run may still unpack (the FMUs), see aicosim.safety.Limits
+    _tmp: object = None            # the private folder holding the extracted archive
 
     def component(self, name: str) -> ComponentSpec:
         for c in self.components:
@@ -149,8 +148,8 @@ class SystemSpec:
                         f"(components: {', '.join(c.name for c in self.components)})")
 
     def close(self) -> None:
-        if self._tmp:
-            shutil.rmtree(self._tmp, ignore_errors=True)
+        if self._tmp is not None:
+            self._tmp.remove()
             self._tmp = None
 
     def __enter__(self):
@@ -253,43 +252,56 @@ def find_loop(path: str | os.PathLike, loop_roots: list[Path] | None = None) -> 
 
 
 def load_system(path: str | os.PathLike, *, fmu_dirs: list[Path] | None = None,
-                variant: str | None = None, overrides: list[str] | None = None) -> SystemSpec:
+                variant: str | None = None, overrides: list[str] | None = None,
+                data: bytes | None = None) -> SystemSpec:
     """Load and check a loop.
 
-    ``path`` is an ``.ssp`` archive or a folder holding ``SystemStructure.ssd``.
-    In a folder, a component source ``resources/X.fmu`` that is not present is
-    looked up as ``X.fmu`` in ``fmu_dirs`` (the built FMUs), so a source loop
-    folder runs without packing.  ``variant`` names a ``variants/<name>.ssv``
-    of the loop; ``overrides`` are ``component.variable=value`` strings
-    (applied last).
+    ``path`` is an ``.ssp`` archive or a folder holding ``SystemStructure.ssd``
+    (``data``: the archive's bytes, ``path`` then only names it in messages).
+    An archive is self-contained: every component source and parameter
+    binding must be a member of it.  In a folder, every reference must stay
+    inside the folder, and a component source ``resources/X.fmu`` that is not
+    present is looked up as ``X.fmu`` in ``fmu_dirs`` (the built FMUs), so a
+    source loop folder runs without packing (``fmu_dirs`` is ignored for an
+    archive).  ``variant`` names a ``variants/<name>.ssv`` of the loop;
+    ``overrides`` are ``component.variable=value`` strings (applied last).
+    Extraction is bounded by :class:`aicosim.safety.Limits`.
     """
     path = Path(path)
     tmp = None
-    if path.is_file():
-        if not zipfile.is_zipfile(path):
+    budget = Budget()
+    if data is not None or path.is_file():
+        if data is None and not zipfile.is_zipfile(path):
             raise UserError(f"{path}: not an SSP archive (not a zip file)")
-        tmp = tempfile.mkdtemp(prefix="aicosim_ssp_")
+        tmp = private_dir("ssp")
         try:
-            with zipfile.ZipFile(path) as zf:
-                if "SystemStructure.ssd" not in zf.namelist():
-                    raise UserError(f"{path}: archive has no SystemStructure.ssd at its root")
-                zf.extractall(tmp)
-        except UserError:
-            shutil.rmtree(tmp, ignore_errors=True)
+            folder = extract(path if data is None else data, tmp.path / "ssp", str(path), budget)
+            if not (folder / "SystemStructure.ssd").is_file():
+                raise UserError(f"{path}: archive has no SystemStructure.ssd at its root")
+        except BaseException:
+            tmp.remove()
             raise
-        folder = Path(tmp)
         ssd_name = f"{path}!SystemStructure.ssd"
+        container, fmu_dirs = "archive", []
     elif path.is_dir():
         folder = path
         ssd_name = str(path / "SystemStructure.ssd")
         if not (folder / "SystemStructure.ssd").is_file():
             raise UserError(f"{path}: folder has no SystemStructure.ssd")
+        container = "loop folder"
     else:
         raise UserError(f"{path}: no such file or folder")
     try:
-        system = _load_folder(folder, path, ssd_name, fmu_dirs or [])
+        inputs: list[Path] = []
+        system = _load_folder(folder, path, ssd_name, fmu_dirs or [], container=container, budget=budget,
+                              inputs=inputs)
         system._tmp = tmp
         tmp = None
+        if container == "archive":
+            system.inputs = [path] if data is None else []
+        else:
+            system.inputs = [folder / "SystemStructure.ssd"] + inputs + list(system.variants.values())
+            system.input_dirs = [folder]
         if variant is not None:
             apply_variant(system, variant)
         for o in overrides or []:
@@ -298,10 +310,11 @@ def load_system(path: str | os.PathLike, *, fmu_dirs: list[Path] | None = None,
         return system
     finally:
         if tmp is not None:
-            shutil.rmtree(tmp, ignore_errors=True)
+            tmp.remove()
 
 
-def _load_folder(folder: Path, path: Path, ssd_name: str, fmu_dirs: list[Path]) -> SystemSpec:
+def _load_folder(folder: Path, path: Path, ssd_name: str, fmu_dirs: list[Path], *, container: str = "loop folder",
+                 budget: Budget | None = None, inputs: list[Path] | None = None) -> SystemSpec:
     tree = validate_ssd_schema(folder / "SystemStructure.ssd", ssd_name)
     root = tree.getroot()
     systems = root.findall("ssd:System", NS)
@@ -335,8 +348,10 @@ def _load_folder(folder: Path, path: Path, ssd_name: str, fmu_dirs: list[Path]) 
         seen.add(name)
         if el.get("type", "application/x-fmu-sharedlibrary") != "application/x-fmu-sharedlibrary":
             raise UserError(f"{where}: type {el.get('type')!r} is not supported (FMUs only)")
-        fmu = _resolve_source(folder, source, fmu_dirs, where)
-        md = _read_md(fmu, f"{where}: FMU {source}")
+        fmu = _resolve_source(folder, source, fmu_dirs, where, container)
+        if inputs is not None:
+            inputs.append(fmu)
+        md = _read_md(fmu, f"{where}: FMU {source}", budget)
         if md.coSimulation is None:
             raise UserError(f"{where}: FMU {source} does not support co-simulation")
         if md.fmiVersion != "2.0":
@@ -346,7 +361,9 @@ def _load_folder(folder: Path, path: Path, ssd_name: str, fmu_dirs: list[Path]) 
         for c in el.iterfind("ssd:Connectors/ssd:Connector", NS):
             _check_connector(comp, c, ssd_name)
         for b in el.iterfind("ssd:ParameterBindings/ssd:ParameterBinding", NS):
-            _apply_binding(comp, b, folder, ssd_name)
+            ssv = _apply_binding(comp, b, folder, ssd_name, container)
+            if ssv is not None and inputs is not None:
+                inputs.append(ssv)
         for hint in el.iterfind("ssd:Annotations/ssc:Annotation/osp:StepSizeHint", NS):
             comp.step_hint = float(hint.get("value"))
         components.append(comp)
@@ -365,7 +382,8 @@ def _load_folder(folder: Path, path: Path, ssd_name: str, fmu_dirs: list[Path]) 
     variants = {}
     vdir = folder / "variants"
     if vdir.is_dir():
-        variants = {p.stem: p for p in sorted(vdir.glob("*.ssv"))}
+        variants = {p.stem: resolve_inside(folder, f"variants/{p.name}", f"{path}: variant {p.stem!r}",
+                                           "file", container) for p in sorted(vdir.glob("*.ssv"))}
     system = SystemSpec(name=root.get("name") or path.stem, path=path, ssd=ssd_name,
                         components=components, connections=connections, start_time=start,
                         stop_time=stop, step_size=step, variants=variants,
@@ -374,13 +392,41 @@ def _load_folder(folder: Path, path: Path, ssd_name: str, fmu_dirs: list[Path]) 
     return system
 
 
-def _read_md(fmu: Path, where: str):
+_IDENTIFIER = re.compile(r"[A-Za-z_][A-Za-z0-9_]*")
+
+
+def _read_md(fmu: Path, where: str, budget: Budget | None = None):
     """Read and validate a modelDescription.
+
+    The FMU's archive is checked first (member names, links, sizes and ratios
+    within ``budget``; the XML read at most ``AICOSIM_MAX_XML`` bytes, without a
+    DOCTYPE), and the model identifier, which names the FMU's library, must be
+    a plain identifier (the library is then a member of the FMU).
 
     The one FMI violation tolerated is an input without a start value (common
     in third-party FMUs): such an FMU is loaded, and :func:`check_inputs`
     refuses it only if that input is left unconnected and unset.
     """
+    budget = budget or Budget()
+    xml = read_member(fmu, "modelDescription.xml", where, budget.limits, budget.left)
+    parse_xml(None, f"{where}: modelDescription.xml", budget.limits, data=xml)
+    md = _read_md_fmpy(fmu, where)
+    for kind in (md.coSimulation, md.modelExchange):
+        if kind is not None and not _IDENTIFIER.fullmatch(kind.modelIdentifier or ""):
+            raise UserError(f"{where}: modelIdentifier {kind.modelIdentifier!r} is not a plain identifier "
+                            "(it names the FMU's library, which must be inside the FMU)")
+    return md
+
+
+def read_fmu_description(fmu: str | os.PathLike, where: str | None = None):
+    """The checked model description of an FMU file (see :func:`_read_md`); UserError if unsafe or invalid."""
+    fmu = Path(fmu)
+    if not fmu.is_file():
+        raise UserError(f"{fmu}: no such FMU")
+    return _read_md(fmu, where or str(fmu))
+
+
+def _read_md_fmpy(fmu: Path, where: str):
     from fmpy import read_model_description
     from fmpy.model_description import ValidationError
 
@@ -398,12 +444,14 @@ def _read_md(fmu: Path, where: str):
         raise UserError(f"{where}: cannot read its modelDescription.xml: {e}") from e
 
 
-def _resolve_source(folder: Path, source: str, fmu_dirs: list[Path], where: str) -> Path:
-    if source is None or "://" in source:
-        raise UserError(f"{where}: source {source!r} must be a relative path such as resources/X.fmu")
-    local = folder / source
+def _resolve_source(folder: Path, source: str, fmu_dirs: list[Path], where: str, container: str) -> Path:
+    """The FMU file of a component source: inside the archive or folder, else (folders only) in ``fmu_dirs``."""
+    local = resolve_inside(folder, source, where, "source", container)
     if local.is_file():
         return local
+    if container == "archive":
+        raise UserError(f'{where}: attribute source="{source}": the archive has no member {source} '
+                        "(an .ssp archive must contain every FMU it uses)")
     for d in fmu_dirs:
         cand = Path(d) / Path(source).name
         if cand.is_file():
@@ -431,15 +479,21 @@ def _check_connector(comp: ComponentSpec, c, ssd_name: str) -> None:
     comp.connectors[name] = kind
 
 
-def _apply_binding(comp: ComponentSpec, b, folder: Path, ssd_name: str) -> None:
+def _apply_binding(comp: ComponentSpec, b, folder: Path, ssd_name: str, container: str = "loop folder") -> Path | None:
+    """Apply a component's parameter binding; return the ``.ssv`` it read, if any."""
     if b.get("prefix"):
         raise UserError(f"{ssd_name} line {b.sourceline}: parameter binding prefixes are not supported; "
                         "use unprefixed names in a component-level binding")
     if b.find("ssd:ParameterMapping", NS) is not None:
         raise UserError(f"{ssd_name} line {b.sourceline}: parameter mappings are not supported")
     source = b.get("source")
+    ssv = None
     if source is not None:
-        ssv = folder / source
+        ssv = resolve_inside(folder, source, f"{ssd_name} line {b.sourceline}: parameter binding of "
+                             f"component {comp.name!r}", "source", container)
+        if not ssv.is_file():
+            raise UserError(f'{ssd_name} line {b.sourceline}: parameter binding of component {comp.name!r}: '
+                            f'attribute source="{source}": no such file in the {container}')
         where = f"{ssd_name} line {b.sourceline}: {source}"
         entries = read_ssv(ssv, where)
         origin_file = f"{source}"
@@ -451,6 +505,7 @@ def _apply_binding(comp: ComponentSpec, b, folder: Path, ssd_name: str) -> None:
         origin_file = ssd_name
     for name, _typ, value, line in entries:
         apply_value(comp, name, value, f"{origin_file} line {line} ({comp.name})")
+    return ssv
 
 
 def _check_connection(el, by_name: dict[str, ComponentSpec], ssd_name: str) -> ConnectionSpec:

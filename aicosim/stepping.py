@@ -55,8 +55,6 @@ from __future__ import annotations
 
 import ctypes
 import math
-import shutil
-import tempfile
 import time as _time
 from ctypes import POINTER, c_double
 from dataclasses import dataclass, field
@@ -69,6 +67,7 @@ from aicosim.fmi import FMUCallFailed, Instance, LogSink, vr_array
 from aicosim.loading import SystemSpec, check_timing, match_variables
 from aicosim.observing import Recorder
 from aicosim.ordering import feedthrough_outputs, gauss_seidel_order, is_state_connection
+from aicosim.safety import private_dir
 
 ALGORITHMS = ("gauss-seidel", "jacobi")
 #: how time is counted (see Execution): integer ns like libcosim, float k*h like fmpy, float sum like ecos
@@ -165,7 +164,8 @@ class Execution:
                       else [c.name for c in system.components])
         self.tick = 0
         self.instances: dict[str, Instance] = {}
-        self._tmp = tempfile.mkdtemp(prefix="aicosim_run_")
+        self._tmpdir = private_dir("run")      # removed by close(); a killed run's by the next run
+        self._tmp = str(self._tmpdir.path)
         self.sink = LogSink()
         self._initialized = False
         self.real_time: RealTimeReport | None = None
@@ -174,7 +174,7 @@ class Execution:
             unzipped: dict = {}
             for c in system.components:
                 try:
-                    self.instances[c.name] = Instance(c, Path(self._tmp), self.sink, unzipped)
+                    self.instances[c.name] = Instance(c, Path(self._tmp), self.sink, unzipped, system.budget)
                 except Exception as e:  # noqa: BLE001 - fmpy raises plain exceptions
                     raise UserError(f"{system.ssd} line {c.line}: component {c.name!r}: cannot "
                                     f"instantiate FMU {c.source}: {e}") from e
@@ -563,9 +563,9 @@ class Execution:
         for inst in getattr(self, "instances", {}).values():
             inst.terminate()
         self.instances = {}
-        if getattr(self, "_tmp", None):
-            shutil.rmtree(self._tmp, ignore_errors=True)
-            self._tmp = None
+        if getattr(self, "_tmpdir", None) is not None:
+            self._tmpdir.remove()
+            self._tmpdir = self._tmp = None
 
     def __enter__(self):
         return self
@@ -578,15 +578,18 @@ def simulate(path, *, algorithm: str = "gauss-seidel", stop_time: float | None =
              step_size: float | None = None, start_time: float | None = None,
              overrides: list[str] | None = None, variant: str | None = None,
              record: list[str] | None = None, fmu_dirs: list[Path] | None = None,
-             progress=None, real_time: float | None = None, slow_outputs: str = "end") -> np.ndarray:
+             progress=None, real_time: float | None = None, slow_outputs: str = "end",
+             data: bytes | None = None) -> np.ndarray:
     """Load, run and close a loop; return the structured result array.
+
+    ``data``: the bytes of an ``.ssp`` archive (``path`` then only names it).
 
     Raises :class:`~aicosim.errors.SimulationError` (with ``.result``) if the
     run fails and :class:`~aicosim.errors.UserError` for bad input.
     """
     from aicosim.loading import load_system
 
-    with load_system(path, fmu_dirs=fmu_dirs, variant=variant, overrides=overrides) as system:
+    with load_system(path, fmu_dirs=fmu_dirs, variant=variant, overrides=overrides, data=data) as system:
         with Execution(system, algorithm=algorithm, start_time=start_time, stop_time=stop_time,
                        step_size=step_size, record=record, slow_outputs=slow_outputs) as ex:
             ex.advance(progress=progress, real_time=real_time)

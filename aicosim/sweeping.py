@@ -6,7 +6,7 @@ Python FMUs hold the GIL, so parallelism is across processes: by default a
 ``LocalCluster`` of worker processes with one thread each, sized to the
 machine; ``--scheduler ADDRESS`` uses an existing Dask cluster instead.  Every
 task loads the loop from the built ``.ssp`` archive (sent to the workers as
-bytes), so a worker needs only numpy, scipy and fmpy; for an external cluster
+bytes and read from memory: no copy of it is written), so a worker needs only numpy, scipy and fmpy; for an external cluster
 the ``aicosim`` package itself is uploaded to the workers as a zip.
 
 Rows are reproducible: each run is defined by its overrides (the varied
@@ -30,7 +30,6 @@ import io
 import itertools
 import math
 import os
-import tempfile
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -106,20 +105,6 @@ def seed_parameters(system) -> list[str]:
 
 
 # ------------------------------------------------------------ one run
-_LOCAL_SSP: dict[str, str] = {}
-
-
-def _local_ssp(blob: bytes, digest: str) -> str:
-    """Write the archive once per worker process; return its path."""
-    path = _LOCAL_SSP.get(digest)
-    if path is None or not os.path.exists(path):
-        fd, path = tempfile.mkstemp(prefix=f"aicosim_{digest[:12]}_", suffix=".ssp")
-        with os.fdopen(fd, "wb") as f:
-            f.write(blob)
-        _LOCAL_SSP[digest] = path
-    return path
-
-
 _EXIT_HOOK = []
 
 
@@ -145,19 +130,23 @@ def _exit_quietly_at_shutdown() -> None:
 
 
 def run_one(ssp: bytes | str, digest: str, overrides: list[str], options: dict, metrics: list[str],
-            pairs: list[tuple[str, str]]) -> dict:
-    """Run one point and compute its metrics (executed on a worker)."""
+            pairs: list[tuple[str, str]], name: str = "sweep.ssp") -> dict:
+    """Run one point and compute its metrics (executed on a worker).
+
+    ``ssp``: the archive's bytes (``name`` names it in messages) or its path.
+    """
     from aicosim.errors import SimulationError
     from aicosim.errors import UserError as _UserError
     from aicosim.metrics import compute
     from aicosim.stepping import simulate
 
     _exit_quietly_at_shutdown()
-    path = _local_ssp(ssp, digest) if isinstance(ssp, (bytes, bytearray)) else ssp
+    data = bytes(ssp) if isinstance(ssp, (bytes, bytearray)) else None
+    path = name if data is not None else ssp
     record = sorted({c for pair in pairs for c in pair})
     t0 = time.perf_counter()
     try:
-        result = simulate(path, overrides=overrides, record=record, **options)
+        result = simulate(path, overrides=overrides, record=record, data=data, **options)
     except SimulationError as e:
         return {"status": STATUS_FAILED, "error": str(e), "fail_time": e.time, "wall": time.perf_counter() - t0}
     except _UserError as e:
@@ -240,6 +229,8 @@ def sweep(spec: SweepSpec, output: Path, *, workers: int | None = None, schedule
     """Run the sweep on Dask; write rows to ``output`` as they finish; return (runs, rows, raw outputs)."""
     from dask.distributed import Client, LocalCluster, as_completed
 
+    from aicosim.safety import private_dir
+
     runs = make_runs(spec.axes, spec.seed_targets, spec.n_seeds, spec.seed_base)
     header = header_of(spec)
     blob = spec.ssp.read_bytes()
@@ -248,6 +239,7 @@ def sweep(spec: SweepSpec, output: Path, *, workers: int | None = None, schedule
     raw: dict[int, dict] = {}
     write_rows(output, header, rows)
     cluster = None
+    scratch = None
     if scheduler:
         client = Client(scheduler)
         _upload_package(client)
@@ -258,14 +250,18 @@ def sweep(spec: SweepSpec, output: Path, *, workers: int | None = None, schedule
         for name in ("distributed", "distributed.scheduler", "distributed.nanny", "distributed.core",
                      "distributed.http.proxy", "distributed.worker"):
             logging.getLogger(name).setLevel(logging.ERROR)
-        cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=":0",
-                               silence_logs=logging.ERROR)
+        import dask
+
+        scratch = private_dir("sweep")       # dask's scratch space, removed with the cluster
+        with dask.config.set({"temporary-directory": str(scratch.path)}):
+            cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=":0",
+                                   silence_logs=logging.ERROR, local_directory=str(scratch.path))
         client = Client(cluster)
     bar = None
     try:
         blob_f = client.scatter(blob, broadcast=True)
         futures = {client.submit(run_one, blob_f, digest, spec.fixed + r.overrides, spec.options, spec.metrics,
-                                 spec.pairs, key=f"aicosim-run-{digest[:8]}-{r.index}-{time.time_ns()}",
+                                 spec.pairs, spec.ssp.name, key=f"aicosim-run-{digest[:8]}-{r.index}-{time.time_ns()}",
                                  pure=False): r for r in runs}
         if progress:
             from tqdm import tqdm
@@ -288,6 +284,8 @@ def sweep(spec: SweepSpec, output: Path, *, workers: int | None = None, schedule
         client.close()
         if cluster is not None:
             cluster.close()
+        if scratch is not None:
+            scratch.remove()
     return runs, rows, raw
 
 
@@ -297,14 +295,15 @@ def _upload_package(client) -> None:
 
     import aicosim
 
+    from aicosim.safety import private_dir
+
     pkg = Path(aicosim.__file__).parent
-    fd, path = tempfile.mkstemp(prefix="aicosim_pkg_", suffix=".zip")
-    os.close(fd)
-    with zipfile.ZipFile(path, "w") as zf:
-        for f in pkg.rglob("*.py"):
-            zf.write(f, f"aicosim/{f.relative_to(pkg)}")
-    client.upload_file(path)
-    os.unlink(path)
+    with private_dir("pkg") as tmp:
+        path = tmp / "aicosim.zip"
+        with zipfile.ZipFile(path, "w") as zf:
+            for f in pkg.rglob("*.py"):
+                zf.write(f, f"aicosim/{f.relative_to(pkg)}")
+        client.upload_file(str(path))
 
 
 # ------------------------------------------------------ summary and plot
