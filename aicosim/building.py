@@ -317,6 +317,7 @@ def ssp_build_hash(ssp: Path) -> str | None:
 def build_ssp(loop: Path, fmu_dir: Path, out: Path, force: bool = False) -> tuple[Path, bool]:
     """Pack ``loop/SystemStructure.ssd``, its ``.ssv`` files and its FMUs into ``out/<loop>.ssp``."""
     from aicosim.loading import validate_ssd_schema
+    from aicosim.safety import resolve_inside
 
     ssd = loop / "SystemStructure.ssd"
     validate_ssd_schema(ssd)
@@ -325,7 +326,7 @@ def build_ssp(loop: Path, fmu_dir: Path, out: Path, force: bool = False) -> tupl
         name = Path(src).name
         if not src.startswith("resources/") or not name.endswith(".fmu"):
             raise BuildError(f"{ssd}: component source {src!r} must be resources/<Name>.fmu")
-        local = loop / src
+        local = resolve_inside(loop, src, str(ssd), "source", "loop folder")   # no ../ or links out
         fmu = local if local.is_file() else fmu_dir / name
         if not fmu.is_file():
             raise BuildError(f"{ssd}: component source {src!r}: no FMU {name} was built "

@@ -18,6 +18,11 @@ unconnected inputs with a start value, step-size hints that are multiples of
 the base step.  Each problem is a :class:`~aicosim.errors.UserError` naming
 the file, line, component and variable.
 
+Untrusted input (:mod:`aicosim.safety`): an ``.ssp`` is extracted within
+limits and is self-contained (every source and binding is a member of it);
+in a folder every reference stays inside the folder, and only there is a
+missing ``resources/X.fmu`` taken from the built FMUs (``fmu_dirs``).
+
 Supported subset (the one external importers accept, see ``fmi_notes.md``):
 one flat ``ssd:System`` of FMU components with FMU-to-FMU connections, Real
 connections, component-level parameter bindings (inline or ``.ssv``).
