@@ -100,6 +100,12 @@ class Budget:
         self.limits = limits or Limits.from_env()
         self.left = self.limits.unpacked
 
+    def fork(self) -> "Budget":
+        """A copy with what is left now: each execution of a loaded loop unpacks its FMUs anew."""
+        b = Budget(self.limits)
+        b.left = self.left
+        return b
+
     def _over(self, where: str, what: str) -> UserError:
         return UserError(f"{where}: {what} exceeds the limit of {_size(self.limits.unpacked)} unpacked per loop "
                          "(AICOSIM_MAX_UNPACKED; a zip bomb, or raise the limit)")

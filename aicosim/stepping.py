@@ -172,9 +172,10 @@ class Execution:
         try:
             self._layout(record)
             unzipped: dict = {}
+            budget = system.budget.fork() if system.budget is not None else None
             for c in system.components:
                 try:
-                    self.instances[c.name] = Instance(c, Path(self._tmp), self.sink, unzipped, system.budget)
+                    self.instances[c.name] = Instance(c, Path(self._tmp), self.sink, unzipped, budget)
                 except Exception as e:  # noqa: BLE001 - fmpy raises plain exceptions
                     raise UserError(f"{system.ssd} line {c.line}: component {c.name!r}: cannot "
                                     f"instantiate FMU {c.source}: {e}") from e

@@ -350,6 +350,14 @@ def test_total_and_member_limits_are_adjustable(capsys, tmp_path, work, tmpdir_p
     monkeypatch.setenv("AICOSIM_MAX_UNPACKED", str(unpacked + fmus + 1))
     code, _, err = cli(capsys, "run", ssp, "-o", tmp_path / "o.csv", "-q")
     assert code == 0, err
+    from aicosim.loading import load_system
+    from aicosim.stepping import Execution
+
+    with load_system(ssp) as system:                 # each execution unpacks the FMUs anew, within the limit
+        for _ in range(3):
+            with Execution(system, stop_time=0.05) as ex:
+                ex.advance()
+                assert len(ex.result()) == 6
     monkeypatch.delenv("AICOSIM_MAX_UNPACKED")
     monkeypatch.setenv("AICOSIM_MAX_MEMBERS", "3")
     code, _, err = cli(capsys, "run", ssp, "-o", tmp_path / "o.csv")
@@ -532,6 +540,16 @@ def test_output_that_is_an_input_is_refused(capsys, tmp_path, test_build, tmpdir
     assert_clean(tmpdir_private)
 
 
+def test_project_loop_output_cannot_be_its_source_folder_or_built_archive(capsys, project_build, tmpdir_private):
+    """``aicosim run honn_scalar`` runs fmus/honn_scalar.ssp, built from ssp/honn_scalar/: both are inputs."""
+    for out in (ROOT / "ssp" / "honn_scalar" / "SystemStructure.ssd", project_build.ssps["honn_scalar"]):
+        before = out.read_bytes()
+        code, _, err = cli(capsys, "run", "honn_scalar", "-o", out)
+        assert code == 2 and f"--output {out}: is an input of this run" in err
+        assert out.read_bytes() == before
+    assert_clean(tmpdir_private)
+
+
 @pytest.mark.parametrize("kind", ["symlink", "fifo", "folder", "device", "hardlink", "same-as-plot"])
 def test_output_must_be_a_regular_file_or_absent(capsys, tmp_path, work, tmpdir_private, kind):
     folder, ssp = work
@@ -642,6 +660,7 @@ def test_killed_run_leftovers_are_removed_by_the_next_run_but_live_ones_kept(cap
     finally:
         live.send_signal(signal.SIGINT)
         live.wait(timeout=60)
+    assert live.returncode == 130                            # interrupted: its own folders removed
     assert_clean(tmpdir_private)
 
 
