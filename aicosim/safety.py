@@ -75,7 +75,7 @@ class Limits:
     ``unpacked``: bytes written in total for one loop (``.ssp`` members plus the
     FMUs unpacked for the run), env ``AICOSIM_MAX_UNPACKED``; ``members``: members
     per archive, ``AICOSIM_MAX_MEMBERS``; ``ratio``: uncompressed/compressed size
-    of one member (checked past 1 MiB), ``AICOSIM_MAX_RATIO``; ``xml``: bytes of
+    of one member and of a whole archive (checked past 1 MiB), ``AICOSIM_MAX_RATIO``; ``xml``: bytes of
     one XML file (SSD, ``.ssv``, ``modelDescription.xml``), ``AICOSIM_MAX_XML``.
     """
 
@@ -163,7 +163,7 @@ def check_zip(zf: zipfile.ZipFile, where: str, limits: Limits, budget_left: int 
         raise UserError(f"{where}: {len(infos)} members exceed the limit of {limits.members} per archive "
                         "(AICOSIM_MAX_MEMBERS)")
     seen: set[str] = set()
-    total = 0
+    total = packed = 0
     for info in infos:
         name = info.filename
         why = unsafe_name(name)
@@ -179,10 +179,15 @@ def check_zip(zf: zipfile.ZipFile, where: str, limits: Limits, budget_left: int 
             raise UserError(f"{where}: member {name!r} appears twice")
         seen.add(key)
         total += info.file_size
+        packed += info.compress_size
         if info.file_size > RATIO_FLOOR and info.file_size > limits.ratio * max(1, info.compress_size):
             raise UserError(f"{where}: member {name!r} expands {info.file_size / max(1, info.compress_size):.0f}"
                             f"-fold ({_size(info.compress_size)} -> {_size(info.file_size)}), over the limit of "
                             f"{limits.ratio:g} (AICOSIM_MAX_RATIO; a zip bomb, or raise the limit)")
+    if total > RATIO_FLOOR and total > limits.ratio * max(1, packed):
+        raise UserError(f"{where}: its members expand {total / max(1, packed):.0f}-fold together "
+                        f"({_size(packed)} -> {_size(total)}), over the limit of {limits.ratio:g} "
+                        "(AICOSIM_MAX_RATIO; a zip bomb, or raise the limit)")
     if budget_left is not None and total > budget_left:
         raise UserError(f"{where}: its members declare {_size(total)} unpacked, over the "
                         f"{_size(budget_left)} left of the limit of {_size(limits.unpacked)} per loop "
@@ -219,8 +224,10 @@ def extract(source, dest: Path, where: str, budget: Budget) -> Path:
     with _open_zip(source, where) as zf:
         infos = check_zip(zf, where, limits, budget.left)
         dest.mkdir()
+        packed = unpacked = 0                  # so far: the ratio of the whole archive is bounded too
         try:
             for info in infos:
+                packed += info.compress_size
                 target = dest.joinpath(*[p for p in info.filename.split("/") if p not in ("", ".")])
                 if info.is_dir():
                     target.mkdir(parents=True, exist_ok=True)
@@ -242,8 +249,12 @@ def extract(source, dest: Path, where: str, budget: Budget) -> Path:
                             raise UserError(f"{where}: member {info.filename!r} expands more than "
                                             f"{limits.ratio:g}-fold (AICOSIM_MAX_RATIO; a zip bomb, "
                                             "or raise the limit)")
+                        if unpacked + written > RATIO_FLOOR and unpacked + written > limits.ratio * max(1, packed):
+                            raise UserError(f"{where}: its members expand more than {limits.ratio:g}-fold "
+                                            "together (AICOSIM_MAX_RATIO; a zip bomb, or raise the limit)")
                         out.write(chunk)
                 budget.left -= written
+                unpacked += written
         except UserError:
             shutil.rmtree(dest, ignore_errors=True)
             raise

@@ -335,6 +335,34 @@ def test_zip_bomb_in_the_ssp_is_refused_by_its_ratio(capsys, tmp_path, work, tmp
     assert_clean(tmpdir_private)
 
 
+def test_bomb_of_many_small_members_is_refused_by_the_archive_ratio(capsys, tmp_path, work, tmpdir_private):
+    """40 members of 512 KiB zeros: each under the 1 MiB from which one member's ratio counts."""
+    folder, _ = work
+    ssp = pack(folder, tmp_path / "work" / "many.ssp", skip=("resources/TestGain.fmu", "resources/TestRamp.fmu"))
+    with zipfile.ZipFile(ssp, "a") as zf:
+        for i in range(40):
+            info = zipfile.ZipInfo(f"resources/d{i}.bin", date_time=(2020, 1, 1, 0, 0, 0))
+            info.compress_type = zipfile.ZIP_DEFLATED
+            zf.writestr(info, bytes(512 << 10))
+    with zipfile.ZipFile(ssp) as zf:
+        infos = zf.infolist()
+    ratio = sum(i.file_size for i in infos) / sum(i.compress_size for i in infos)
+    assert ratio > 100, ratio                                    # measured: 922
+    code, _, err = cli(capsys, "run", ssp, "-o", tmp_path / "o.csv")
+    assert code == 2 and f"{ssp}: its members expand" in err and "-fold together" in err
+    assert_clean(tmpdir_private)
+
+
+def test_xml_size_limit_applies_to_the_ssd(capsys, tmp_path, work, tmpdir_private, monkeypatch):
+    folder, ssp = work
+    size = (folder / "SystemStructure.ssd").stat().st_size              # 1.6 KB
+    monkeypatch.setenv("AICOSIM_MAX_XML", str(size - 1))
+    for target, shown in ((folder, folder / "SystemStructure.ssd"), (ssp, f"{ssp}!SystemStructure.ssd")):
+        code, _, err = cli(capsys, "run", target, "-o", tmp_path / "o.csv")
+        assert code == 2 and f"{shown}: " in err and "over the limit of" in err and "AICOSIM_MAX_XML" in err
+    assert_clean(tmpdir_private)
+
+
 def test_total_and_member_limits_are_adjustable(capsys, tmp_path, work, tmpdir_private, monkeypatch):
     folder, ssp = work
     unpacked = sum(i.file_size for i in zipfile.ZipFile(ssp).infolist())     # ~1.4 MB: two FMUs and the SSD
