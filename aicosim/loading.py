@@ -296,11 +296,13 @@ def load_system(path: str | os.PathLike, *, fmu_dirs: list[Path] | None = None,
         container = "loop folder"
     else:
         raise UserError(f"{path}: no such file or folder")
+    system = None
     try:
         inputs: list[Path] = []
         system = _load_folder(folder, path, ssd_name, fmu_dirs or [], container=container, budget=budget,
                               inputs=inputs)
         system._tmp = tmp
+        system.budget = budget
         tmp = None
         if container == "archive":
             system.inputs = [path] if data is None else []
@@ -313,6 +315,10 @@ def load_system(path: str | os.PathLike, *, fmu_dirs: list[Path] | None = None,
             apply_override(system, o)
         check_inputs(system)
         return system
+    except BaseException:
+        if system is not None:
+            system.close()          # now, not when the garbage collector gets to it
+        raise
     finally:
         if tmp is not None:
             tmp.remove()

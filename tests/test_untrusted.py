@@ -369,12 +369,15 @@ def test_total_and_member_limits_are_adjustable(capsys, tmp_path, work, tmpdir_p
     monkeypatch.setenv("AICOSIM_MAX_UNPACKED", str(unpacked - 1))
     code, _, err = cli(capsys, "run", ssp, "-o", tmp_path / "o.csv")
     assert code == 2 and f"{ssp}: its members declare" in err and "AICOSIM_MAX_UNPACKED" in err
-    # the budget is shared with the FMUs the run unpacks: enough for the archive, not for both
-    fmus = sum(i.file_size for f in ("TestGain", "TestRamp")
-               for i in zipfile.ZipFile(folder / "resources" / f"{f}.fmu").infolist())
-    monkeypatch.setenv("AICOSIM_MAX_UNPACKED", str(unpacked + fmus // 2))
+    # the budget is shared with the FMUs the run unpacks: enough for the archive and either FMU (so the
+    # load passes), not for both (so unpacking the second one for the run is refused)
+    sizes = [sum(i.file_size for i in zipfile.ZipFile(folder / "resources" / f"{f}.fmu").infolist())
+             for f in ("TestGain", "TestRamp")]
+    fmus = sum(sizes)
+    monkeypatch.setenv("AICOSIM_MAX_UNPACKED", str(unpacked + max(sizes) + 1))
     code, _, err = cli(capsys, "run", ssp, "-o", tmp_path / "o.csv")
-    assert code == 2 and "AICOSIM_MAX_UNPACKED" in err and "FMU resources/Test" in err
+    assert code == 2 and "cannot instantiate FMU resources/Test" in err and "AICOSIM_MAX_UNPACKED" in err
+    assert not (tmp_path / "o.csv").exists()
     monkeypatch.setenv("AICOSIM_MAX_UNPACKED", str(unpacked + fmus + 1))
     code, _, err = cli(capsys, "run", ssp, "-o", tmp_path / "o.csv", "-q")
     assert code == 0, err
