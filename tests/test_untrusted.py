@@ -713,6 +713,14 @@ def test_non_ascii_temp_folder_does_not_crash_the_fmus(tmp_path, work, monkeypat
     np.testing.assert_allclose(r["gain.y"][1:], 2.0 * r["ramp.y"][:-1], rtol=1e-15)
     assert list(odd.iterdir()) == []
     assert sorted(p.name for p in (cache / "aicosim" / "tmp").iterdir()) == []     # the fallback, cleaned
+    mine = tmp_path / "mine"
+    env["AICOSIM_TMPDIR"] = str(mine)                  # an explicit plain folder is used as it is
+    probe = ("import os, sys\nfrom aicosim.safety import work_base\nfrom aicosim.cli import main\n"
+             f"print(work_base()); c = main(['run', {str(ssp)!r}, '-q', '-o', {str(out)!r}])\n"
+             "sys.stdout.flush(); os._exit(c)")
+    proc = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, env=env, timeout=300)
+    assert proc.returncode == 0 and proc.stdout.strip() == str(mine), proc.stderr
+    assert list(mine.iterdir()) == [] and list(odd.iterdir()) == []
     env["AICOSIM_TMPDIR"] = str(tmp_path / "ä")
     proc = subprocess.run([sys.executable, "-m", "aicosim.cli", "run", str(ssp), "-q", "-o", str(out)],
                           capture_output=True, text=True, env=env, timeout=300)
