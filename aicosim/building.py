@@ -45,7 +45,6 @@ import inspect
 import json
 import os
 import sys
-import tempfile
 import zipfile
 from contextlib import contextmanager
 from dataclasses import dataclass, field
@@ -331,8 +330,9 @@ def build_fmu(facade: Facade, packages: dict[str, Path], out: Path, force: bool 
     if announce:
         announce(target)
 
-    with tempfile.TemporaryDirectory(prefix="aicosim_build_") as tmp:
-        tmp = Path(tmp)
+    from aicosim.safety import private_dir
+
+    with private_dir("build") as tmp:
         stage = tmp / "stage"
         for rel, f in zip(rels, files):
             dst = stage / rel
@@ -382,6 +382,7 @@ def build_ssp(loop: Path, fmu_dir: Path, out: Path, force: bool = False, announc
     ``announce(path)`` is called before a (re)build.
     """
     from aicosim.loading import validate_ssd_schema
+    from aicosim.safety import resolve_inside
 
     ssd = loop / "SystemStructure.ssd"
     validate_ssd_schema(ssd)
@@ -390,7 +391,7 @@ def build_ssp(loop: Path, fmu_dir: Path, out: Path, force: bool = False, announc
         name = Path(src).name
         if not src.startswith("resources/") or not name.endswith(".fmu"):
             raise BuildError(f"{ssd}: component source {src!r} must be resources/<Name>.fmu")
-        local = loop / src
+        local = resolve_inside(loop, src, str(ssd), "source", "loop folder")   # no ../ or links out
         fmu = local if local.is_file() else fmu_dir / name
         if not fmu.is_file():
             raise BuildError(f"{ssd}: component source {src!r}: no FMU {name} was built "
