@@ -13,8 +13,10 @@ quote what the FMU said.
 """
 from __future__ import annotations
 
+import ast
 import ctypes
 import logging
+import re
 from ctypes import c_double, c_int, c_uint
 from pathlib import Path
 
@@ -32,16 +34,76 @@ STATUS = {0: "ok", 1: "warning", 2: "discard", 3: "error", 4: "fatal", 5: "pendi
 _LEVEL = {0: logging.DEBUG, 1: logging.WARNING, 2: logging.DEBUG, 3: logging.DEBUG, 4: logging.DEBUG}
 
 
+# pythonfmu 0.7 turns a Python exception escaping a callback into this fatal log message.  It
+# fetches the exception only after running more Python code (draining its log queue), so the
+# text is usually lost ("unknown error"); at fmi2Instantiate (the FMU's code raised at import)
+# it is the exception's repr.
+_PYTHONFMU_FATAL = re.compile(r"Fatal py exception encountered: \[(?P<where>[^\]]*)\][^\n]*\n?(?P<what>.*)\Z", re.S)
+
+
+_CALLBACK = {"ctor": "fmi2Instantiate (loading the FMU's Python code)",
+             "initialize": "fmi2Instantiate (creating the model object)"}
+
+
+def _exception_text(what: str) -> str:
+    """``ValueError('a b')`` -> ``ValueError: a b`` (the repr pythonfmu logs), else unchanged."""
+    m = re.fullmatch(r"(?P<name>[A-Za-z_][\w.]*)\((?P<args>.*)\)", what, re.S)
+    if m:
+        try:
+            args = ast.literal_eval(f"({m['args']},)") if m["args"] else ()
+        except (ValueError, SyntaxError):
+            return what
+        if len(args) == 1 and isinstance(args[0], str):
+            return f"{m['name']}: {args[0]}"
+        if not args:
+            return m["name"]
+    return what
+
+
+def clean_messages(said: list[str]) -> list[str]:
+    """The FMU's error messages without pythonfmu's generic fatal-exception lines.
+
+    Such a line is kept (as ``Python exception in <call>: <Type>: <text>``) only when it carries
+    the exception's text and nothing the FMU logged before says it already; when the FMU said
+    nothing else and the text was lost, one line says so.
+    """
+    out: list[str] = []
+    generic: list[tuple[str, str]] = []
+    for s in said:
+        m = _PYTHONFMU_FATAL.match(s.strip())
+        if m is None:
+            out.append(s.rstrip())
+        else:
+            generic.append((m["where"], m["what"].strip()))
+    for where, what in generic:
+        if what and what != "unknown error":
+            text = _exception_text(what)
+            if not any(text.partition(": ")[2] in o for o in out if text.partition(": ")[2]):
+                out.append(f"Python exception in {_CALLBACK.get(where, where)}: {text}")
+        elif not out:
+            out.append(f"the FMU's Python code raised an exception in {_CALLBACK.get(where, where)} "
+                       "(pythonfmu did not pass on its text)")
+    return out
+
+
 class FMUCallFailed(Exception):
     """An FMI call returned a status worse than warning."""
 
     def __init__(self, instance: "Instance", function: str, status: int):
         self.instance, self.function, self.status = instance, function, status
-        said = instance.recent_errors()
+        said = clean_messages(instance.recent_errors())
         text = f"{function} returned {STATUS.get(status, status)}"
         if said:
             text += "; the FMU said:\n" + "\n".join("  " + s for s in said)
         super().__init__(text)
+
+
+def _unfold(text: str, folder: str, fmu_name: str) -> str:
+    return text.replace(str(folder).rstrip("/") + "/", f"<{fmu_name}>/") if folder else text
+
+
+class InstantiationFailed(Exception):
+    """fmi2Instantiate returned NULL; the message quotes what the FMU logged."""
 
 
 class LogSink:
@@ -88,7 +150,15 @@ class Instance:
         md = spec.md
         self.fmu = FMU2Slave(guid=md.guid, unzipDirectory=unzipped[key],
                              modelIdentifier=md.coSimulation.modelIdentifier, instanceName=spec.name)
-        self.fmu.instantiate(visible=False, callbacks=sink.callbacks, loggingOn=True)
+        self.unzip_dir = unzipped[key]
+        try:
+            self.fmu.instantiate(visible=False, callbacks=sink.callbacks, loggingOn=True)
+        except Exception as e:  # noqa: BLE001 - fmpy raises a plain Exception without the FMU's words
+            said = clean_messages(self.recent_errors())
+            if not said:
+                raise
+            raise InstantiationFailed("fmi2Instantiate failed; the FMU said:\n"
+                                      + "\n".join("  " + s for s in said)) from e
         self.component = self.fmu.component
         self.alive = True
         # After fmi2Fatal an instance must not be called again (FMI 2.0, 2.1.3).  With
@@ -103,7 +173,8 @@ class Instance:
         self.raw_do_step = f["fmi2DoStep"]
 
     def recent_errors(self) -> list[str]:
-        return self.sink.for_instance(self.name, 2)[-5:]
+        """The FMU's last error messages, with its temporary unpack folder shown as ``<X.fmu>``."""
+        return [_unfold(s, self.unzip_dir, self.spec.fmu.name) for s in self.sink.for_instance(self.name, 2)[-5:]]
 
     def call(self, function: str, *args):
         """Call a life-cycle function through fmpy; FMUCallFailed on a bad status."""
@@ -178,4 +249,4 @@ def vr_array(vrs: list[int]):
     return (c_uint * len(vrs))(*vrs)
 
 
-__all__ = ["Instance", "LogSink", "FMUCallFailed", "vr_array", "exit_process", "c_double", "c_int"]
+__all__ = ["Instance", "LogSink", "FMUCallFailed", "InstantiationFailed", "clean_messages", "vr_array", "exit_process", "c_double", "c_int"]

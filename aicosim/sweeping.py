@@ -145,8 +145,11 @@ def _exit_quietly_at_shutdown() -> None:
 
 
 def run_one(ssp: bytes | str, digest: str, overrides: list[str], options: dict, metrics: list[str],
-            pairs: list[tuple[str, str]]) -> dict:
-    """Run one point and compute its metrics (executed on a worker)."""
+            pairs: list[tuple[str, str]], name: str | None = None) -> dict:
+    """Run one point and compute its metrics (executed on a worker).
+
+    ``name``: the archive as the user named it, shown in messages instead of the worker's copy.
+    """
     from aicosim.errors import SimulationError
     from aicosim.errors import UserError as _UserError
     from aicosim.metrics import compute
@@ -159,15 +162,21 @@ def run_one(ssp: bytes | str, digest: str, overrides: list[str], options: dict, 
     try:
         result = simulate(path, overrides=overrides, record=record, **options)
     except SimulationError as e:
-        return {"status": STATUS_FAILED, "error": str(e), "fail_time": e.time, "wall": time.perf_counter() - t0}
+        return {"status": STATUS_FAILED, "error": _shown(e, path, name), "fail_time": e.time,
+                "wall": time.perf_counter() - t0}
     except _UserError as e:
-        return {"status": STATUS_FAILED, "error": str(e), "fail_time": None, "wall": time.perf_counter() - t0}
+        return {"status": STATUS_FAILED, "error": _shown(e, path, name), "fail_time": None,
+                "wall": time.perf_counter() - t0}
     values = {}
     for spec in metrics:
         for j, (r, y) in enumerate(pairs):
             values[_metric_column(spec, j, len(pairs))] = compute(result, spec, r, y)
     return {"status": STATUS_OK, "error": "", "fail_time": None, "metrics": values,
             "wall": time.perf_counter() - t0}
+
+
+def _shown(e: Exception, path: str, name: str | None) -> str:
+    return str(e).replace(str(path), name) if name else str(e)
 
 
 def _metric_column(spec: str, j: int, n: int) -> str:
@@ -265,7 +274,7 @@ def sweep(spec: SweepSpec, output: Path, *, workers: int | None = None, schedule
     try:
         blob_f = client.scatter(blob, broadcast=True)
         futures = {client.submit(run_one, blob_f, digest, spec.fixed + r.overrides, spec.options, spec.metrics,
-                                 spec.pairs, key=f"aicosim-run-{digest[:8]}-{r.index}-{time.time_ns()}",
+                                 spec.pairs, str(spec.ssp), key=f"aicosim-run-{digest[:8]}-{r.index}-{time.time_ns()}",
                                  pure=False): r for r in runs}
         if progress:
             from tqdm import tqdm
