@@ -64,7 +64,7 @@ def resolve_loop(arg: str, build_first: bool = True) -> tuple[Path, list[Path]]:
 def cmd_run(args) -> int:
     from aicosim.loading import load_system
     from aicosim.observing import check_writable, write_csv
-    from aicosim.plotting import plot_result, read_plot_spec
+    from aicosim.plotting import check_plot_path, plot_result, read_plot_spec
     from aicosim.stepping import Execution
 
     path, fmu_dirs = resolve_loop(args.loop)
@@ -72,6 +72,7 @@ def cmd_run(args) -> int:
     check_writable(out)
     if args.plot:
         check_writable(Path(args.plot))
+        check_plot_path(Path(args.plot))
     real_time = args.real_time
     with load_system(path, fmu_dirs=fmu_dirs, variant=args.variant, overrides=args.set) as system:
         ex = Execution(system, algorithm=args.algorithm, start_time=args.start_time,
@@ -343,6 +344,9 @@ def cmd_sweep(args) -> int:
     if not str(path).endswith(".ssp"):
         raise UserError(f"{args.loop}: a sweep runs a built .ssp archive (a loop name in ssp/ or an .ssp file)")
     axes = [parse_vary(v) for v in args.vary]
+    for opt, v in (("--seeds", args.seeds), ("--workers", args.workers)):
+        if v is not None and v < 1:
+            raise UserError(f"{opt} {v}: must be at least 1")
     metrics = args.metric or ["rms:last-half"]
     for m in metrics:
         parse_metric(m)
@@ -351,7 +355,10 @@ def cmd_sweep(args) -> int:
 
     check_writable(out)
     if args.plot:
+        from aicosim.plotting import check_plot_path
+
         check_writable(Path(args.plot))
+        check_plot_path(Path(args.plot))
     with load_system(path, variant=args.variant, overrides=args.set) as system:
         if args.reference or args.output_signal:
             if not (args.reference and args.output_signal):
@@ -371,7 +378,8 @@ def cmd_sweep(args) -> int:
                                                     ("algorithm", args.algorithm), ("variant", args.variant))
                                   if v is not None})
         runs = make_runs(axes, seeds, args.seeds, args.seed_base)
-        for o in runs[0].overrides + runs[-1].overrides:     # fail early on a bad target or value
+        # fail early on a bad target or value: every value of every axis, and the seeds
+        for o in [f"{a.target}={v}" for a in axes for v in a.values] + runs[0].overrides + runs[-1].overrides:
             apply_override(system, o)
         for col in {c for p in pairs for c in p}:
             comp, _, var = col.partition(".")

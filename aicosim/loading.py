@@ -164,33 +164,109 @@ class SystemSpec:
 
 
 # -------------------------------------------------------------- values
+#: FMI 2.0 fmi2Integer (and Enumeration values) are 32-bit signed integers
+INT32_MIN, INT32_MAX = -2**31, 2**31 - 1
+
+
+def _kind(t: str) -> str:
+    return {"Real": "a finite number", "Integer": "an integer", "Enumeration": "an integer or item name",
+            "Boolean": "true or false"}.get(t, "a string")
+
+
+def _declared(var, attr: str):
+    """The variable's declared ``min``/``max`` (its own, else its declared type's), or None."""
+    raw = getattr(var, attr, None)
+    if raw is None and getattr(var, "declaredType", None) is not None:
+        raw = getattr(var.declaredType, attr, None)
+    if raw is None:
+        return None
+    try:
+        return float(raw)
+    except (TypeError, ValueError):
+        return None
+
+
+def _parse_int(s: str) -> int:
+    try:
+        return int(s)
+    except ValueError:
+        f = float(s)                 # "1e3", "2.0": accepted when they are whole numbers
+        if not math.isfinite(f) or f != int(f):
+            raise ValueError(s) from None
+        return int(f)
+
+
 def parse_value(text: str, var, where: str):
-    """Convert a textual value to the Python type of an FMU variable."""
+    """Convert a textual value to the Python type of an FMU variable, checked against the FMI type.
+
+    Real: a finite float; Integer: a whole number within 32 bits; Enumeration: an item name or
+    the value of a declared item; Boolean: true/false/1/0; String: UTF-8 text without NUL.  A
+    value outside the variable's declared ``min``/``max`` is refused too.  Every problem is a
+    :class:`UserError` starting with ``where`` and naming the variable.
+    """
     t = var.type
     s = str(text).strip()
-    try:
-        if t == "Real":
+    bad = UserError(f"{where}: value {text!r} for {var.name} is not {_kind(t)}")
+    if t == "Real":
+        try:
             v = float(s)
-            if not math.isfinite(v):
-                raise ValueError
-            return v
-        if t in ("Integer", "Enumeration"):
-            f = float(s)
-            if f != int(f):
-                raise ValueError
-            return int(f)
-        if t == "Boolean":
-            low = s.lower()
-            if low in ("true", "1"):
-                return True
-            if low in ("false", "0"):
-                return False
-            raise ValueError
+        except ValueError:
+            raise bad from None
+        if not math.isfinite(v):
+            raise bad
+    elif t in ("Integer", "Enumeration"):
+        items = list(getattr(getattr(var, "declaredType", None), "items", None) or []) if t == "Enumeration" else []
+        named = {it.name: int(it.value) for it in items}
+        try:
+            v = named[s] if s in named else _parse_int(s)
+        except (ValueError, OverflowError):
+            raise bad from None
+        if not INT32_MIN <= v <= INT32_MAX:
+            raise UserError(f"{where}: value {text!r} for {var.name} does not fit an FMI {t} "
+                            f"(32-bit, {INT32_MIN} .. {INT32_MAX})")
+        if items and v not in named.values():
+            raise UserError(f"{where}: value {text!r} for {var.name} is not an item of its enumeration "
+                            f"({', '.join(f'{k} = {n}' for k, n in named.items())})")
+    elif t == "Boolean":
+        low = s.lower()
+        if low not in ("true", "1", "false", "0"):
+            raise bad
+        return low in ("true", "1")
+    else:
+        v = str(text)
+        try:
+            v.encode("utf-8")
+        except UnicodeEncodeError:
+            raise UserError(f"{where}: value {text!r} for {var.name} is not valid UTF-8 text") from None
+        if "\0" in v:
+            raise UserError(f"{where}: value {text!r} for {var.name} contains a NUL character")
         return s
-    except (ValueError, OverflowError):
-        kind = {"Real": "a finite number", "Integer": "an integer", "Enumeration": "an integer",
-                "Boolean": "true or false"}.get(t, "a string")
-        raise UserError(f"{where}: value {text!r} for {var.name} is not {kind}") from None
+    lo, hi = _declared(var, "min"), _declared(var, "max")
+    if (lo is not None and v < lo) or (hi is not None and v > hi):
+        raise UserError(f"{where}: value {text!r} for {var.name} is outside its declared range "
+                        f"[{'-inf' if lo is None else f'{lo:g}'}, {'inf' if hi is None else f'{hi:g}'}]")
+    return v
+
+
+def number_attribute(el, attr: str, where: str, *, required: bool = False, default=None,
+                     positive: bool = False):
+    """A finite number from an XML attribute; UserError naming the file, line, element and attribute."""
+    raw = el.get(attr)
+    tag = f"{el.prefix}:{etree.QName(el).localname}" if el.prefix else etree.QName(el).localname
+    at = f"{where} line {el.sourceline}: {tag}"
+    if raw is None:
+        if required:
+            raise UserError(f"{at} has no {attr} attribute")
+        return default
+    try:
+        v = float(raw)
+    except ValueError:
+        raise UserError(f"{at} {attr}={raw!r} is not a number") from None
+    if not math.isfinite(v):
+        raise UserError(f"{at} {attr}={raw!r} is not a finite number")
+    if positive and v <= 0:
+        raise UserError(f"{at} {attr}={raw!r} must be > 0")
+    return v
 
 
 def _settable(var) -> bool:
@@ -220,7 +296,8 @@ def read_ssv(path: Path, where: str) -> list[tuple[str, str, str, int]]:
     return _parameter_set(tree.getroot(), where)
 
 
-def apply_value(comp: ComponentSpec, name: str, text: str, origin: str) -> None:
+def apply_value(comp: ComponentSpec, name: str, text: str, origin: str, declared: str | None = None) -> None:
+    """Set ``comp.name`` from text; ``declared`` is the type an ``.ssv``/SSD entry gives (must match)."""
     var = comp.variables.get(name)
     if var is None:
         raise UserError(f"{origin}: component {comp.name!r} ({comp.model_name}) has no variable "
@@ -228,6 +305,9 @@ def apply_value(comp: ComponentSpec, name: str, text: str, origin: str) -> None:
     if not _settable(var):
         raise UserError(f"{origin}: {comp.name}.{name} has causality {var.causality!r} and "
                         f"variability {var.variability!r}; only parameters and inputs can be set")
+    if declared is not None and declared != var.type:
+        raise UserError(f"{origin}: {comp.name}.{name} is given as ssv:{declared} but the variable is "
+                        f"{var.type} (use ssv:{var.type})")
     comp.values[name] = (parse_value(text, var, origin), origin)
 
 
@@ -316,10 +396,10 @@ def _load_folder(folder: Path, path: Path, ssd_name: str, fmu_dirs: list[Path]) 
     start, stop, step = 0.0, None, None
     de = root.find("ssd:DefaultExperiment", NS)
     if de is not None:
-        start = float(de.get("startTime", 0.0))
-        stop = float(de.get("stopTime")) if de.get("stopTime") is not None else None
+        start = number_attribute(de, "startTime", ssd_name, default=0.0)
+        stop = number_attribute(de, "stopTime", ssd_name)
         for fsa in de.iterfind("ssd:Annotations/ssc:Annotation/osp:Algorithm/osp:FixedStepAlgorithm", NS):
-            step = float(fsa.get("baseStepSize"))
+            step = number_attribute(fsa, "baseStepSize", ssd_name, required=True, positive=True)
 
     components: list[ComponentSpec] = []
     seen: set[str] = set()
@@ -348,7 +428,8 @@ def _load_folder(folder: Path, path: Path, ssd_name: str, fmu_dirs: list[Path]) 
         for b in el.iterfind("ssd:ParameterBindings/ssd:ParameterBinding", NS):
             _apply_binding(comp, b, folder, ssd_name)
         for hint in el.iterfind("ssd:Annotations/ssc:Annotation/osp:StepSizeHint", NS):
-            comp.step_hint = float(hint.get("value"))
+            comp.step_hint = number_attribute(hint, "value", f"{where}: step size hint in {ssd_name}",
+                                              required=True, positive=True)
         components.append(comp)
 
     by_name = {c.name: c for c in components}
@@ -449,8 +530,8 @@ def _apply_binding(comp: ComponentSpec, b, folder: Path, ssd_name: str) -> None:
         for ps in b.iterfind("ssd:ParameterValues/ssv:ParameterSet", NS):
             entries += _parameter_set(ps, ssd_name)
         origin_file = ssd_name
-    for name, _typ, value, line in entries:
-        apply_value(comp, name, value, f"{origin_file} line {line} ({comp.name})")
+    for name, typ, value, line in entries:
+        apply_value(comp, name, value, f"{origin_file} line {line} ({comp.name})", typ)
 
 
 def _check_connection(el, by_name: dict[str, ComponentSpec], ssd_name: str) -> ConnectionSpec:
@@ -486,8 +567,8 @@ def _check_connection(el, by_name: dict[str, ComponentSpec], ssd_name: str) -> C
     factor, offset = 1.0, 0.0
     lt = el.find("ssc:LinearTransformation", NS)
     if lt is not None:
-        factor = float(lt.get("factor", 1.0))
-        offset = float(lt.get("offset", 0.0))
+        factor = number_attribute(lt, "factor", ssd_name, default=1.0)
+        offset = number_attribute(lt, "offset", ssd_name, default=0.0)
     return ConnectionSpec((se, sc), (ee, ec), factor, offset, el.sourceline)
 
 
@@ -497,11 +578,11 @@ def apply_variant(system: SystemSpec, variant: str) -> None:
         have = ", ".join(system.variants) or "none"
         raise UserError(f"{system.path}: no variant {variant!r} (variants: {have})")
     where = f"{system.path}: variants/{ssv.name}"
-    for name, _typ, value, line in read_ssv(ssv, where):
+    for name, typ, value, line in read_ssv(ssv, where):
         comp_name, _, var = name.partition(".")
         if not var:
             raise UserError(f"{where} line {line}: parameter name {name!r} must be component.variable")
-        apply_value(system.component(comp_name), var, value, f"{where} line {line}")
+        apply_value(system.component(comp_name), var, value, f"{where} line {line}", typ)
 
 
 def apply_override(system: SystemSpec, text: str) -> None:
@@ -527,8 +608,9 @@ def check_inputs(system: SystemSpec) -> None:
 
 def check_timing(system: SystemSpec, start: float, stop: float, step: float) -> tuple[int, dict[str, int]]:
     """Number of base steps and the step multiple of each component; UserError if inconsistent."""
-    if not (math.isfinite(start) and math.isfinite(stop) and math.isfinite(step)):
-        raise UserError("start time, stop time and step size must be finite numbers")
+    for what, v in (("start time", start), ("stop time", stop), ("step size", step)):
+        if not math.isfinite(v):
+            raise UserError(f"{what} {v} is not a finite number")
     if step <= 0:
         raise UserError(f"step size must be > 0 (got {step:g})")
     if stop <= start:

@@ -139,7 +139,7 @@ def atomic_savefig(fig, path: str | os.PathLike) -> Path:
     path = Path(path)
     tmp = _atomic_target(path)
     try:
-        fig.savefig(tmp, format=path.suffix.lstrip(".") or "png", dpi=110)
+        fig.savefig(tmp, format=path.suffix.lstrip(".").lower() or "png", dpi=110)
         os.replace(tmp, path)
     except OSError as e:
         tmp.unlink(missing_ok=True)

@@ -50,6 +50,19 @@ class PlotSpec:
     xy: list[tuple[str, str, str]] = field(default_factory=list)
 
 
+def check_plot_path(path: Path) -> None:
+    """UserError (before a run) unless matplotlib can write a file of ``path``'s kind (suffix; none: PNG)."""
+    from matplotlib.backend_bases import FigureCanvasBase
+
+    from aicosim.errors import UserError
+
+    kinds = FigureCanvasBase.get_supported_filetypes()
+    suffix = Path(path).suffix.lstrip(".").lower()
+    if suffix and suffix not in kinds:
+        raise UserError(f"--plot {path}: cannot draw a .{suffix} file (the suffix chooses the format: "
+                        f"{', '.join(sorted(kinds))})")
+
+
 def read_plot_spec(ssd_file: Path) -> PlotSpec | None:
     try:
         root = etree.parse(str(ssd_file)).getroot()
