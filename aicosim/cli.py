@@ -1,16 +1,21 @@
 """The ``aicosim`` command line: build, run, sweep, export, info, validate, list, docs.
 
-Exit codes: 0 success; 2 user error (bad option, file, SSD, parameter); 1 the
-simulation failed (an FMU error, a NaN or Inf) or an internal error (shown
-with a traceback, the only case that shows one); 130 interrupted.
+Exit codes: 0 success; 2 user error (bad option, file, SSD, parameter; also a run
+that cannot fit, refused before it starts); 1 the simulation failed (an FMU error,
+a NaN or Inf) or an internal error (shown with a traceback, the only case that
+shows one); 128 + the signal number when interrupted: 130 SIGINT (Ctrl-C, once or
+repeatedly), 143 SIGTERM, 129 SIGHUP.  An interrupted run stops at a step
+boundary and writes the rows so far; no temporary file is left.
 """
 from __future__ import annotations
 
 import argparse
 import logging
+import math
 import os
 import sys
 import traceback
+from contextlib import contextmanager
 from pathlib import Path
 
 # Before numpy is imported anywhere: one BLAS thread.  The models' matrices are tiny, and
@@ -63,7 +68,7 @@ def resolve_loop(arg: str, build_first: bool = True) -> tuple[Path, list[Path]]:
 
 def cmd_run(args) -> int:
     from aicosim.loading import load_system
-    from aicosim.observing import check_writable, write_csv
+    from aicosim.observing import OutputError, check_writable
     from aicosim.plotting import check_plot_path, plot_result, read_plot_spec
     from aicosim.stepping import Execution
 
@@ -74,83 +79,138 @@ def cmd_run(args) -> int:
         check_writable(Path(args.plot))
         check_plot_path(Path(args.plot))
     real_time = args.real_time
-    with load_system(path, fmu_dirs=fmu_dirs, variant=args.variant, overrides=args.set) as system:
+    if real_time is not None and not (real_time > 0 and math.isfinite(real_time)):
+        raise UserError(f"--real-time factor must be a positive number (got {real_time})")
+    signals = getattr(args, "signals", None) or _Signals()
+    # From here FMU code runs in this process: a signal only sets a flag, polled between chunks of
+    # steps (pythonfmu makes an exception raised inside an FMU's Python code fatal).
+    with signals.deferred() as stop, load_system(path, fmu_dirs=fmu_dirs, variant=args.variant,
+                                                 overrides=args.set) as system:
         ex = Execution(system, algorithm=args.algorithm, start_time=args.start_time,
-                       stop_time=args.stop_time, step_size=args.step_size, record=args.record)
+                       stop_time=args.stop_time, step_size=args.step_size, record=args.record, output=out)
         spec = read_plot_spec(system.ssd_file)
         failure: AicoError | None = None
-        interrupted = False
-        with ex, _GracefulInterrupt() as stop:
+        with ex:
             bar = _progress_bar(ex.n_steps, args.quiet)
             try:
                 ex.advance(progress=bar.update if bar else None, real_time=real_time,
                            interrupted=stop.requested)
-                result = ex.result()
-            except SimulationError as e:
-                failure, result = e, e.result
+                ex.result()                     # the last chunk is checked for NaN/Inf too
+            except (SimulationError, OutputError) as e:
+                failure = e
             except KeyboardInterrupt:
-                interrupted = True
                 try:
-                    result = ex.result()
+                    ex.result()
                 except SimulationError as e:
-                    result = e.result
+                    failure = e
             finally:
                 if bar:
                     bar.close()
-        write_csv(out, result)
-        if args.plot and len(result) > 1:
+            ex.finish_output()                  # the rows so far, renamed into place
+            result = ex.result()                # all rows, or a decimated copy of a long run
+            rows, span = ex.rows, ex.span()
+        interrupted = stop.signum
+        if args.plot and len(result) > 1 and interrupted is None:
             note = None
             if failure is not None:
-                note = f"run stopped at t = {failure.time:g} s: see the console"
-            elif interrupted:
-                note = "run interrupted"
+                note = f"run stopped at t = {getattr(failure, 'time', None) or span[1]:g} s: see the console"
             plot_result(result, Path(args.plot), spec, title=system.name, note=note)
         if ex.real_time is not None:
             print(ex.real_time)
-        span = f"t = {result['time'][0]:g} .. {result['time'][-1]:g} s" if len(result) else "no rows"
+        span_text = f"t = {span[0]:g} .. {span[1]:g} s" if span else "no rows"
         if failure is not None:
-            print(f"aicosim: simulation failed: {failure}", file=sys.stderr)
-            print(f"results so far ({len(result)} rows, {span}) written to {out}", file=sys.stderr)
+            what = "simulation failed" if isinstance(failure, SimulationError) else "error"
+            print(f"aicosim: {what}: {failure}", file=sys.stderr)
+            print(f"results so far ({rows} rows, {span_text}) written to {out}", file=sys.stderr)
             return failure.exit_code
-        if interrupted:
-            print(f"aicosim: interrupted; results so far ({len(result)} rows, {span}) written to {out}",
-                  file=sys.stderr)
-            return 130
+        if interrupted is not None:
+            print(f"aicosim: interrupted ({_signal_name(interrupted)}); results so far ({rows} rows, "
+                  f"{span_text}) written to {out}", file=sys.stderr)
+            return 128 + interrupted
         if not args.quiet:
-            print(f"{system.name}: {len(result)} rows ({span}, {args.algorithm}) written to {out}"
+            print(f"{system.name}: {rows} rows ({span_text}, {args.algorithm}) written to {out}"
                   + (f"; plot {args.plot}" if args.plot else ""))
     return 0
 
 
-class _GracefulInterrupt:
-    """Ctrl-C sets a flag the master polls between chunks; a second Ctrl-C interrupts at once."""
+def _signal_name(signum: int) -> str:
+    import signal
+
+    try:
+        return signal.Signals(signum).name
+    except ValueError:
+        return f"signal {signum}"
+
+
+class _Signals:
+    """SIGINT, SIGTERM and SIGHUP end a command with exit code 128 + signal number (130, 143, 129).
+
+    By default the first of them raises :class:`Interrupted` (a KeyboardInterrupt) where the
+    program is, so that ``finally`` blocks remove temporary files; repeats are ignored, so that a
+    second Ctrl-C cannot interrupt that cleanup.  Inside :meth:`deferred` (while FMU code runs
+    in the process) a signal only records itself: the run polls :meth:`requested` between
+    chunks of steps, stops at a step boundary, writes the rows so far and cleans up.
+    """
+
+    NAMES = ("SIGINT", "SIGTERM", "SIGHUP")
+
+    def __init__(self):
+        self.signum: int | None = None
+        self._defer = 0
+        self._old: dict = {}
 
     def __enter__(self):
         import signal
 
-        self._flag = False
-        self._old = signal.getsignal(signal.SIGINT)
-
-        def handler(signum, frame):
-            if self._flag:
-                raise KeyboardInterrupt
-            self._flag = True
-
-        try:
-            signal.signal(signal.SIGINT, handler)
-            self._installed = True
-        except ValueError:       # not in the main thread
-            self._installed = False
+        for name in self.NAMES:
+            sig = getattr(signal, name, None)
+            if sig is None:
+                continue
+            try:
+                self._old[sig] = signal.signal(sig, self._handler)
+            except ValueError:          # not in the main thread: leave the signals alone
+                break
         return self
-
-    def requested(self) -> bool:
-        return self._flag
 
     def __exit__(self, *exc):
         import signal
 
-        if self._installed:
-            signal.signal(signal.SIGINT, self._old)
+        for sig, old in self._old.items():
+            signal.signal(sig, old)
+        self._old = {}
+
+    def _handler(self, signum, frame):
+        if self.signum is not None:
+            return
+        self.signum = signum
+        if not self._defer:
+            raise Interrupted(signum)
+
+    def requested(self) -> bool:
+        return self.signum is not None
+
+    @contextmanager
+    def deferred(self):
+        if not self._old:               # used without being entered (the Python API): enter now
+            with self:
+                with self.deferred() as s:
+                    yield s
+            return
+        if self.signum is not None:     # arrived before: stop now, nothing started yet
+            raise Interrupted(self.signum)
+        self._defer += 1
+        try:
+            yield self
+        finally:
+            self._defer -= 1
+
+
+class Interrupted(KeyboardInterrupt):
+    """A SIGINT, SIGTERM or SIGHUP; the command exits with 128 + ``signum``."""
+
+    def __init__(self, signum: int):
+        super().__init__(signum)
+        self.signum = signum
 
 
 def _progress_bar(total: int, quiet: bool):
@@ -390,9 +450,11 @@ def cmd_sweep(args) -> int:
     t0 = __import__("time").perf_counter()
     try:
         runs, rows, raw = sweep(spec, out, workers=args.workers, scheduler=args.scheduler, progress=not args.quiet)
-    except KeyboardInterrupt:
-        print(f"aicosim: sweep interrupted; the finished rows are in {out}", file=sys.stderr)
-        return 130
+    except KeyboardInterrupt as e:
+        signum = getattr(e, "signum", 2)
+        print(f"aicosim: sweep interrupted ({_signal_name(signum)}); the finished rows are in {out}",
+              file=sys.stderr)
+        return 128 + signum
     wall = __import__("time").perf_counter() - t0
     table = summarise(spec, runs, raw)
     print(format_summary(spec, table))
@@ -493,14 +555,18 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     logging.basicConfig(level=logging.INFO if args.verbose else logging.WARNING,
                         format="%(name)s: %(message)s", stream=sys.stderr)
+    signals = _Signals()
+    args.signals = signals
     try:
-        return args.func(args)
+        with signals:
+            return args.func(args)
     except AicoError as e:
         print(f"aicosim: error: {e}", file=sys.stderr)
         return e.exit_code
-    except KeyboardInterrupt:
-        print("aicosim: interrupted", file=sys.stderr)
-        return 130
+    except KeyboardInterrupt as e:
+        signum = getattr(e, "signum", 2)
+        print(f"aicosim: interrupted ({_signal_name(signum)})", file=sys.stderr)
+        return 128 + signum
     except Exception:  # noqa: BLE001 - internal error: show everything
         traceback.print_exc()
         print("aicosim: internal error (the traceback above is a bug; please report it)", file=sys.stderr)

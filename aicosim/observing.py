@@ -13,6 +13,14 @@ Results are a structured numpy array like fmpy's: ``time`` first, then one
 the FMI cross-check CSV format that ``fmpy.util.read_csv`` reads back, to a
 temporary file that is renamed when complete, so an interrupted write never
 leaves a half-written file under the final name.
+
+Long runs stream instead (the command line always does): a :class:`CsvStream`
+given to the recorder writes every checked chunk to the temporary file at
+once, in exactly the text :func:`write_csv` would write, and the recorder
+keeps only a decimated copy (at most :data:`KEEP_ROWS` rows, every 2**k-th
+row) for plots, so memory does not grow with the length of the run.
+:meth:`CsvStream.finish` renames the file when the run ends, failed or
+interrupted included (the rows so far); :meth:`CsvStream.abort` removes it.
 """
 from __future__ import annotations
 
@@ -23,14 +31,28 @@ import numpy as np
 
 from aicosim.errors import UserError
 
+
+class OutputError(UserError):
+    """The output file could not be written while a run streamed to it (disk full, quota)."""
+
+
 CHUNK = 512
+#: rows of the decimated copy a streaming recorder keeps for plots
+KEEP_ROWS = 8192
 
 
 class Recorder:
-    """Records chosen bus columns at every macro step."""
+    """Records chosen bus columns at every macro step.
+
+    Without ``stream`` every row is kept in memory (:meth:`result` returns them
+    all).  With a :class:`CsvStream` every checked chunk is written to it and
+    only a decimated copy stays in memory: :meth:`result` then returns every
+    ``stride``-th row (``stride`` a power of two, so that at most
+    :data:`KEEP_ROWS` rows are kept) and the last row.
+    """
 
     def __init__(self, names: list[str], columns: list[int], bus_np: np.ndarray, expected_rows: int,
-                 check_columns: np.ndarray | None = None):
+                 check_columns: np.ndarray | None = None, stream: "CsvStream | None" = None):
         self.names = names
         self.columns = np.asarray(columns, dtype=np.intp)
         self.bus = bus_np
@@ -40,7 +62,11 @@ class Recorder:
         self.chunk = np.empty((CHUNK, self.width))
         self.ticks = np.empty(CHUNK, dtype=np.int64)
         self.fill = 0
-        cap = max(1, expected_rows)
+        self.stream = stream
+        self.stride = 1
+        self.kept = 0                   # rows in data (all rows without a stream)
+        self._last: tuple[int, np.ndarray] | None = None
+        cap = max(1, expected_rows) if stream is None else KEEP_ROWS + CHUNK
         self.data = np.empty((cap, len(columns)))
         self.data_ticks = np.empty(cap, dtype=np.int64)
         self.rows = 0
@@ -71,6 +97,11 @@ class Recorder:
             c = int(np.nonzero(~finite[r])[0][0])
             bad = (int(self.ticks[r]), c, float(block[r, c]))
             n = r
+        if self.stream is not None:
+            self.fill = 0
+            if n:
+                self._stream(block[:n], self.ticks[:n])
+            return bad
         need = self.rows + n
         if need > self.data.shape[0]:
             grow = max(need, 2 * self.data.shape[0])
@@ -82,19 +113,146 @@ class Recorder:
             else:
                 np.take(block[:n], self.columns, axis=1, out=self.data[self.rows:need])
             self.data_ticks[self.rows:need] = self.ticks[:n]
-        self.rows = need
+        self.rows = self.kept = need
         self.fill = 0
         return bad
+
+    def _stream(self, block: np.ndarray, ticks: np.ndarray) -> None:
+        values = block if self.all_columns else block[:, self.columns]
+        self.stream.write(ticks, values)
+        # the decimated copy: rows whose global index is a multiple of the stride
+        first = (-self.rows) % self.stride
+        sel = slice(first, None, self.stride)
+        k = len(range(first, len(ticks), self.stride))
+        self.data[self.kept:self.kept + k] = values[sel]
+        self.data_ticks[self.kept:self.kept + k] = ticks[sel]
+        self.kept += k
+        while self.kept > KEEP_ROWS:
+            half = (self.kept + 1) // 2
+            self.data[:half] = self.data[:self.kept:2]
+            self.data_ticks[:half] = self.data_ticks[:self.kept:2]
+            self.kept, self.stride = half, 2 * self.stride
+        self._last = (int(ticks[-1]), values[-1].copy())
+        self.rows += len(ticks)
+
+    def mark(self):
+        """Flush, then a position to :meth:`truncate` back to; returns ``(mark, non-finite or None)``."""
+        bad = self.flush()
+        return (self.rows, self.stream.tell() if self.stream is not None else None), bad
+
+    def truncate(self, mark) -> None:
+        """Drop the rows recorded after :meth:`mark` (a rollback)."""
+        rows, pos = mark
+        self.fill = 0
+        if self.stream is not None:
+            self.stream.truncate(pos)
+            self.kept = min(self.kept, -(-rows // self.stride))
+            self._last = None
+        else:
+            self.kept = min(self.kept, rows)
+        self.rows = min(self.rows, rows)
 
     def result(self, t0, hn, den: float = 1.0) -> np.ndarray:
         """The rows so far; the time of tick k is ``(t0 + k*hn) / den`` (see stepping's clock)."""
         dtype = [("time", np.float64)] + [(n, np.float64) for n in self.names]
-        out = np.empty(self.rows, dtype=dtype)
-        ticks = self.data_ticks[:self.rows]
-        out["time"] = (t0 + ticks * hn) / den if den != 1.0 else t0 + ticks * hn
+        kept = self.kept
+        last = self._last is not None and (kept == 0 or self._last[0] != self.data_ticks[kept - 1])
+        out = np.empty(kept + last, dtype=dtype)
+        ticks = self.data_ticks[:kept]
+        if last:
+            ticks = np.append(ticks, self._last[0])
+        out["time"] = times(ticks, t0, hn, den)
         for j, n in enumerate(self.names):
-            out[n] = self.data[:self.rows, j]
+            out[n][:kept] = self.data[:kept, j]
+            if last:
+                out[n][kept] = self._last[1][j]
         return out
+
+
+def times(ticks: np.ndarray, t0, hn, den: float = 1.0) -> np.ndarray:
+    """Times of ticks (int64 array): ``(t0 + k*hn) / den`` (see stepping's clock)."""
+    return (t0 + ticks * hn) / den if den != 1.0 else t0 + ticks * hn
+
+
+class CsvStream:
+    """Rows written as they come to a temporary file next to ``path``, renamed when the run ends.
+
+    The text is what :func:`write_csv` writes for the same result (same header, ``%.17g``).
+    A write that fails (disk full) truncates the file to the rows written completely before
+    and raises :class:`OutputError`; :meth:`finish` still renames those rows into place.
+    """
+
+    def __init__(self, path: str | os.PathLike, names: list[str], t0, hn, den: float = 1.0):
+        self.path = Path(path)
+        self.tmp = _atomic_target(self.path)
+        self.t0, self.hn, self.den = t0, hn, den
+        self._line = ",".join(["%.17g"] * (len(names) + 1)) + "\n"
+        self.rows = 0
+        self.failed: OSError | None = None
+        try:
+            self.f = open(self.tmp, "w")
+            self.f.write(",".join(f'"{n}"' for n in ["time", *names]) + "\n")
+            self.f.flush()
+        except OSError as e:
+            self.tmp.unlink(missing_ok=True)
+            raise UserError(f"cannot write {self.path}: {e}") from e
+        self.good = self.f.tell()
+
+    def write(self, ticks: np.ndarray, values: np.ndarray) -> None:
+        if self.failed is not None:
+            return
+        cols = np.column_stack([times(ticks, self.t0, self.hn, self.den), values])
+        # np.savetxt's text (row by row: "%.17g" joined by ",") with one formatting operation per chunk
+        text = (self._line * len(cols)) % tuple(cols.ravel().tolist())
+        try:
+            self.f.write(text)
+            self.f.flush()
+        except OSError as e:
+            self.failed = e
+            try:
+                os.ftruncate(self.f.fileno(), self.good)
+            except OSError:
+                pass
+            raise OutputError(f"cannot write {self.path}: {e} (after {self.rows} rows)") from e
+        self.good = self.f.tell()
+        self.rows += len(ticks)
+
+    def tell(self) -> int:
+        return self.good
+
+    def truncate(self, pos: int) -> None:
+        self.f.flush()
+        self.f.seek(pos)
+        self.f.truncate()
+        self.good = pos
+
+    def finish(self) -> Path:
+        """Close and rename into place (the rows written so far)."""
+        try:
+            if self.failed is None:
+                self.f.flush()
+            else:
+                self.f.seek(self.good)
+                self.f.truncate()
+        except OSError:
+            pass
+        try:
+            self.f.close()
+        except OSError:
+            pass
+        try:
+            os.replace(self.tmp, self.path)
+        except OSError as e:
+            self.abort()
+            raise UserError(f"cannot write {self.path}: {e}") from e
+        return self.path
+
+    def abort(self) -> None:
+        try:
+            self.f.close()
+        except OSError:
+            pass
+        self.tmp.unlink(missing_ok=True)
 
 
 def _atomic_target(path: Path) -> Path:

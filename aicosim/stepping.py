@@ -55,6 +55,7 @@ from __future__ import annotations
 
 import ctypes
 import math
+import os
 import shutil
 import tempfile
 import time as _time
@@ -67,10 +68,28 @@ import numpy as np
 from aicosim.errors import SimulationError, UserError
 from aicosim.fmi import FMUCallFailed, Instance, LogSink, vr_array
 from aicosim.loading import SystemSpec, check_timing, match_variables
-from aicosim.observing import Recorder
+from aicosim.observing import CsvStream, Recorder
 from aicosim.ordering import feedthrough_outputs, gauss_seidel_order, is_state_connection
 
 ALGORITHMS = ("gauss-seidel", "jacobi")
+#: a deliberately low estimate of the CSV text per value ("%.17g" prints 18 to 24 characters for
+#: most doubles), so that only runs that surely cannot fit on the disk are refused up front
+MIN_CSV_BYTES_PER_VALUE = 8
+
+
+def available_memory() -> int | None:
+    """Bytes of memory available to a new allocation (Linux MemAvailable), or None if unknown."""
+    try:
+        with open("/proc/meminfo") as f:
+            for line in f:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) * 1024
+    except (OSError, ValueError, IndexError):
+        pass
+    try:
+        return os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
+    except (ValueError, OSError, AttributeError):
+        return None
 #: how time is counted (see Execution): integer ns like libcosim, float k*h like fmpy, float sum like ecos
 CLOCKS = ("nanoseconds", "float", "accumulate")
 
@@ -122,13 +141,19 @@ class Snapshot:
 class Execution:
     """A co-simulation of one system: instantiate, initialise, step, observe, terminate.
 
-    Use as a context manager or call :meth:`close`.
+    Use as a context manager or call :meth:`close`.  With ``output`` (a CSV
+    path) the rows are streamed to a temporary file next to it as they are
+    recorded, and :meth:`finish_output` renames it into place (memory stays
+    flat; :meth:`result` then holds a decimated copy for plots); without, every
+    row is kept in memory.  A run whose rows cannot fit (memory, or free disk
+    space for the output, estimated before starting) is refused with a
+    :class:`~aicosim.errors.UserError`.
     """
 
     def __init__(self, system: SystemSpec, *, algorithm: str = "gauss-seidel",
                  start_time: float | None = None, stop_time: float | None = None,
                  step_size: float | None = None, record: list[str] | None = None, slow_outputs: str = "end",
-                 clock: str = "nanoseconds"):
+                 clock: str = "nanoseconds", output: str | os.PathLike | None = None):
         if slow_outputs not in ("end", "start"):
             raise UserError(f"slow_outputs must be 'end' or 'start' (got {slow_outputs!r})")
         if clock not in CLOCKS:
@@ -169,8 +194,9 @@ class Execution:
         self.sink = LogSink()
         self._initialized = False
         self.real_time: RealTimeReport | None = None
+        self.stream: CsvStream | None = None
         try:
-            self._layout(record)
+            self._layout(record, output)
             unzipped: dict = {}
             for c in system.components:
                 try:
@@ -185,7 +211,7 @@ class Execution:
             raise
 
     # ------------------------------------------------------------- layout
-    def _layout(self, record: list[str] | None) -> None:
+    def _layout(self, record: list[str] | None, output=None) -> None:
         sys_ = self.system
         if record:
             rec_pairs = match_variables(sys_, record)
@@ -217,9 +243,35 @@ class Execution:
         self.bus = (c_double * max(pos, 1))()
         self.bus_np = np.frombuffer(self.bus, dtype=np.float64)[:pos]
         self.record_names = [f"{c}.{v}" for c, v in rec_pairs]
+        self._check_capacity(output)
+        if output is not None:
+            self.stream = CsvStream(output, self.record_names, self._t0, self._hn, self._den)
         self.recorder = Recorder(self.record_names, [index[p] for p in rec_pairs], self.bus_np,
-                                 self.n_steps + 1)
+                                 self.n_steps + 1, stream=self.stream)
         self._names_of_column = {i: f"{c}.{v}" for (c, v), i in index.items()}
+
+    def _check_capacity(self, output) -> None:
+        """Refuse a run whose recorded rows cannot fit, before it starts (never a MemoryError later)."""
+        rows, cols = self.n_steps + 1, len(self.record_names) + 1
+        span = (f"{rows} rows x {cols} columns ({self.start:g} .. {self.stop:g} s in steps of {self.h:g} s)")
+        if output is None:
+            need = 2 * 8 * rows * cols           # the recorded rows and the result array made from them
+            avail = available_memory()
+            if avail is not None and need > avail:
+                raise UserError(f"{self.system.ssd}: this run records {span} in memory, about {need / 2**30:.3g} "
+                                f"GiB, more than the {avail / 2**30:.3g} GiB available; record fewer variables, "
+                                "shorten the run, or write the rows to a file as they come (aicosim run streams them)")
+            return
+        parent = Path(output).parent if str(Path(output).parent) else Path(".")
+        try:
+            free = shutil.disk_usage(parent).free
+        except OSError:
+            return
+        need = MIN_CSV_BYTES_PER_VALUE * rows * cols
+        if need > free:
+            raise UserError(f"cannot write {output}: this run writes {span}, at least {need / 2**30:.3g} GiB "
+                            f"of CSV, and {parent} has {free / 2**30:.3g} GiB free; record fewer variables "
+                            "(--record) or shorten the run")
 
     def _ptr(self, offset: int):
         return ctypes.cast(ctypes.addressof(self.bus) + 8 * offset, POINTER(c_double))
@@ -352,6 +404,8 @@ class Execution:
         boundary (the CLI turns Ctrl-C into this, so that the interrupt never
         lands inside an FMU's Python code, where pythonfmu would make it fatal).
         """
+        if interrupted is not None and interrupted():
+            raise KeyboardInterrupt
         if not self._initialized:
             self.initialize()
         end = self.n_steps if ticks is None else min(self.n_steps, self.tick + int(ticks))
@@ -522,7 +576,12 @@ class Execution:
     # ------------------------------------------------------------ rollback
     def save(self) -> Snapshot:
         """Save the state of every FMU, the bus and the time (for rollback)."""
-        rows_before = self.recorder.rows + self.recorder.fill
+        if self.recorder.stream is not None:
+            rows_before, bad = self.recorder.mark()
+            if bad is not None:
+                raise self._nonfinite(bad)
+        else:
+            rows_before = self.recorder.rows + self.recorder.fill
         try:
             states = {n: inst.get_state() for n, inst in self.instances.items()}
         except FMUCallFailed as e:
@@ -537,8 +596,11 @@ class Execution:
         except FMUCallFailed as e:
             raise SimulationError(f"cannot restore state: {e}") from None
         self.bus_np[:] = snap.bus
-        self.recorder.flush()
-        self.recorder.rows = min(self.recorder.rows, snap.rows)
+        if self.recorder.stream is not None:
+            self.recorder.truncate(snap.rows)
+        else:
+            self.recorder.flush()
+            self.recorder.rows = self.recorder.kept = min(self.recorder.rows, snap.rows)
         self.tick = snap.tick
 
     def free(self, snap: Snapshot) -> None:
@@ -556,10 +618,32 @@ class Execution:
             raise self._nonfinite(bad)
         return self.recorder.result(self._t0, self._hn, self._den)
 
+    @property
+    def rows(self) -> int:
+        """Rows recorded so far (checked and kept or written)."""
+        return self.recorder.rows
+
+    def span(self) -> tuple[float, float] | None:
+        """Times of the first and the last recorded row, or None."""
+        res = self.recorder.result(self._t0, self._hn, self._den)
+        return (float(res["time"][0]), float(res["time"][-1])) if len(res) else None
+
+    def finish_output(self) -> Path | None:
+        """Rename the streamed CSV into place with the rows recorded so far (non-finite rows never)."""
+        if self.stream is None:
+            return None
+        self.recorder.flush()
+        stream, self.stream = self.stream, None
+        return stream.finish()
+
     def messages(self) -> list[tuple[str, int, str, str]]:
         return list(self.sink.messages)
 
     def close(self) -> None:
+        """Terminate and free every instance, remove the unpacked FMUs and an unfinished output file."""
+        if getattr(self, "stream", None) is not None:
+            self.stream.abort()
+            self.stream = None
         for inst in getattr(self, "instances", {}).values():
             inst.terminate()
         self.instances = {}
