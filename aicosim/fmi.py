@@ -249,4 +249,5 @@ def vr_array(vrs: list[int]):
     return (c_uint * len(vrs))(*vrs)
 
 
-__all__ = ["Instance", "LogSink", "FMUCallFailed", "InstantiationFailed", "clean_messages", "vr_array", "exit_process", "c_double", "c_int"]
+__all__ = ["Instance", "LogSink", "FMUCallFailed", "InstantiationFailed", "clean_messages", "vr_array", "exit_process",
+           "c_double", "c_int"]

@@ -113,7 +113,8 @@ def test_bad_step_size_hints(capsys, loop_dir, private_tmp, hint, message):
     text = text.replace('<osp:StepSizeHint value="0.02"/>', f'<osp:StepSizeHint value="{hint}"/>')
     folder = loop_dir("v", [RAMP], [], text=text)
     code, err, out = run(capsys, folder)
-    check_refused(code, err, out, private_tmp, "component 'ramp'", f"line {line_of(text, 'StepSizeHint')}", message)
+    check_refused(code, err, out, private_tmp, "component 'ramp'", f"line {line_of(text, 'StepSizeHint')}",
+                  message)
 
 
 def test_bad_linear_transformation(capsys, loop_dir, private_tmp):
