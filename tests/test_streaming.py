@@ -36,12 +36,13 @@ def long_loop(loop_dir):
 
 
 def test_streamed_csv_is_the_text_write_csv_writes(long_loop, tmp_path, capsys, private_tmp):
-    streamed, whole = tmp_path / "streamed.csv", tmp_path / "whole.csv"
-    assert main(["run", str(long_loop), "-o", str(streamed), "-q"]) == 0
+    streamed, whole, png = tmp_path / "streamed.csv", tmp_path / "whole.csv", tmp_path / "p.png"
+    assert main(["run", str(long_loop), "-o", str(streamed), "-q", "--plot", str(png)]) == 0
     write_csv(whole, simulate(long_loop))
     assert streamed.read_bytes() == whole.read_bytes()
     assert len(read_csv(str(streamed))) == 20_001
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["long", "streamed.csv", "tmp", "whole.csv"]
+    assert png.read_bytes()[:4] == b"\x89PNG" and png.stat().st_size > 10_000      # drawn from the decimated copy
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["long", "p.png", "streamed.csv", "tmp", "whole.csv"]
     assert list(private_tmp.iterdir()) == []
 
 
@@ -75,6 +76,18 @@ def test_decimated_copy_holds_every_stride_th_row_and_the_last(long_loop, tmp_pa
     idx = np.r_[np.arange(0, len(full), stride), len(full) - 1]
     idx = np.unique(idx)
     assert kept.tobytes() == full[idx].tobytes()
+
+
+def test_what_a_streaming_run_holds_does_not_grow_with_its_length(long_loop, tmp_path):
+    sizes = []
+    with load_system(long_loop) as system:
+        for stop in (20.0, 2e4):            # 2e4 and 2e7 steps: the buffers are allocated up front
+            with Execution(system, stop_time=stop, output=tmp_path / "o.csv") as ex:
+                rec = ex.recorder
+                sizes.append(rec.data.nbytes + rec.data_ticks.nbytes + rec.chunk.nbytes)
+    # kept copy: 3 columns + ticks; chunk: the 3 bus values of 512 steps
+    assert sizes[0] == sizes[1] == (KEEP_ROWS + 512) * 8 * (3 + 1) + 512 * 8 * 3
+    assert not (tmp_path / "o.csv").exists() and not list(tmp_path.glob(".o.csv.*"))
 
 
 def test_rollback_truncates_the_streamed_file(test_build, tmp_path):
