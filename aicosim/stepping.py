@@ -179,7 +179,10 @@ class Execution:
         # FMU sees bit-identical times and step sizes in both masters; otherwise, and with
         # clock="float", start + k*h (fmpy's and its container FMU's).
         h_ns, t0_ns = round(self.h * 1e9), round(self.start * 1e9)
-        if clock == "nanoseconds" and h_ns > 0 and h_ns / 1e9 == self.h and t0_ns / 1e9 == self.start:
+        # ... and while every tick's time in ns fits the int64 arithmetic of the recorded times
+        last_ns = abs(t0_ns) + (self.n_steps + max(self.multiples.values(), default=1)) * h_ns
+        if (clock == "nanoseconds" and h_ns > 0 and h_ns / 1e9 == self.h and t0_ns / 1e9 == self.start
+                and last_ns < 2**63):
             self._t0, self._hn, self._den = t0_ns, h_ns, 1e9
         else:
             self._t0, self._hn, self._den = self.start, self.h, 1.0

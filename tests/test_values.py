@@ -8,6 +8,7 @@ import zipfile
 from pathlib import Path
 from types import SimpleNamespace
 
+import numpy as np
 import pytest
 
 from aicosim.cli import main
@@ -230,3 +231,14 @@ def test_bad_sweep_values_are_refused_before_any_run(test_build, capsys, tmp_pat
     err = capsys.readouterr().err
     assert code == 2 and message in err and "Traceback" not in err, err
     assert not out.exists() and list(private_tmp.iterdir()) == []
+
+
+def test_times_beyond_int64_nanoseconds_are_not_wrapped(loop_dir, private_tmp):
+    # 1e6 s steps up to 2e10 s: 2e19 ns does not fit int64; the times must still be k * h
+    from aicosim.stepping import simulate
+
+    folder = loop_dir("v", [RAMP], [])
+    r = simulate(folder, step_size=1e6, stop_time=2e10)
+    assert len(r) == 20_001
+    np.testing.assert_array_equal(r["time"], np.arange(20_001) * 1e6)
+    np.testing.assert_allclose(r["ramp.y"], r["time"], rtol=1e-15)
