@@ -445,6 +445,7 @@ def cmd_sweep(args) -> int:
             comp, _, var = col.partition(".")
             if var not in system.component(comp).variables:
                 raise UserError(f"metric signal {col!r}: component {comp!r} has no variable {var!r}")
+        _check_sweep_memory(system, args, len({c for p in pairs for c in p}))
     print(f"sweep of {system.name}: {len(runs)} runs ({len(runs) // max(1, args.seeds or 1)} grid points"
           f"{f' x {args.seeds} seeds' if args.seeds else ''}) -> {out}")
     t0 = __import__("time").perf_counter()
@@ -464,6 +465,25 @@ def cmd_sweep(args) -> int:
         plot_sweep(spec, table, Path(args.plot), title=f"{system.name}: sweep", raw=raw)
         print(f"plot {args.plot}")
     return 0
+
+
+def _check_sweep_memory(system, args, n_signals: int) -> None:
+    """Each local worker keeps its run's metric signals in memory: refuse, before starting, what cannot fit."""
+    from aicosim.loading import check_timing
+    from aicosim.stepping import available_memory
+
+    stop = system.stop_time if args.stop_time is None else args.stop_time
+    step = system.step_size if args.step_size is None else args.step_size
+    if stop is None or step is None or args.scheduler:
+        return                                  # the run reports it; an external cluster has its own memory
+    steps, _ = check_timing(system, system.start_time, stop, step)
+    workers = args.workers or os.cpu_count() or 1
+    need = 2 * 8 * (steps + 1) * (n_signals + 1) * workers
+    avail = available_memory()
+    if avail is not None and need > avail:
+        raise UserError(f"sweep of {system.name}: each run keeps {steps + 1} rows x {n_signals + 1} columns in "
+                        f"memory; {workers} workers need about {need / 2**30:.3g} GiB, more than the "
+                        f"{avail / 2**30:.3g} GiB available; use fewer --workers or shorter runs")
 
 
 # --------------------------------------------------------------------- main

@@ -167,3 +167,17 @@ def test_a_run_too_large_for_the_disk_is_refused_with_exit_2(long_loop, tmp_path
     assert "GiB free" in err
     assert not out.exists() and sorted(p.name for p in tmp_path.iterdir()) == ["long", "tmp"]
     assert list(private_tmp.iterdir()) == []
+
+
+def test_a_sweep_whose_runs_cannot_fit_in_memory_is_refused_before_starting(test_build, tmp_path, capsys,
+                                                                            private_tmp):
+    avail = available_memory()
+    steps = avail // (16 * 3) // 1000 * 1000        # 2 signals + time, 2 workers: twice what fits
+    out = tmp_path / "s.csv"
+    code = main(["sweep", str(test_build.ssps["walk"]), "--reference", "ramp.y", "--output-signal", "walk.x[1]",
+                 "--vary", "walk.sigma=0.1,0.2", "--workers", "2", "--stop-time", repr(steps * 0.01),
+                 "-o", str(out)])
+    err = capsys.readouterr().err
+    assert code == 2 and "Traceback" not in err, err
+    assert f"each run keeps {steps + 1} rows x 3 columns in memory; 2 workers need about" in err, err
+    assert not out.exists() and list(private_tmp.iterdir()) == []
