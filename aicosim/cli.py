@@ -13,6 +13,7 @@ import argparse
 import logging
 import math
 import os
+import signal
 import sys
 import traceback
 from contextlib import contextmanager
@@ -110,10 +111,13 @@ def cmd_run(args) -> int:
             result = ex.result()                # all rows, or a decimated copy of a long run
             rows, span = ex.rows, ex.span()
         interrupted = stop.signum
-        if args.plot and len(result) > 1 and interrupted is None:
+        # after SIGTERM or SIGHUP the process is expected to end promptly: no plot
+        if args.plot and len(result) > 1 and interrupted in (None, signal.SIGINT):
             note = None
             if failure is not None:
                 note = f"run stopped at t = {getattr(failure, 'time', None) or span[1]:g} s: see the console"
+            elif interrupted is not None:
+                note = "run interrupted"
             plot_result(result, Path(args.plot), spec, title=system.name, note=note)
         if ex.real_time is not None:
             print(ex.real_time)
@@ -134,8 +138,6 @@ def cmd_run(args) -> int:
 
 
 def _signal_name(signum: int) -> str:
-    import signal
-
     try:
         return signal.Signals(signum).name
     except ValueError:
@@ -160,8 +162,6 @@ class _Signals:
         self._old: dict = {}
 
     def __enter__(self):
-        import signal
-
         for name in self.NAMES:
             sig = getattr(signal, name, None)
             if sig is None:
@@ -173,8 +173,6 @@ class _Signals:
         return self
 
     def __exit__(self, *exc):
-        import signal
-
         for sig, old in self._old.items():
             signal.signal(sig, old)
         self._old = {}

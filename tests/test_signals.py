@@ -34,8 +34,9 @@ def test_signal_stops_the_run_keeps_the_rows_and_leaves_nothing(loop_dir, tmp_pa
     tmp.mkdir()
     csv = out_dir / "long.csv"
     env = dict(os.environ, PYTHONUNBUFFERED="1", TMPDIR=str(tmp))
-    proc = subprocess.Popen([sys.executable, "-m", "aicosim.cli", "run", str(folder), "-o", str(csv), "-q"],
-                            cwd=tmp_path, stderr=subprocess.PIPE, text=True, env=env)
+    png = tmp_path / "long.png"
+    proc = subprocess.Popen([sys.executable, "-m", "aicosim.cli", "run", str(folder), "-o", str(csv), "-q",
+                             "--plot", str(png)], cwd=tmp_path, stderr=subprocess.PIPE, text=True, env=env)
     deadline = time.monotonic() + 60
     # wait until rows are being written (the FMUs are instantiated and stepping)
     while not any(p.stat().st_size > 100_000 for p in out_dir.glob(".long.csv.*.part")):
@@ -55,6 +56,9 @@ def test_signal_stops_the_run_keeps_the_rows_and_leaves_nothing(loop_dir, tmp_pa
     assert f"results so far ({len(r)} rows" in err
     assert [p.name for p in out_dir.iterdir()] == ["long.csv"]
     assert list(tmp.iterdir()) == []
+    # Ctrl-C still draws the rows so far; after SIGTERM or SIGHUP the process ends without a plot
+    assert png.exists() == (sig == signal.SIGINT)
+    assert not list(tmp_path.glob(".long.png.*"))
 
 
 @pytest.fixture
