@@ -160,8 +160,10 @@ class _Signals:
         self.signum: int | None = None
         self._defer = 0
         self._old: dict = {}
+        self._entered = False
 
     def __enter__(self):
+        self._entered = True
         for name in self.NAMES:
             sig = getattr(signal, name, None)
             if sig is None:
@@ -176,6 +178,7 @@ class _Signals:
         for sig, old in self._old.items():
             signal.signal(sig, old)
         self._old = {}
+        self._entered = False
 
     def _handler(self, signum, frame):
         if self.signum is not None:
@@ -189,18 +192,20 @@ class _Signals:
 
     @contextmanager
     def deferred(self):
-        if not self._old:               # used without being entered (the Python API): enter now
-            with self:
-                with self.deferred() as s:
-                    yield s
-            return
-        if self.signum is not None:     # arrived before: stop now, nothing started yet
-            raise Interrupted(self.signum)
-        self._defer += 1
+        enter = not self._entered       # used without being entered (cmd_run called directly): enter now
+        if enter:
+            self.__enter__()
         try:
-            yield self
+            if self.signum is not None:     # arrived before: stop now, nothing started yet
+                raise Interrupted(self.signum)
+            self._defer += 1
+            try:
+                yield self
+            finally:
+                self._defer -= 1
         finally:
-            self._defer -= 1
+            if enter:
+                self.__exit__()
 
 
 class Interrupted(KeyboardInterrupt):

@@ -615,7 +615,11 @@ class Execution:
 
     # ------------------------------------------------------------- results
     def result(self) -> np.ndarray:
-        """The recorded rows so far (structured array: time, component.variable...)."""
+        """The recorded rows so far (structured array: time, component.variable...).
+
+        With ``output`` (streaming) a decimated copy: every ``recorder.stride``-th row and the
+        last; every row is in the file.
+        """
         bad = self.recorder.flush()
         if bad is not None:
             raise self._nonfinite(bad)

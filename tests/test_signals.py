@@ -107,3 +107,19 @@ def test_ctrl_c_while_the_finished_run_is_written_keeps_the_whole_file(loop_dir,
     assert len(read_csv(str(out))) == 101
     assert sorted(p.name for p in tmp_path.iterdir()) == ["l", "o.csv", "tmp"]
     assert list(private_tmp.iterdir()) == []
+
+
+def test_a_run_in_another_thread_leaves_the_signals_alone(loop_dir, tmp_path, private_tmp):
+    # signal handlers can only be installed in the main thread: the run must work without them
+    import threading
+
+    folder = loop_dir("l", [RAMP, GAIN], [("ramp.y", "gain.u")])
+    before = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)}
+    codes = []
+    t = threading.Thread(target=lambda: codes.append(main(["run", str(folder), "-o", str(tmp_path / "t.csv"),
+                                                           "-q"])))
+    t.start()
+    t.join(60)
+    assert codes == [0]
+    assert len(read_csv(str(tmp_path / "t.csv"))) == 101
+    assert {s: signal.getsignal(s) for s in before} == before
