@@ -13,6 +13,14 @@ Results are a structured numpy array like fmpy's: ``time`` first, then one
 the FMI cross-check CSV format that ``fmpy.util.read_csv`` reads back, to a
 temporary file that is renamed when complete, so an interrupted write never
 leaves a half-written file under the final name.
+
+Long runs stream instead (the command line always does): a :class:`CsvStream`
+given to the recorder writes every checked chunk to the temporary file at
+once, in exactly the text :func:`write_csv` would write, and the recorder
+keeps only a decimated copy (at most :data:`KEEP_ROWS` rows, every 2**k-th
+row) for plots, so memory does not grow with the length of the run.
+:meth:`CsvStream.finish` renames the file when the run ends, failed or
+interrupted included (the rows so far); :meth:`CsvStream.abort` removes it.
 """
 from __future__ import annotations
 
@@ -23,11 +31,24 @@ import numpy as np
 
 from aicosim.errors import UserError
 
+
+class OutputError(UserError):
+    """The output file could not be written while a run streamed to it (disk full, quota)."""
+
+
 CHUNK = 512
+#: rows of the decimated copy a streaming recorder keeps for plots
+KEEP_ROWS = 8192
 
 
 class Recorder:
     """Records chosen bus columns at every macro step.
+
+    Without ``stream`` every row is kept in memory (:meth:`result` returns them
+    all).  With a :class:`CsvStream` every checked chunk is written to it and
+    only a decimated copy stays in memory: :meth:`result` then returns every
+    ``stride``-th row (``stride`` a power of two, so that at most
+    :data:`KEEP_ROWS` rows are kept) and the last row.
 
     ``every = n`` keeps only the rows of ticks that are multiples of ``n``
     (``--record-every``): the full recording's rows ``0, n, 2n, ...``, with
@@ -35,7 +56,8 @@ class Recorder:
     """
 
     def __init__(self, names: list[str], columns: list[int], bus_np: np.ndarray, expected_rows: int,
-                 check_columns: np.ndarray | None = None, every: int = 1):
+                 check_columns: np.ndarray | None = None, stream: "CsvStream | None" = None,
+                 every: int = 1):
         self.names = names
         self.every = int(every)
         self.columns = np.asarray(columns, dtype=np.intp)
@@ -46,7 +68,12 @@ class Recorder:
         self.chunk = np.empty((CHUNK, self.width))
         self.ticks = np.empty(CHUNK, dtype=np.int64)
         self.fill = 0
-        cap = max(1, expected_rows if self.every == 1 else (expected_rows - 1) // self.every + 1)
+        self.stream = stream
+        self.stride = 1
+        self.kept = 0                   # rows in data (all rows without a stream)
+        self._last: tuple[int, np.ndarray] | None = None
+        full = max(1, expected_rows if self.every == 1 else (expected_rows - 1) // self.every + 1)
+        cap = full if stream is None else KEEP_ROWS + CHUNK
         self.data = np.empty((cap, len(columns)))
         self.data_ticks = np.empty(cap, dtype=np.int64)
         self.rows = 0
@@ -77,11 +104,16 @@ class Recorder:
             c = int(np.nonzero(~finite[r])[0][0])
             bad = (int(self.ticks[r]), c, float(block[r, c]))
             n = r
-        keep = None
+        ticks = self.ticks[:n]
         if self.every > 1:
-            keep = np.flatnonzero(self.ticks[:n] % self.every == 0)
-            block = block[keep]
+            keep = np.flatnonzero(ticks % self.every == 0)
+            block, ticks = block[keep], ticks[keep]
             n = keep.size
+        if self.stream is not None:
+            self.fill = 0
+            if n:
+                self._stream(block[:n], ticks)
+            return bad
         need = self.rows + n
         if need > self.data.shape[0]:
             grow = max(need, 2 * self.data.shape[0])
@@ -92,8 +124,8 @@ class Recorder:
                 self.data[self.rows:need] = block[:n]
             else:
                 np.take(block[:n], self.columns, axis=1, out=self.data[self.rows:need])
-            self.data_ticks[self.rows:need] = self.ticks[:n] if keep is None else self.ticks[keep]
-        self.rows = need
+            self.data_ticks[self.rows:need] = ticks
+        self.rows = self.kept = need
         self.fill = 0
         return bad
 
@@ -103,15 +135,142 @@ class Recorder:
             return self.fill
         return int(np.count_nonzero(self.ticks[:self.fill] % self.every == 0))
 
+    def _stream(self, block: np.ndarray, ticks: np.ndarray) -> None:
+        values = block if self.all_columns else block[:, self.columns]
+        self.stream.write(ticks, values)
+        # the decimated copy: rows whose global index is a multiple of the stride
+        first = (-self.rows) % self.stride
+        sel = slice(first, None, self.stride)
+        k = len(range(first, len(ticks), self.stride))
+        self.data[self.kept:self.kept + k] = values[sel]
+        self.data_ticks[self.kept:self.kept + k] = ticks[sel]
+        self.kept += k
+        while self.kept > KEEP_ROWS:
+            half = (self.kept + 1) // 2
+            self.data[:half] = self.data[:self.kept:2]
+            self.data_ticks[:half] = self.data_ticks[:self.kept:2]
+            self.kept, self.stride = half, 2 * self.stride
+        self._last = (int(ticks[-1]), values[-1].copy())
+        self.rows += len(ticks)
+
+    def mark(self):
+        """Flush, then a position to :meth:`truncate` back to; returns ``(mark, non-finite or None)``."""
+        bad = self.flush()
+        return (self.rows, self.stream.tell() if self.stream is not None else None), bad
+
+    def truncate(self, mark) -> None:
+        """Drop the rows recorded after :meth:`mark` (a rollback)."""
+        rows, pos = mark
+        self.fill = 0
+        if self.stream is not None:
+            self.stream.truncate(pos)
+            self.kept = min(self.kept, -(-rows // self.stride))
+            self._last = None
+        else:
+            self.kept = min(self.kept, rows)
+        self.rows = min(self.rows, rows)
+
     def result(self, t0, hn, den: float = 1.0) -> np.ndarray:
         """The rows so far; the time of tick k is ``(t0 + k*hn) / den`` (see stepping's clock)."""
         dtype = [("time", np.float64)] + [(n, np.float64) for n in self.names]
-        out = np.empty(self.rows, dtype=dtype)
-        ticks = self.data_ticks[:self.rows]
-        out["time"] = (t0 + ticks * hn) / den if den != 1.0 else t0 + ticks * hn
+        kept = self.kept
+        last = self._last is not None and (kept == 0 or self._last[0] != self.data_ticks[kept - 1])
+        out = np.empty(kept + last, dtype=dtype)
+        ticks = self.data_ticks[:kept]
+        if last:
+            ticks = np.append(ticks, self._last[0])
+        out["time"] = times(ticks, t0, hn, den)
         for j, n in enumerate(self.names):
-            out[n] = self.data[:self.rows, j]
+            out[n][:kept] = self.data[:kept, j]
+            if last:
+                out[n][kept] = self._last[1][j]
         return out
+
+
+def times(ticks: np.ndarray, t0, hn, den: float = 1.0) -> np.ndarray:
+    """Times of ticks (int64 array): ``(t0 + k*hn) / den`` (see stepping's clock)."""
+    return (t0 + ticks * hn) / den if den != 1.0 else t0 + ticks * hn
+
+
+class CsvStream:
+    """Rows written as they come to a temporary file next to ``path``, renamed when the run ends.
+
+    The text is what :func:`write_csv` writes for the same result (same header, ``%.17g``).
+    A write that fails (disk full) truncates the file to the rows written completely before
+    and raises :class:`OutputError`; :meth:`finish` still renames those rows into place.
+    """
+
+    def __init__(self, path: str | os.PathLike, names: list[str], t0, hn, den: float = 1.0):
+        self.path = Path(path)
+        self.tmp = _atomic_target(self.path)
+        self.t0, self.hn, self.den = t0, hn, den
+        self._line = ",".join(["%.17g"] * (len(names) + 1)) + "\n"
+        self.rows = 0
+        self.failed: OSError | None = None
+        try:
+            self.f = open(self.tmp, "w")
+            self.f.write(",".join(f'"{n}"' for n in ["time", *names]) + "\n")
+            self.f.flush()
+        except OSError as e:
+            self.tmp.unlink(missing_ok=True)
+            raise UserError(f"cannot write {self.path}: {e}") from e
+        self.good = self.f.tell()
+
+    def write(self, ticks: np.ndarray, values: np.ndarray) -> None:
+        if self.failed is not None:
+            return
+        cols = np.column_stack([times(ticks, self.t0, self.hn, self.den), values])
+        # np.savetxt's text (row by row: "%.17g" joined by ",") with one formatting operation per chunk
+        text = (self._line * len(cols)) % tuple(cols.ravel().tolist())
+        try:
+            self.f.write(text)
+            self.f.flush()
+        except OSError as e:
+            self.failed = e
+            try:
+                os.ftruncate(self.f.fileno(), self.good)
+            except OSError:
+                pass
+            raise OutputError(f"cannot write {self.path}: {e} (after {self.rows} rows)") from e
+        self.good = self.f.tell()
+        self.rows += len(ticks)
+
+    def tell(self) -> int:
+        return self.good
+
+    def truncate(self, pos: int) -> None:
+        self.f.flush()
+        self.f.seek(pos)
+        self.f.truncate()
+        self.good = pos
+
+    def finish(self) -> Path:
+        """Close and rename into place (the rows written so far)."""
+        try:
+            if self.failed is None:
+                self.f.flush()
+            else:
+                self.f.seek(self.good)
+                self.f.truncate()
+        except OSError:
+            pass
+        try:
+            self.f.close()
+        except OSError:
+            pass
+        try:
+            os.replace(self.tmp, self.path)
+        except OSError as e:
+            self.abort()
+            raise UserError(f"cannot write {self.path}: {e}") from e
+        return self.path
+
+    def abort(self) -> None:
+        try:
+            self.f.close()
+        except OSError:
+            pass
+        self.tmp.unlink(missing_ok=True)
 
 
 def _atomic_target(path: Path) -> Path:
@@ -156,7 +315,7 @@ def atomic_savefig(fig, path: str | os.PathLike) -> Path:
     path = Path(path)
     tmp = _atomic_target(path)
     try:
-        fig.savefig(tmp, format=path.suffix.lstrip(".") or "png", dpi=110)
+        fig.savefig(tmp, format=path.suffix.lstrip(".").lower() or "png", dpi=110)
         os.replace(tmp, path)
     except OSError as e:
         tmp.unlink(missing_ok=True)

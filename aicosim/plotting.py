@@ -97,6 +97,19 @@ class PlotSpec:
     info: dict[str, tuple[str, str]] = field(default_factory=dict)
 
 
+def check_plot_path(path: Path) -> None:
+    """UserError (before a run) unless matplotlib can write a file of ``path``'s kind (suffix; none: PNG)."""
+    from matplotlib.backend_bases import FigureCanvasBase
+
+    from aicosim.errors import UserError
+
+    kinds = FigureCanvasBase.get_supported_filetypes()
+    suffix = Path(path).suffix.lstrip(".").lower()
+    if suffix and suffix not in kinds:
+        raise UserError(f"--plot {path}: cannot draw a .{suffix} file (the suffix chooses the format: "
+                        f"{', '.join(sorted(kinds))})")
+
+
 def _zoom(text: str | None) -> list[tuple[float, float]]:
     """``"t0 t1; t2 t3"`` -> ``[(t0, t1), (t2, t3)]`` (windows that do not parse are left out)."""
     out = []

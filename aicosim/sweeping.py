@@ -293,7 +293,7 @@ def sweep(spec: SweepSpec, output: Path, *, workers: int | None = None, schedule
     try:
         blob_f = client.scatter(blob, broadcast=True)
         futures = {client.submit(run_one, blob_f, digest, spec.fixed + r.overrides, spec.options, spec.metrics,
-                                 spec.pairs, spec.ssp.name, key=f"aicosim-run-{digest[:8]}-{r.index}-{time.time_ns()}",
+                                 spec.pairs, str(spec.ssp), key=f"aicosim-run-{digest[:8]}-{r.index}-{time.time_ns()}",
                                  pure=False): r for r in runs}
         if progress:
             from tqdm import tqdm
