@@ -98,7 +98,6 @@ def cmd_run(args) -> int:
     check_writable(out)
     if args.plot:
         check_writable(Path(args.plot))
-        check_plot_path(Path(args.plot))
     real_time = args.real_time
     if real_time is not None and not (real_time > 0 and math.isfinite(real_time)):
         raise UserError(f"--real-time factor must be a positive number (got {real_time})")
@@ -108,6 +107,8 @@ def cmd_run(args) -> int:
     with signals.deferred() as stop, load_system(path, fmu_dirs=fmu_dirs, variant=args.variant,
                                                  overrides=args.set) as system:
         check_outputs(system, [("--output", str(out)), ("--plot", args.plot)])
+        if args.plot:
+            check_plot_path(Path(args.plot))
         ex = Execution(system, algorithm=args.algorithm, start_time=args.start_time,
                        stop_time=args.stop_time, step_size=args.step_size, record=args.record, output=out,
                        record_every=args.record_every)
@@ -451,9 +452,10 @@ def cmd_sweep(args) -> int:
         from aicosim.plotting import check_plot_path
 
         check_writable(Path(args.plot))
-        check_plot_path(Path(args.plot))
     with load_system(path, variant=args.variant, overrides=args.set) as system:
         check_outputs(system, [("--output", str(out)), ("--plot", args.plot)])
+        if args.plot:
+            check_plot_path(Path(args.plot))
         if args.reference or args.output_signal:
             if not (args.reference and args.output_signal):
                 raise UserError("give both --reference and --output-signal")
