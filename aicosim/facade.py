@@ -75,7 +75,7 @@ from pythonfmu.default_experiment import DefaultExperiment
 from pythonfmu.enums import Fmi2Causality, Fmi2Initial, Fmi2Status, Fmi2Variability
 from pythonfmu.variables import Boolean, Integer, Real, String
 
-from aicosim.core import ModelError
+from aicosim.core import Core, Limits, ModelError
 
 __all__ = ["AicoSlave", "ParameterSpec", "BASE_UNITS"]
 
@@ -114,41 +114,13 @@ BASE_UNITS: dict[str, dict[str, Any]] = {
 }
 
 
-class ParameterSpec:
+class ParameterSpec(Limits):
     """Allowed values of one parameter, checked when initialisation ends."""
 
     def __init__(self, name: str, kind: str, low=None, high=None, low_open=False,
                  high_open=False, choices: dict | None = None):
+        super().__init__(kind, low, high, low_open, high_open, choices)
         self.name = name
-        self.kind = kind
-        self.low, self.high = low, high
-        self.low_open, self.high_open = low_open, high_open
-        self.choices = choices
-
-    def allowed(self) -> str:
-        if self.choices is not None:
-            return "one of " + ", ".join(f"{k} ({v})" for k, v in self.choices.items())
-        if self.kind == "Boolean":
-            return "true or false"
-        lo = "-inf" if self.low is None else f"{self.low:g}"
-        hi = "inf" if self.high is None else f"{self.high:g}"
-        left = "(" if (self.low is None or self.low_open) else "["
-        right = ")" if (self.high is None or self.high_open) else "]"
-        return f"{left}{lo}, {hi}{right}"
-
-    def problem(self, value) -> str | None:
-        """Return a description of what is wrong with ``value``, or None."""
-        if self.kind == "Boolean" or self.kind == "String":
-            return None
-        if self.kind == "Real" and not math.isfinite(value):
-            return f"must be finite, allowed {self.allowed()}"
-        if self.choices is not None:
-            return None if value in self.choices else f"must be {self.allowed()}"
-        if self.low is not None and (value < self.low or (self.low_open and value == self.low)):
-            return f"must be in {self.allowed()}"
-        if self.high is not None and (value > self.high or (self.high_open and value == self.high)):
-            return f"must be in {self.allowed()}"
-        return None
 
 
 class AicoSlave(Fmi2Slave):
@@ -173,7 +145,7 @@ class AicoSlave(Fmi2Slave):
     default_stop_time = 1.0
 
     #: instance attributes that are bookkeeping, never FMU state (besides pythonfmu's own)
-    _BOOKKEEPING = frozenset({"_units", "_specs", "_depends", "_inputs", "default_experiment",
+    _BOOKKEEPING = frozenset({"_units", "_specs", "_depends", "_inputs", "_exposed", "default_experiment",
                               "get_real", "_refs_donated", "_bookkeeping"})
 
     def __init__(self, **kwargs):
@@ -185,6 +157,7 @@ class AicoSlave(Fmi2Slave):
         self._specs: list[ParameterSpec] = []
         self._depends: dict[str, tuple[str, ...]] = {}
         self._inputs: list[str] = []
+        self._exposed: dict[type, dict[str, str]] = {}
         self._time = 0.0
         self.default_experiment = DefaultExperiment(
             start_time=0.0, stop_time=self.default_stop_time, step_size=self.default_step_size)
@@ -240,6 +213,33 @@ class AicoSlave(Fmi2Slave):
                       setter=lambda v: setattr(self, name, v)),
                   unit if kind == "Real" else None)
         self._specs.append(ParameterSpec(name, kind, low, high, low_open, high_open, choices))
+
+    def parameters_of(self, core: type[Core], *names) -> None:
+        """Register parameters of ``core`` as FMU parameters, from the core's declarations.
+
+        Each name is a core parameter name (the FMU parameter gets the same
+        name) or a pair ``(fmu_name, core_name)``; no names: every parameter of
+        the core, in its order.  Start value, unit, description and allowed
+        values are the core's :class:`~aicosim.core.Param` (a vector one
+        registers ``name[1]..name[n]``, n the length of its default), and
+        :meth:`make_core` passes the FMU values back by keyword.
+        """
+        exposed = self._exposed.setdefault(core, {})
+        for item in names or tuple(core.params):
+            fmu_name, core_name = (item, item) if isinstance(item, str) else item
+            p = core.params[core_name]
+            if p.vector:
+                self.parameter_vector(fmu_name, p.default, p.unit, p.description, **p.limits())
+            else:
+                self.parameter(fmu_name, p.default, p.unit, p.description, kind=p.kind, **p.limits())
+            exposed[core_name] = fmu_name
+
+    def make_core(self, core: type[Core], **values) -> Core:
+        """``core(**kw)``: the FMU values of the parameters registered by :meth:`parameters_of`, by keyword,
+        updated with ``values`` (parameters the facade derives or does not expose)."""
+        kw = {c: getattr(self, f) for c, f in self._exposed.get(core, {}).items()}
+        kw.update(values)
+        return core(**kw)
 
     def input(self, name: str, start: float, unit: str = "1", description: str = "") -> None:
         """Register a Real input (held constant over each communication interval)."""

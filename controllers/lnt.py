@@ -115,15 +115,18 @@ import math
 
 import numpy as np
 
-from aicosim.core import Core, ModelError
+from aicosim.core import Core, ModelError, Param
 
-__all__ = ["LyapunovNetwork", "LNT", "LinearAdaptiveFilter", "ORDERINGS", "S_MIN", "W2_MIN",
+__all__ = ["LyapunovNetwork", "LNT", "LinearAdaptiveFilter", "ORDERINGS", "ORDER_CHOICES", "S_MIN", "W2_MIN",
            "ATANH_MAX"]
 
 #: Ways to break the NNC-NNE algebraic loop inside one sample (see module docstring).
 ORDERINGS = {0: "estimator first (NNE with u_C(k-1), then NNC with u_E(k))",
              1: "controller first (NNC with u_E(k-1), then NNE with u_C(k))",
              2: "parallel (both with the other's output of sample k-1)"}
+#: Their short names (the allowed values of the ``ordering`` parameter).
+ORDER_CHOICES = {0: "estimator_first", 1: "controller_first", 2: "parallel"}
+assert set(ORDER_CHOICES) == set(ORDERINGS)
 
 _MIN, _MAX = np.minimum.reduce, np.maximum.reduce
 
@@ -265,15 +268,6 @@ class LyapunovNetwork:
         return float(_MAX(self.tmp))
 
 
-def _check_common(beta_C: float, beta_E: float, ordering: int) -> None:
-    if not beta_C > 0:
-        raise ValueError(f"beta_C = {beta_C} must be > 0 ([LNT] Theorem 2)")
-    if not 0 < beta_E < 1:
-        raise ValueError(f"beta_E = {beta_E} must be in (0, 1) ([LNT] Theorem 2)")
-    if ordering not in ORDERINGS:
-        raise ValueError(f"ordering = {ordering} must be one of {sorted(ORDERINGS)}")
-
-
 class LNT(Core):
     """The LNT controller of [LNT] Fig. 3: NNC and NNE coupled as in eqs. (9)-(13).
 
@@ -284,18 +278,24 @@ class LNT(Core):
     the state at k = -1.
     """
 
-    def __init__(self, m: int = 4, n: int = 4, alpha: float = 1.0, x: float = 0.5,
-                 beta_C: float = 2.8, beta_E: float = 0.985, w_init: float = 1.0, seed: int = 1,
-                 ordering: int = 0):
-        super().__init__()
-        _check_common(beta_C, beta_E, ordering)
-        if not (alpha > 0 and x > 0 and w_init > 0 and m >= 1 and n >= 1):
-            raise ValueError("alpha, x, w_init must be > 0 and m, n >= 1")
-        rng = np.random.default_rng(seed)
+    m = Param(4, "1", "input neurons of each network (taps of the excitation x_N)", low=1, high=64)
+    n = Param(4, "1", "hidden neurons of each network", low=1, high=64)
+    alpha = Param(1.0, "1", "activation slope alpha in tanh(alpha .), eq. (3)", low=0.0, low_open=True)
+    x = Param(0.5, "1", "constant excitation input x_N(k) of both networks (Sec. 5)", low=0.0, low_open=True)
+    beta_C = Param(2.8, "1", "NNC learning parameter beta_C > 0 (eq. 17, Theorem 2)", low=0.0, low_open=True)
+    beta_E = Param(0.985, "1", "NNE learning parameter, 0 < beta_E < 1 (Theorem 2)",
+                   low=0.0, high=1.0, low_open=True, high_open=True)
+    w_init = Param(1.0, "1", "initial weights uniform in [-w_init, w_init]", low=0.0, low_open=True)
+    seed = Param(1, "1", "random seed of the initial weights", low=0)
+    ordering = Param(0, "1", "how the NNC-NNE algebraic loop is broken in one sample", choices=ORDER_CHOICES)
+
+    def __init__(self, **values):
+        super().__init__(**values)
+        m, n, alpha, x, w_init = self.m, self.n, self.alpha, self.x, self.w_init
+        rng = np.random.default_rng(self.seed)
         self.nnc = LyapunovNetwork(m, n, alpha, x, w_init, rng, self, "NNC")
         self.nne = LyapunovNetwork(m, n, alpha, x, w_init, rng, self, "NNE")
-        self.sC, self.sE = math.sqrt(beta_C), math.sqrt(beta_E)
-        self.ordering = int(ordering)
+        self.sC, self.sE = math.sqrt(self.beta_C), math.sqrt(self.beta_E)
         # state at k = -1
         self.u_C = self.nnc.u
         self.u_E = self.nne.u
@@ -349,13 +349,17 @@ class LinearAdaptiveFilter(Core):
     closed form of the LNT networks (Lemma 1), without the networks.
     """
 
-    def __init__(self, beta_C: float = 0.65, beta_E: float = 0.985, ordering: int = 0,
-                 u_C0: float = 0.0, u_E0: float = 0.0):
-        super().__init__()
-        _check_common(beta_C, beta_E, ordering)
-        self.sC, self.sE = math.sqrt(beta_C), math.sqrt(beta_E)
-        self.ordering = int(ordering)
-        self.u_C, self.u_E = float(u_C0), float(u_E0)
+    beta_C = Param(0.65, "1", "NNC learning parameter beta_C > 0", low=0.0, low_open=True)
+    beta_E = Param(0.985, "1", "NNE learning parameter, 0 < beta_E < 1",
+                   low=0.0, high=1.0, low_open=True, high_open=True)
+    ordering = Param(0, "1", "how the eq. (9)-(11) algebraic loop is broken in one sample", choices=ORDER_CHOICES)
+    u_C0 = Param(0.0, "1", "u_C at k = -1")
+    u_E0 = Param(0.0, "1", "u_E at k = -1")
+
+    def __init__(self, **values):
+        super().__init__(**values)
+        self.sC, self.sE = math.sqrt(self.beta_C), math.sqrt(self.beta_E)
+        self.u_C, self.u_E = self.u_C0, self.u_E0
         self.e_E = self.u_E - self.u_C
         self.k = -1
 

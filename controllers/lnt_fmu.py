@@ -13,11 +13,8 @@ taken).  In a recorded result, row j therefore holds ``u_C(j)``, ``u_E(j)``,
 ``u_C[j] = sqrt(beta_C) e_C[j] + u_E[j]`` row by row.
 """
 from aicosim.facade import AicoSlave
-from aicosim.controllers.lnt import LNT, ORDERINGS, LinearAdaptiveFilter
+from aicosim.controllers.lnt import LNT, LinearAdaptiveFilter
 from aicosim.controllers.lnt_gdnn import GDNN
-
-_ORDER_CHOICES = {0: "estimator_first", 1: "controller_first", 2: "parallel"}
-assert set(_ORDER_CHOICES) == set(ORDERINGS)
 
 
 class LNTController(AicoSlave):
@@ -50,22 +47,7 @@ class LNTController(AicoSlave):
     default_stop_time = 200.0
 
     def define(self):
-        self.parameter("m", 4, "1", "input neurons of each network (taps of the excitation x_N)",
-                       low=1, high=64)
-        self.parameter("n", 4, "1", "hidden neurons of each network", low=1, high=64)
-        self.parameter("alpha", 1.0, "1", "activation slope alpha in tanh(alpha .), eq. (3)",
-                       low=0.0, low_open=True)
-        self.parameter("x", 0.5, "1", "constant excitation input x_N(k) of both networks (Sec. 5)",
-                       low=0.0, low_open=True)
-        self.parameter("beta_C", 2.8, "1", "NNC learning parameter beta_C > 0 (eq. 17, Theorem 2)",
-                       low=0.0, low_open=True)
-        self.parameter("beta_E", 0.985, "1", "NNE learning parameter, 0 < beta_E < 1 (Theorem 2)",
-                       low=0.0, high=1.0, low_open=True, high_open=True)
-        self.parameter("w_init", 1.0, "1", "initial weights uniform in [-w_init, w_init]",
-                       low=0.0, low_open=True)
-        self.parameter("seed", 1, "1", "random seed of the initial weights", low=0)
-        self.parameter("ordering", 0, "1", "how the NNC-NNE algebraic loop is broken in one sample",
-                       choices=_ORDER_CHOICES)
+        self.parameters_of(LNT)                 # m, n, alpha, x, beta_C, beta_E, w_init, seed, ordering
         self.input("r", 0.0, "1", "reference r(k)")
         self.input("y", 0.0, "1", "measured plant output y(k)")
         self.output("u", "1", "control input u(k) = u_C(k)", depends=())
@@ -80,8 +62,7 @@ class LNTController(AicoSlave):
                     compute=lambda: self.model.hidden_drift() if self.model is not None else 0.0)
 
     def setup(self):
-        self.model = LNT(self.m, self.n, self.alpha, self.x, self.beta_C, self.beta_E, self.w_init,
-                         self.seed, self.ordering)
+        self.model = self.make_core(LNT)
         self.e_C = self.r - self.y
         self._publish(self.model.sample(0.0))          # sample 0, e_C(-1) = 0
 
@@ -116,13 +97,7 @@ class LinearAdaptiveFilterController(AicoSlave):
     default_stop_time = 200.0
 
     def define(self):
-        self.parameter("beta_C", 0.65, "1", "NNC learning parameter beta_C > 0", low=0.0, low_open=True)
-        self.parameter("beta_E", 0.985, "1", "NNE learning parameter, 0 < beta_E < 1",
-                       low=0.0, high=1.0, low_open=True, high_open=True)
-        self.parameter("ordering", 0, "1", "how the eq. (9)-(11) algebraic loop is broken in one sample",
-                       choices=_ORDER_CHOICES)
-        self.parameter("u_C0", 0.0, "1", "u_C at k = -1")
-        self.parameter("u_E0", 0.0, "1", "u_E at k = -1")
+        self.parameters_of(LinearAdaptiveFilter)   # beta_C, beta_E, ordering, u_C0, u_E0
         self.input("r", 0.0, "1", "reference r(k)")
         self.input("y", 0.0, "1", "measured plant output y(k)")
         self.output("u", "1", "control input u(k) = u_C(k)", depends=())
@@ -132,7 +107,7 @@ class LinearAdaptiveFilterController(AicoSlave):
         self.output("e_E", "1", "error e_E(k) = u_E(k) - u_C(k)", depends=())
 
     def setup(self):
-        self.model = LinearAdaptiveFilter(self.beta_C, self.beta_E, self.ordering, self.u_C0, self.u_E0)
+        self.model = self.make_core(LinearAdaptiveFilter)
         self.e_C = self.r - self.y
         self._publish(self.model.sample(0.0))
 
@@ -165,22 +140,7 @@ class GDNNController(AicoSlave):
     default_stop_time = 200.0
 
     def define(self):
-        self.parameter("m", 4, "1", "input neurons", low=1, high=64)
-        self.parameter("n", 4, "1", "hidden neurons", low=1, high=64)
-        self.parameter("alpha", 1.0, "1", "activation slope alpha in tanh(alpha .)", low=0.0, low_open=True)
-        self.parameter("eta", 1e-3, "1", "learning rate eta (LNT: 0.001 Ex. 1, 0.0001 Ex. 2)", low=0.0)
-        self.parameter("w_init", 1.0, "1", "initial weights uniform in [-w_init, w_init]",
-                       low=0.0, low_open=True)
-        self.parameter("seed", 1, "1", "random seed of the initial weights", low=0)
-        self.parameter("inputs", 0, "1", "network input set", choices={0: "taps", 1: "constant"})
-        self.parameter("x", 0.5, "1", "constant excitation (inputs = 1)")
-        self.parameter("scale", 1.0, "1", "input taps are divided by scale (inputs = 0)",
-                       low=0.0, low_open=True)
-        self.parameter("jacobian_sign", 1, "1", "sign of the plant Jacobian dy/du",
-                       choices={1: "positive", -1: "negative"})
-        self.parameter("delay", 1, "1", "credit delay d: e(k) trains the gradient of u(k-d)",
-                       low=1, high=100000)
-        self.parameter("bias", True, None, "bias on the hidden neurons and the output")
+        self.parameters_of(GDNN)        # m, n, alpha, eta, w_init, seed, inputs, x, scale, jacobian_sign, delay, bias
         self.input("r", 0.0, "1", "reference r(k)")
         self.input("y", 0.0, "1", "measured plant output y(k)")
         self.output("u", "1", "control input u(k)", depends=("r", "y"))
@@ -194,8 +154,7 @@ class GDNNController(AicoSlave):
         return []
 
     def setup(self):
-        self.model = GDNN(self.m, self.n, self.alpha, self.eta, self.w_init, self.seed, self.inputs,
-                          self.x, self.scale, self.jacobian_sign, self.delay, self.bias)
+        self.model = self.make_core(GDNN)
         # initial output: the network at its initial weights, without learning
         self.e = self.r - self.y
         self.u = self.model.output_at(self.r, self.y)

@@ -40,33 +40,39 @@ import math
 
 import numpy as np
 
-from aicosim.core import Core, ModelError
+from aicosim.core import Core, ModelError, Param
 
 __all__ = ["GDNN", "GDNN_INPUTS"]
 
-GDNN_INPUTS = {0: "taps of r and y", 1: "constant excitation x"}
+#: The network input sets (the ``inputs`` parameter): taps of r and y, or the constant excitation x.
+GDNN_INPUTS = {0: "taps", 1: "constant"}
 
 
 class GDNN(Core):
     """Online specialised-learning GDNN controller (see the module docstring)."""
 
-    def __init__(self, m: int = 4, n: int = 4, alpha: float = 1.0, eta: float = 1e-3,
-                 w_init: float = 1.0, seed: int = 1, inputs: int = 0, x: float = 0.5,
-                 scale: float = 1.0, jacobian_sign: int = 1, delay: int = 1, bias: bool = True):
-        super().__init__()
-        if inputs not in GDNN_INPUTS:
-            raise ValueError(f"inputs = {inputs} must be one of {sorted(GDNN_INPUTS)}")
-        if inputs == 0 and m < 2:
+    m = Param(4, "1", "input neurons", low=1, high=64)
+    n = Param(4, "1", "hidden neurons", low=1, high=64)
+    alpha = Param(1.0, "1", "activation slope alpha in tanh(alpha .)", low=0.0, low_open=True)
+    eta = Param(1e-3, "1", "learning rate eta (LNT: 0.001 Ex. 1, 0.0001 Ex. 2)", low=0.0)
+    w_init = Param(1.0, "1", "initial weights uniform in [-w_init, w_init]", low=0.0, low_open=True)
+    seed = Param(1, "1", "random seed of the initial weights", low=0)
+    inputs = Param(0, "1", "network input set", choices=GDNN_INPUTS)
+    x = Param(0.5, "1", "constant excitation (inputs = 1)")
+    scale = Param(1.0, "1", "input taps are divided by scale (inputs = 0)", low=0.0, low_open=True)
+    jacobian_sign = Param(1, "1", "sign of the plant Jacobian dy/du", choices={1: "positive", -1: "negative"})
+    delay = Param(1, "1", "credit delay d: e(k) trains the gradient of u(k-d)", low=1, high=100000)
+    bias = Param(True, None, "bias on the hidden neurons and the output")
+
+    def __init__(self, **values):
+        super().__init__(**values)
+        if self.inputs == 0 and self.m < 2:
             raise ValueError("inputs = 0 (taps) needs m >= 2 (at least one r and one y tap)")
-        self.m, self.n, self.alpha, self.eta = int(m), int(n), float(alpha), float(eta)
-        self.inputs, self.x, self.scale = int(inputs), float(x), float(scale)
-        self.sign = 1.0 if jacobian_sign >= 0 else -1.0
-        self.delay = int(delay)
-        self.bias = bool(bias)
+        self.sign = 1.0 if self.jacobian_sign >= 0 else -1.0
         n_, m_ = self.n, self.m
-        rng = np.random.default_rng(seed)
+        rng = np.random.default_rng(self.seed)
         self.nw = n_ * m_ + 2 * n_ + 1
-        self.theta = rng.uniform(-w_init, w_init, self.nw)
+        self.theta = rng.uniform(-self.w_init, self.w_init, self.nw)
         if not self.bias:
             self.theta[n_ * m_:n_ * m_ + n_] = 0.0
             self.theta[-1] = 0.0
