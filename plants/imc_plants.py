@@ -28,7 +28,7 @@ import math
 
 import numpy as np
 
-from aicosim.core import Core, ModelError, rk4_substeps
+from aicosim.core import Core, ModelError, Param, rk4_substeps
 
 __all__ = ["ARMAPlant", "DelayedHold", "HeatingProcess", "CrouzetDCMotor", "PumpFlow", "Setpoints",
            "pt326_discrete"]
@@ -44,16 +44,22 @@ class ARMAPlant(Core):
     ``v(k) = noise_std (e(k) + c e(k-1)) / sqrt(1 + c^2)`` (``c = -1``: high-pass).
     """
 
-    def __init__(self, a, b, d: int, noise_std: float = 0.0, noise_ma: float = 0.0, seed: int = 0,
-                 dist_amplitude: float = 0.0, dist_frequency: float = 0.0, dist_phase: float = 0.0):
-        super().__init__()
-        self.a = np.trim_zeros(np.asarray(a, dtype=float), "b")
-        self.b = np.trim_zeros(np.asarray(b, dtype=float), "b")
+    a = Param((0.5, 0.1, 0.0, 0.0), "1", "a_i of A(q) = 1 + a_1 q^-1 + ... (eq. 8)")
+    b = Param((1.0, 1.2, 0.0, 0.0, 0.0), "1", "b_(i-1) of B(q) = b_0 + b_1 q^-1 + ... (eq. 9)")
+    d = Param(1, "1", "input delay d in samples (docs/models.md#arma-simulation-plant: d = 1)", low=1, high=200)
+    noise_std = Param(0.0, "1", "standard deviation of the output noise", low=0.0)
+    noise_ma = Param(0.0, "1", "MA(1) colouring c of the noise: (e(k) + c e(k-1))/sqrt(1+c^2)", low=-1.0, high=1.0)
+    seed = Param(1, "1", "noise seed", low=0)
+    dist_amplitude = Param(0.0, "1", "amplitude of a sinusoidal output disturbance")
+    dist_frequency = Param(0.45, "Hz", "frequency of the output disturbance", low=0.0)
+    dist_phase = Param(0.3, "rad", "phase of the output disturbance")
+
+    def __init__(self, **values):
+        super().__init__(**values)
+        self.a = np.trim_zeros(self.a, "b")                        # trailing zeros: lower order
+        self.b = np.trim_zeros(self.b, "b")
         if self.b.size == 0:
             raise ModelError("B(q) is zero: the plant has no input")
-        self.d = int(d)
-        if self.d < 1:
-            raise ModelError(f"delay d must be >= 1 (got {d})")
         roots = np.roots(np.concatenate(([1.0], self.a))) if self.a.size else np.zeros(0)
         self.pole_modulus = float(np.max(np.abs(roots))) if roots.size else 0.0
         if self.pole_modulus >= 1.0:
@@ -61,10 +67,9 @@ class ARMAPlant(Core):
                       "([S05] assumes a stable plant)")
         self.y_hist = np.zeros(max(self.a.size, 1))                 # y(k), y(k-1), ...
         self.u_hist = np.zeros(self.d + self.b.size - 1)            # u(k-1), u(k-2), ...
-        self.noise_std, self.noise_ma = float(noise_std), float(noise_ma)
-        self.rng = np.random.default_rng(seed)
+        self.rng = np.random.default_rng(self.seed)
         self.e_prev = 0.0
-        self.dist = (float(dist_amplitude), float(dist_frequency), float(dist_phase))
+        self.dist = (self.dist_amplitude, self.dist_frequency, self.dist_phase)
         self.y = 0.0
 
     def measured(self, t: float) -> float:
@@ -182,18 +187,25 @@ class HeatingProcess(Core):
     The plant is then nonlinear and is integrated with RK4; otherwise exactly.
     """
 
-    def __init__(self, K=0.85, theta=0.2, tau1=0.4, tau2=0.15, u_min=0.0, u_max=10.0, drift=False,
-                 drift_K=-0.05, drift_tau=0.05, x_ref=5.0, substeps=20, noise_std=0.0, seed=0):
-        super().__init__()
-        self.K, self.tau1, self.tau2 = float(K), float(tau1), float(tau2)
-        self.u_min, self.u_max = float(u_min), float(u_max)
-        self.drift = bool(drift)
-        self.drift_K, self.drift_tau, self.x_ref = float(drift_K), float(drift_tau), float(x_ref)
-        self.substeps = int(substeps)
-        self.delay = DelayedHold(theta, 0.0)
+    K = Param(0.85, "V/V", "static gain (assumption, 0.8-1.0)", low=0.0, low_open=True)
+    theta = Param(0.2, "s", "transport delay (sensor position)", low=0.0)
+    tau1 = Param(0.4, "s", "heater grid / air lag", low=0.0, low_open=True)
+    tau2 = Param(0.15, "s", "thermistor lag", low=0.0, low_open=True)
+    u_min = Param(0.0, "V", "lowest heater command (unipolar)")
+    u_max = Param(10.0, "V", "highest heater command")
+    drift = Param(False, None, "operating-point-dependent K and tau1 (nonlinear, RK4)")
+    drift_K = Param(-0.05, "1", "relative change of K per volt of x1 - x_ref (unit: 1/V)", low=-0.5, high=0.5)
+    drift_tau = Param(0.05, "1", "relative change of tau1 per volt of x1 - x_ref (unit: 1/V)", low=-0.5, high=0.5)
+    x_ref = Param(5.0, "V", "operating point where K and tau1 take their nominal values")
+    substeps = Param(20, "1", "RK4 substeps per step (drift on)", low=1, high=10000)
+    noise_std = Param(0.0, "V", "measurement noise standard deviation", low=0.0)
+    seed = Param(1, "1", "noise seed", low=0)
+
+    def __init__(self, **values):
+        super().__init__(**values)
+        self.delay = DelayedHold(self.theta, 0.0)
         self.x = np.zeros(2)
-        self.noise_std = float(noise_std)
-        self.rng = np.random.default_rng(seed)
+        self.rng = np.random.default_rng(self.seed)
         self._zoh: dict[float, tuple[np.ndarray, np.ndarray]] = {}
 
     def gain_tau(self, x1: float) -> tuple[float, float]:
@@ -261,18 +273,25 @@ class CrouzetDCMotor(Core):
     amplifier's current limit; computed with the voltage held over the step).
     """
 
-    def __init__(self, Ke=0.052, R=3.4, J=1.7e-5, B=6e-6, Tc=3e-3, w_c=1.0, T_load=0.0,
-                 volts_per_rpm=10.0 / 3200.0, tau_t=0.005, substeps=20, noise_std=0.0, seed=0):
-        super().__init__()
-        self.Ke, self.R, self.J, self.B = float(Ke), float(R), float(J), float(B)
-        self.Tc, self.w_c, self.T_load = float(Tc), float(w_c), float(T_load)
-        self.kt = float(volts_per_rpm) * 60.0 / (2.0 * math.pi)      # V per rad/s
-        self.tau_t = float(tau_t)
-        self.substeps = int(substeps)
+    Ke = Param(0.052, "V.s/rad", "back-emf and torque constant (derived)", low=0.0, low_open=True)
+    R = Param(3.4, "Ohm", "armature resistance (derived)", low=0.0, low_open=True)
+    J = Param(1.7e-5, "kg.m2", "rotor + tacho + coupling inertia (assumption)", low=0.0, low_open=True)
+    B = Param(6e-6, "N.m.s/rad", "viscous friction (assumption)", low=0.0)
+    Tc = Param(3e-3, "N.m", "Coulomb friction (assumption)", low=0.0)
+    w_c = Param(1.0, "rad/s", "speed scale of the smoothed Coulomb friction", low=0.0, low_open=True)
+    T_load = Param(0.0, "N.m", "constant load torque")
+    volts_per_rpm = Param(10.0 / 3200.0, "V", "tachometer scaling (unit: V/rpm)", low=0.0, low_open=True)
+    tau_t = Param(0.005, "s", "tachometer filter time constant (0: none)", low=0.0)
+    substeps = Param(20, "1", "RK4 substeps per step", low=1, high=10000)
+    noise_std = Param(0.0, "V", "tachometer noise standard deviation", low=0.0)
+    seed = Param(1, "1", "noise seed", low=0)
+
+    def __init__(self, **values):
+        super().__init__(**values)
+        self.kt = self.volts_per_rpm * 60.0 / (2.0 * math.pi)      # V per rad/s
         self.x = np.zeros(2)            # w (rad/s), v_t (V)
         self.v = 0.0
-        self.noise_std = float(noise_std)
-        self.rng = np.random.default_rng(seed)
+        self.rng = np.random.default_rng(self.seed)
 
     def rhs(self, x: np.ndarray, v: float) -> np.ndarray:
         """Right-hand side as an array (for checks against ``solve_ivp``)."""
@@ -332,19 +351,27 @@ class PumpFlow(Core):
     the trajectory by a few ulp, nothing else).
     """
 
-    def __init__(self, Q_max=5.0, v_dz=3.0, v_max=24.0, tau_p=0.15, theta=0.02, Q_min=0.25,
-                 Q_fs=6.5, tau_fv=0.1, ripple=0.03, f_r=125.0, substeps=20, noise_std=0.0, seed=0):
-        super().__init__()
-        self.Q_max, self.v_dz, self.v_max = float(Q_max), float(v_dz), float(v_max)
-        self.tau_p, self.Q_min, self.Q_fs, self.tau_fv = float(tau_p), float(Q_min), float(Q_fs), float(tau_fv)
-        self.ripple, self.f_r = float(ripple), float(f_r)
-        self.substeps = int(substeps)
+    Q_max = Param(5.0, "L/min", "open-circuit flow at v_max (assumption)", low=0.0, low_open=True)
+    v_dz = Param(3.0, "V", "start-up dead zone (assumption)", low=0.0)
+    v_max = Param(24.0, "V", "voltage of full flow (supply)", low=0.0, low_open=True)
+    tau_p = Param(0.15, "s", "motor + hydraulics lag (assumption)", low=0.0, low_open=True)
+    theta = Param(0.02, "s", "transport delay (assumption)", low=0.0)
+    Q_min = Param(0.25, "L/min", "lowest flow the turbine sensor sees", low=0.0)
+    Q_fs = Param(6.5, "L/min", "flow giving 10 V at the F/V converter", low=0.0, low_open=True)
+    tau_fv = Param(0.1, "s", "F/V converter filter time constant", low=0.0, low_open=True)
+    ripple = Param(0.03, "1", "relative flow pulsation amplitude", low=0.0, high=1.0)
+    f_r = Param(125.0, "Hz", "pulsation frequency at Q_max (3 per motor revolution)", low=0.0)
+    substeps = Param(20, "1", "RK4 substeps per step (16 per pulsation period at Q_max)", low=1, high=10000)
+    noise_std = Param(0.0, "V", "F/V output noise standard deviation", low=0.0)
+    seed = Param(1, "1", "noise seed", low=0)
+
+    def __init__(self, **values):
+        super().__init__(**values)
         self.k_fv = 10.0 / self.Q_fs                              # V per L/min
         self.w_r = 2.0 * math.pi * self.f_r / self.Q_max          # phase rate per L/min
-        self.delay = DelayedHold(theta, 0.0)
+        self.delay = DelayedHold(self.theta, 0.0)
         self.x = np.zeros(3)            # Q (L/min), y (V), phase (rad, unwrapped)
-        self.noise_std = float(noise_std)
-        self.rng = np.random.default_rng(seed)
+        self.rng = np.random.default_rng(self.seed)
 
     def q_static(self, v: float) -> float:
         return self.Q_max * min(1.0, max(0.0, (v - self.v_dz) / (self.v_max - self.v_dz)))
@@ -395,12 +422,14 @@ class Setpoints(Core):
     the same level at every boundary (as :class:`aicosim.plants.signals.RandomLevels`).
     """
 
-    def __init__(self, levels, hold: float, start_time: float = 0.0, repeat: bool = True):
-        super().__init__()
-        self.levels = [float(v) for v in levels]
-        self.hold = float(hold)
-        self.start_time = float(start_time)
-        self.repeat = bool(repeat)
+    levels = Param((1.0, -1.0), "1", "set-point levels, in order")
+    hold = Param(20.0, "s", "hold time of each level", low=0.0, low_open=True)
+    start_time = Param(0.0, "s", "time at which the first level starts")
+    repeat = Param(True, None, "cycle through the levels (false: stay at the last)")
+
+    def __init__(self, **values):
+        super().__init__(**values)
+        self.levels = [float(v) for v in self.levels]
 
     def level(self, t: float) -> float:
         x = (t - self.start_time) / self.hold

@@ -27,7 +27,7 @@ import math
 
 import numpy as np
 
-from aicosim.core import Core, ModelError
+from aicosim.core import Core, ModelError, Param
 
 __all__ = ["SingleLinkArm", "NoisyNonlinearMap", "TransferFunction"]
 
@@ -44,13 +44,18 @@ class SingleLinkArm(Core):
     classical RK4 steps written out on scalars (no arrays in the hot path).
     """
 
-    def __init__(self, lambda1: float = 1.0, lambda2: float = 1.0, lambda3: float = 1.0,
-                 y0: float = 0.0, dy0: float = 0.0, substeps: int = 1, y_max: float = 1e3):
-        super().__init__()
-        self.l1, self.l2, self.l3 = float(lambda1), float(lambda2), float(lambda3)
-        self.y, self.dy = float(y0), float(dy0)
-        self.substeps = int(substeps)
-        self.y_max = float(y_max)
+    lambda1 = Param(1.0, "1/s", "viscous coefficient lambda1", low=0.0)
+    lambda2 = Param(1.0, "rad/s2", "gravity coefficient lambda2")
+    lambda3 = Param(1.0, "rad/(N.m.s2)", "input coefficient lambda3")
+    y0 = Param(0.0, "rad", "initial angle")
+    dy0 = Param(0.0, "rad/s", "initial angular velocity")
+    substeps = Param(1, "1", "RK4 substeps per communication step", low=1, high=10000)
+    y_max = Param(1000.0, "rad", "divergence bound: |y| beyond it stops the run with an error", low=0.0, low_open=True)
+
+    def __init__(self, **values):
+        super().__init__(**values)
+        self.l1, self.l2, self.l3 = self.lambda1, self.lambda2, self.lambda3
+        self.y, self.dy = self.y0, self.dy0
 
     def rhs(self, y: float, dy: float, u: float) -> tuple[float, float]:
         return dy, self.l3 * u - self.l1 * dy - self.l2 * math.sin(y)
@@ -88,14 +93,17 @@ class NoisyNonlinearMap(Core):
 
     BLOCK = 4096
 
-    def __init__(self, noise: float = 0.1, seed: int = 1, rho0: float = 0.0, y_max: float = 1e6):
-        super().__init__()
-        self.noise = float(noise)
-        self.rng = np.random.default_rng(seed)
+    noise = Param(0.1, "1", "noise bound: zeta uniform in [-noise, noise]", low=0.0)
+    seed = Param(1, "1", "random seed of the measurement noise", low=0)
+    rho0 = Param(0.0, "1", "initial state rho(0)")
+    y_max = Param(1e6, "1", "divergence bound: |rho| beyond it stops the run with an error", low=0.0, low_open=True)
+
+    def __init__(self, **values):
+        super().__init__(**values)
+        self.rng = np.random.default_rng(self.seed)
         self.block = np.empty(self.BLOCK)
         self.i = self.BLOCK
-        self.rho = float(rho0)
-        self.y_max = float(y_max)
+        self.rho = self.rho0
         self.zeta = self._draw()
         self.y = self.rho + self.zeta
 
@@ -131,12 +139,16 @@ class TransferFunction(Core):
     ``y = C x`` depends only on the state (strictly proper).
     """
 
-    def __init__(self, b, a, y_max: float = 1e6):
-        super().__init__()
+    b = Param((5.0, 10.0, 10.0, 1.0, 0.0, 0.0, 0.0, 0.0), "1", "numerator coefficient of s^(i-1)")
+    a = Param((2.0, 5.0, 25.0, 15.0, 1.0, 0.0, 0.0, 0.0), "1", "denominator coefficient of s^(i-1)")
+    y_max = Param(1e6, "1", "divergence bound: |y| beyond it stops the run with an error", low=0.0, low_open=True)
+
+    def __init__(self, **values):
+        super().__init__(**values)
         from scipy.signal import tf2ss
 
-        b = np.trim_zeros(np.asarray(b, dtype=float), "b")
-        a = np.trim_zeros(np.asarray(a, dtype=float), "b")
+        b = np.trim_zeros(self.b, "b")
+        a = np.trim_zeros(self.a, "b")
         if a.size < 2:
             raise ValueError("the denominator must have degree >= 1")
         if b.size >= a.size:
@@ -149,7 +161,6 @@ class TransferFunction(Core):
         self.x = np.zeros(A.shape[0])
         self.xn = np.empty_like(self.x)
         self.bu = np.empty_like(self.x)
-        self.y_max = float(y_max)
         self._zoh: dict[float, tuple[np.ndarray, np.ndarray]] = {}
         self.y = 0.0
 

@@ -9,8 +9,6 @@ from aicosim.plants.lnt_plants import NoisyNonlinearMap as MapCore
 from aicosim.plants.lnt_plants import SingleLinkArm as ArmCore
 from aicosim.plants.lnt_plants import TransferFunction as TFCore
 
-N_COEF = 8
-
 
 class SingleLinkArm(AicoSlave):
     """Single-link arm of [LNT] eq. (19): y'' + lambda1 y' + lambda2 sin y = lambda3 u, RK4 with held u.
@@ -26,21 +24,13 @@ class SingleLinkArm(AicoSlave):
     default_stop_time = 200.0
 
     def define(self):
-        self.parameter("lambda1", 1.0, "1/s", "viscous coefficient lambda1", low=0.0)
-        self.parameter("lambda2", 1.0, "rad/s2", "gravity coefficient lambda2")
-        self.parameter("lambda3", 1.0, "rad/(N.m.s2)", "input coefficient lambda3")
-        self.parameter("y0", 0.0, "rad", "initial angle")
-        self.parameter("dy0", 0.0, "rad/s", "initial angular velocity")
-        self.parameter("substeps", 1, "1", "RK4 substeps per communication step", low=1, high=10000)
-        self.parameter("y_max", 1000.0, "rad", "divergence bound: |y| beyond it stops the run with an error",
-                       low=0.0, low_open=True)
+        self.parameters_of(ArmCore)      # lambda1..3, y0, dy0, substeps, y_max
         self.input("u", 0.0, "N.m", "input torque (u_new = u - K y in the stabilised loop)")
         self.output("y", "rad", "arm angle", depends=())
         self.output("dy", "rad/s", "arm angular velocity", depends=())
 
     def setup(self):
-        self.model = ArmCore(self.lambda1, self.lambda2, self.lambda3, self.y0, self.dy0,
-                             self.substeps, self.y_max)
+        self.model = self.make_core(ArmCore)
         self.y, self.dy = self.model.y, self.model.dy
 
     def step(self, t, h):
@@ -56,18 +46,14 @@ class NoisyNonlinearMap(AicoSlave):
     default_stop_time = 200.0
 
     def define(self):
-        self.parameter("noise", 0.1, "1", "noise bound: zeta uniform in [-noise, noise]", low=0.0)
-        self.parameter("seed", 1, "1", "random seed of the measurement noise", low=0)
-        self.parameter("rho0", 0.0, "1", "initial state rho(0)")
-        self.parameter("y_max", 1e6, "1", "divergence bound: |rho| beyond it stops the run with an error",
-                       low=0.0, low_open=True)
+        self.parameters_of(MapCore)      # noise, seed, rho0, y_max
         self.input("u", 0.0, "1", "plant input u(k)")
         self.output("y", "1", "measured output y(k) = rho(k) + zeta(k)", depends=())
         self.output("rho", "1", "noise-free output rho(k)", depends=())
         self.output("zeta", "1", "measurement noise zeta(k)", depends=())
 
     def setup(self):
-        self.model = MapCore(self.noise, self.seed, self.rho0, self.y_max)
+        self.model = self.make_core(MapCore)
         self.y, self.rho, self.zeta = self.model.y, self.model.rho, self.model.zeta
 
     def step(self, t, h):
@@ -90,24 +76,19 @@ class TransferFunction(AicoSlave):
     default_stop_time = 200.0
 
     def define(self):
-        self.parameter_vector("b", [5.0, 10.0, 10.0, 1.0] + [0.0] * (N_COEF - 4), "1",
-                              "numerator coefficient of s^(i-1)")
-        self.parameter_vector("a", [2.0, 5.0, 25.0, 15.0, 1.0] + [0.0] * (N_COEF - 5), "1",
-                              "denominator coefficient of s^(i-1)")
-        self.parameter("y_max", 1e6, "1", "divergence bound: |y| beyond it stops the run with an error",
-                       low=0.0, low_open=True)
+        self.parameters_of(TFCore)       # b[1..8], a[1..8] (ascending powers of s), y_max
         self.input("u", 0.0, "1", "input u (held over each step)")
         self.output("y", "1", "output y", depends=())
 
     def validate(self):
         try:
-            TFCore(self.b, self.a)
+            self.make_core(TFCore)
         except ValueError as e:
             return [f"invalid parameters b, a: {e}"]
         return []
 
     def setup(self):
-        self.model = TFCore(self.b, self.a, self.y_max)
+        self.model = self.make_core(TFCore)
         self.y = self.model.y
 
     def step(self, t, h):

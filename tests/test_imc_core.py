@@ -90,7 +90,7 @@ def test_closed_loop_polynomial_roots_are_the_frozen_loop_eigenvalues():
     W = rng.uniform(-0.4, 0.4, 7)
     c = AdaptiveIMC(2, 1, 1, 6, 3, alpha0=np.concatenate((ahat, bhat)), w0=W,
                     adapt_model=False, adapt_inverse=False)
-    plant = ARMAPlant(A_TRUE[1:], B_TRUE, 1)
+    plant = ARMAPlant(a=A_TRUE[1:], b=B_TRUE, d=1)
     eig = np.linalg.eigvals(_frozen_loop_matrix(c, plant))
     Dz = closed_loop_polynomial(A_TRUE, B_TRUE, 1, np.r_[1.0, ahat], bhat, 1, W)
     roots = np.roots(Dz)
@@ -109,7 +109,7 @@ def test_core_keeps_the_delayed_reference_and_diagnoses_every_nth_sample():
     assert np.array_equal(alpha0, again[0]) and np.array_equal(w0, again[1]) and len(w0) == 7
     L = 4
     c = AdaptiveIMC(2, 1, 1, 6, L, alpha0=alpha0, w0=w0, plant=(A_TRUE, B_TRUE, 1), diag_every=3)
-    plant = ARMAPlant(A_TRUE[1:], B_TRUE, 1)
+    plant = ARMAPlant(a=A_TRUE[1:], b=B_TRUE, d=1)
     r = np.random.default_rng(6).uniform(-1.0, 1.0, 30)
     y, rho_then = 0.0, c.rho               # diagnosed once at construction
     for k in range(30):
@@ -275,10 +275,10 @@ def test_pump_rk4_matches_solve_ivp_and_its_static_map():
 def test_arma_plant_is_lfilter_and_setpoints_cycle():
     rng = np.random.default_rng(6)
     u = rng.standard_normal(100)
-    p = ARMAPlant([0.5, 0.1], [1.0, 1.2], 2)
+    p = ARMAPlant(a=[0.5, 0.1], b=[1.0, 1.2], d=2)
     y = [p.step(x) for x in u]
     # step(u(k)) returns y(k+1); with d = 2, y = (q^-2 B / A) u
     np.testing.assert_allclose(y[:-1], lfilter([0, 0, 1.0, 1.2], A_TRUE, u)[1:], rtol=1e-12, atol=1e-14)
-    s = Setpoints([1.0, -1.0, 3.0], 2.0)
+    s = Setpoints(levels=[1.0, -1.0, 3.0], hold=2.0)
     assert [s.level(t) for t in (0.0, 1.999, 2.0, 4.0, 6.0 - 1e-12, 6.0)] == [1.0, 1.0, -1.0, 3.0, 1.0, 1.0]
-    assert Setpoints([1.0, 2.0], 1.0, repeat=False).level(10.0) == 2.0
+    assert Setpoints(levels=[1.0, 2.0], hold=1.0, repeat=False).level(10.0) == 2.0

@@ -273,7 +273,7 @@ def test_map_matches_eq21_and_noise_is_seeded_uniform():
 
 def test_transfer_function_exact_zoh_against_scipy_and_solve_ivp():
     b, a = [5, 10, 10, 1], [2, 5, 25, 15, 1]
-    tf = TransferFunction(b, a)
+    tf = TransferFunction(b=b, a=a)
     assert tf.dc_gain() == 2.5
     h = 1e-3
     Ad, _ = tf.discretise(h)
@@ -288,7 +288,7 @@ def test_transfer_function_exact_zoh_against_scipy_and_solve_ivp():
     np.testing.assert_allclose(y[:-1], yl[1:], rtol=0, atol=1e-10 * np.max(np.abs(yl)))
     # against solve_ivp with the input held over each step
     A, B, C, D = tf2ss([1, 10, 10, 5], [1, 15, 25, 5, 2])
-    tf2 = TransferFunction(b, a)
+    tf2 = TransferFunction(b=b, a=a)
     x = np.zeros(4)
     worst = 0.0
     for v in u[:300]:
@@ -300,7 +300,7 @@ def test_transfer_function_exact_zoh_against_scipy_and_solve_ivp():
 
 def test_transfer_function_refuses_improper():
     with pytest.raises(ValueError, match="strictly proper"):
-        TransferFunction([1, 1], [1, 1])
+        TransferFunction(b=[1, 1], a=[1, 1])
 
 
 def test_deep_copies_continue_exactly():

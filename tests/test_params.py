@@ -24,12 +24,12 @@ FACADES = {f.name: f.cls for f in discover_facades(default_packages(ROOT), list(
 #: The test below fails when one of them is converted and not removed here, and when a new FMU is
 #: added without declarations.
 NOT_YET_DECLARED = {
-    "ARMAPlant", "AdaptiveBacksteppingController", "AdaptiveIMCController", "AdaptivePDController",
-    "CrouzetDCMotor", "DAQCard", "DCMotorSpeed", "HONNUModelController", "HammersteinPlant",
-    "HeatExchangerHammerstein", "HeatExchangerHammersteinDirect", "HeatExchangerSetpoints", "HeatingProcess",
-    "IMCSetpoints", "Kinematics", "MA3000Arm", "NoisyNonlinearMap", "NonlinearPIDController",
-    "OutputFeedback", "PIDController", "Potentiometer", "PumpFlow", "RandomLevels", "ScalarNonlinearPlant",
-    "ServoAmplifier", "SineSource", "SingleLinkArm", "TransferFunction", "TwoLinkArm", "UModelLFFC",
+    "AdaptiveBacksteppingController", "AdaptiveIMCController", "AdaptivePDController",
+    "DAQCard", "DCMotorSpeed", "HONNUModelController", "HammersteinPlant",
+    "HeatExchangerHammerstein", "HeatExchangerHammersteinDirect", "HeatExchangerSetpoints",
+    "Kinematics", "MA3000Arm", "NonlinearPIDController",
+    "OutputFeedback", "PIDController", "Potentiometer", "RandomLevels", "ScalarNonlinearPlant",
+    "ServoAmplifier", "SineSource", "TwoLinkArm", "UModelLFFC",
 }
 
 
@@ -51,7 +51,7 @@ def test_the_list_of_facades_without_declared_parameters_is_exact():
     declared = {name for name, cls in FACADES.items() if _slave(cls)._exposed}
     assert not declared & NOT_YET_DECLARED, f"converted, remove from NOT_YET_DECLARED: {sorted(declared & NOT_YET_DECLARED)}"
     assert declared | NOT_YET_DECLARED == set(FACADES), sorted(set(FACADES) - declared - NOT_YET_DECLARED)
-    assert len(declared) >= 3, sorted(declared)          # 3 today
+    assert len(declared) >= 11, sorted(declared)          # 11 today
 
 
 @pytest.mark.parametrize("name", sorted(set(FACADES) - NOT_YET_DECLARED))
