@@ -19,7 +19,10 @@ import math
 
 import numpy as np
 
-from aicosim.core import Core
+from aicosim.core import Core, Param
+
+#: Channels of each direction of the DAQ card.
+MAX_CHANNELS = 8
 
 #: (bits, vmin, vmax) of the converters of the papers' DAQ cards
 DAQ_CARDS = {
@@ -67,10 +70,23 @@ class Converter(Core):
 class DAQ(Core):
     """A DAQ card: a bank of D/A and a bank of A/D converters (warnings say which)."""
 
-    def __init__(self, ao: tuple[int, float, float, int], ai: tuple[int, float, float, int]):
-        super().__init__()
-        self.ao = Converter(*ao)
-        self.ai = Converter(*ai)
+    ao_channels = Param(MAX_CHANNELS, "1", "D/A channels in use", low=0, high=MAX_CHANNELS)
+    ao_bits = Param(14, "1", "D/A resolution (bits)", low=1, high=24)
+    ao_min = Param(-10.0, "V", "D/A range, lower end")
+    ao_max = Param(10.0, "V", "D/A range, upper end")
+    ai_channels = Param(MAX_CHANNELS, "1", "A/D channels in use", low=0, high=MAX_CHANNELS)
+    ai_bits = Param(14, "1", "A/D resolution (bits)", low=1, high=24)
+    ai_min = Param(-10.0, "V", "A/D range, lower end")
+    ai_max = Param(10.0, "V", "A/D range, upper end")
+
+    def __init__(self, **values):
+        super().__init__(**values)
+        for side in ("ao", "ai"):
+            lo, hi = getattr(self, side + "_min"), getattr(self, side + "_max")
+            if not hi > lo:
+                raise ValueError(f"DAQ: {side}_max = {hi} must be > {side}_min = {lo}")
+        self.ao = Converter(bits=self.ao_bits, vmin=self.ao_min, vmax=self.ao_max, channels=self.ao_channels)
+        self.ai = Converter(bits=self.ai_bits, vmin=self.ai_min, vmax=self.ai_max, channels=self.ai_channels)
 
     def _collect(self, conv: Converter, kind: str) -> None:
         for text in conv.warnings:
@@ -98,11 +114,14 @@ class ServoAmplifier(Core):
     loop would).
     """
 
-    def __init__(self, gain: float, v_supply: float, bandwidth: float = 0.0, i_max: float = 0.0,
-                 r_fold: float = 1.0):
-        super().__init__()
-        self.gain, self.v_supply = float(gain), float(v_supply)
-        self.bandwidth, self.i_max, self.r_fold = float(bandwidth), float(i_max), float(r_fold)
+    gain = Param(2.4, "V/V", "voltage gain", low=0.0, low_open=True)
+    v_supply = Param(24.0, "V", "supply voltage (output saturation)", low=0.0, low_open=True)
+    bandwidth = Param(0.0, "Hz", "first-order bandwidth (0: static)", low=0.0)
+    i_max = Param(0.0, "A", "current limit (0: none)", low=0.0)
+    r_fold = Param(1.0, "Ohm", "voltage reduction per ampere above the limit", low=0.0)
+
+    def __init__(self, **values):
+        super().__init__(**values)
         self.v = 0.0
 
     def step(self, v_cmd: float, current: float, h: float) -> float:

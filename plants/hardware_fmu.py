@@ -10,10 +10,8 @@ controller's sample time.  This is the same card model; the split only fixes
 when each direction is evaluated within a sample.
 """
 from aicosim.facade import AicoSlave
-from aicosim.plants.hardware import DAQ, potentiometer
+from aicosim.plants.hardware import DAQ, MAX_CHANNELS, potentiometer
 from aicosim.plants.hardware import ServoAmplifier as AmplifierCore
-
-MAX_CHANNELS = 8
 
 
 class DAQCard(AicoSlave):
@@ -25,14 +23,7 @@ class DAQCard(AicoSlave):
     default_stop_time = 10.0
 
     def define(self):
-        self.parameter("ao_channels", MAX_CHANNELS, "1", "D/A channels in use", low=0, high=MAX_CHANNELS)
-        self.parameter("ao_bits", 14, "1", "D/A resolution (bits)", low=1, high=24)
-        self.parameter("ao_min", -10.0, "V", "D/A range, lower end")
-        self.parameter("ao_max", 10.0, "V", "D/A range, upper end")
-        self.parameter("ai_channels", MAX_CHANNELS, "1", "A/D channels in use", low=0, high=MAX_CHANNELS)
-        self.parameter("ai_bits", 14, "1", "A/D resolution (bits)", low=1, high=24)
-        self.parameter("ai_min", -10.0, "V", "A/D range, lower end")
-        self.parameter("ai_max", 10.0, "V", "A/D range, upper end")
+        self.parameters_of(DAQ)          # ao_/ai_ channels, bits, min, max
         self.input_vector("ao_in", MAX_CHANNELS, "V", "D/A command from the controller")
         self.input_vector("ai_in", MAX_CHANNELS, "V", "analog voltage at the A/D input")
         for i in range(MAX_CHANNELS):
@@ -57,8 +48,7 @@ class DAQCard(AicoSlave):
             setattr(self, f"ai_out[{i + 1}]", float(ai_v[i]))
 
     def setup(self):
-        self.model = DAQ((self.ao_bits, self.ao_min, self.ao_max, self.ao_channels),
-                         (self.ai_bits, self.ai_min, self.ai_max, self.ai_channels))
+        self.model = self.make_core(DAQ)
         self._convert()
 
     def step(self, t, h):
@@ -74,17 +64,13 @@ class ServoAmplifier(AicoSlave):
     default_stop_time = 10.0
 
     def define(self):
-        self.parameter("gain", 2.4, "V/V", "voltage gain", low=0.0, low_open=True)
-        self.parameter("v_supply", 24.0, "V", "supply voltage (output saturation)", low=0.0, low_open=True)
-        self.parameter("bandwidth", 0.0, "Hz", "first-order bandwidth (0: static)", low=0.0)
-        self.parameter("i_max", 0.0, "A", "current limit (0: none)", low=0.0)
-        self.parameter("r_fold", 1.0, "Ohm", "voltage reduction per ampere above the limit", low=0.0)
+        self.parameters_of(AmplifierCore)    # gain, v_supply, bandwidth, i_max, r_fold
         self.input("v_cmd", 0.0, "V", "command voltage")
         self.input("current", 0.0, "A", "measured motor current (for the current limit)")
         self.output("v_a", "V", "armature voltage", depends=("v_cmd", "current"))
 
     def setup(self):
-        self.model = AmplifierCore(self.gain, self.v_supply, self.bandwidth, self.i_max, self.r_fold)
+        self.model = self.make_core(AmplifierCore)
         self.v_a = self.model.static(self.v_cmd) if self.bandwidth == 0 else self.model.v
 
     def step(self, t, h):

@@ -97,7 +97,8 @@ class ReachableSetpoints(Core):
     def __init__(self, u_low: float, u_high: float, hold: float, seed: int, start_time: float = 0.0,
                  cubic_sign: float = 1.0):
         super().__init__()
-        self.levels = [RandomLevels(u_low, u_high, hold, seed + i, start_time) for i in (0, 1)]
+        self.levels = [RandomLevels(low=u_low, high=u_high, hold=hold, seed=seed + i, start_time=start_time)
+                       for i in (0, 1)]
         self.cubic_sign = cubic_sign
 
     def at(self, t: float) -> tuple[np.ndarray, np.ndarray]:

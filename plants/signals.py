@@ -18,27 +18,33 @@ import math
 
 import numpy as np
 
-from aicosim.core import Core
+from aicosim.core import Core, Param
 
 
 class SineSum(Core):
     """Sum of sines plus offset and an optional step; value and first two derivatives."""
 
-    def __init__(self, amplitudes, periods, phases, offset=0.0, step_time=math.inf, step_value=0.0):
-        super().__init__()
-        self.a = np.asarray(amplitudes, dtype=float)
-        self.w = np.array([2.0 * math.pi / p if p > 0 else 0.0 for p in periods])
-        self.phi = np.asarray(phases, dtype=float)
-        self.offset = float(offset)
-        self.step_time = float(step_time)
-        self.step_value = float(step_value)
+    offset = Param(0.0, "1", "constant offset")
+    a = Param((0.0, 0.0, 0.0, 0.0), "1", "amplitude of sine i")
+    T = Param((1.0, 1.0, 1.0, 1.0), "s", "period of sine i", low=0.0, low_open=True)
+    phi = Param((0.0, 0.0, 0.0, 0.0), "rad", "phase of sine i")
+    step_time = Param(-1.0, "s", "time of the step (negative: no step)")
+    step_value = Param(0.0, "1", "height of the step")
+
+    def __init__(self, **values):
+        super().__init__(**values)
+        if not self.a.size == self.T.size == self.phi.size:
+            raise ValueError(f"SineSum: a, T and phi must have one length (got {self.a.size}, {self.T.size}, "
+                             f"{self.phi.size})")
+        self.w = np.array([2.0 * math.pi / p for p in self.T])
+        self.t_step = self.step_time if self.step_time >= 0 else math.inf      # negative: no step
 
     def value(self, t: float) -> tuple[float, float, float]:
         arg = self.w * t + self.phi
         s = np.sin(arg)
         c = np.cos(arg)
         y = self.offset + float(self.a @ s)
-        if t >= self.step_time - 1e-9 * max(1.0, abs(self.step_time)):
+        if t >= self.t_step - 1e-9 * max(1.0, abs(self.t_step)):
             y += self.step_value
         dy = float((self.a * self.w) @ c)
         d2y = -float((self.a * self.w * self.w) @ s)
@@ -48,11 +54,17 @@ class SineSum(Core):
 class RandomLevels(Core):
     """Seeded random piecewise-constant levels with a fixed hold time."""
 
-    def __init__(self, low: float, high: float, hold: float, seed: int, start_time: float = 0.0):
-        super().__init__()
-        self.low, self.high, self.hold = float(low), float(high), float(hold)
-        self.rng = np.random.default_rng(seed)
-        self.start_time = float(start_time)
+    low = Param(0.0, "1", "lowest level")
+    high = Param(1.0, "1", "highest level")
+    hold = Param(3.0, "s", "hold time of each level", low=0.0, low_open=True)
+    seed = Param(1, "1", "random seed", low=0)
+    start_time = Param(0.0, "s", "time at which the first level starts")
+
+    def __init__(self, **values):
+        super().__init__(**values)
+        if not self.high >= self.low:
+            raise ValueError(f"RandomLevels: high = {self.high} must be >= low = {self.low}")
+        self.rng = np.random.default_rng(self.seed)
         self.levels: list[float] = []
 
     def level(self, t: float) -> float:

@@ -25,12 +25,16 @@ FACADES = {f.name: f.cls for f in discover_facades(default_packages(ROOT), list(
 #: added without declarations.
 NOT_YET_DECLARED = {
     "AdaptiveBacksteppingController", "AdaptiveIMCController", "AdaptivePDController",
-    "DAQCard", "DCMotorSpeed", "HONNUModelController", "HammersteinPlant",
+    "DCMotorSpeed", "HONNUModelController", "HammersteinPlant",
     "HeatExchangerHammerstein", "HeatExchangerHammersteinDirect", "HeatExchangerSetpoints",
     "Kinematics", "MA3000Arm", "NonlinearPIDController",
-    "OutputFeedback", "PIDController", "Potentiometer", "RandomLevels", "ScalarNonlinearPlant",
-    "ServoAmplifier", "SineSource", "TwoLinkArm", "UModelLFFC",
+    "PIDController", "ScalarNonlinearPlant",
+    "TwoLinkArm", "UModelLFFC",
 }
+
+#: Facades without a core: a static map from inputs to outputs, whose parameters the facade declares
+#: itself (there is no second place for them).
+NO_CORE = {"OutputFeedback", "Potentiometer"}
 
 
 def _slave(cls):
@@ -46,15 +50,18 @@ def _initialised(cls):
 
 
 def test_the_list_of_facades_without_declared_parameters_is_exact():
-    missing = set(NOT_YET_DECLARED) - set(FACADES)
+    missing = (NOT_YET_DECLARED | NO_CORE) - set(FACADES)
     assert not missing, f"not facades (renamed?): {sorted(missing)}"
     declared = {name for name, cls in FACADES.items() if _slave(cls)._exposed}
     assert not declared & NOT_YET_DECLARED, f"converted, remove from NOT_YET_DECLARED: {sorted(declared & NOT_YET_DECLARED)}"
-    assert declared | NOT_YET_DECLARED == set(FACADES), sorted(set(FACADES) - declared - NOT_YET_DECLARED)
-    assert len(declared) >= 11, sorted(declared)          # 11 today
+    assert declared | NOT_YET_DECLARED | NO_CORE == set(FACADES), sorted(
+        set(FACADES) - declared - NOT_YET_DECLARED - NO_CORE)
+    for name in NO_CORE:
+        assert _initialised(FACADES[name]).model is None, name
+    assert len(declared) >= 15, sorted(declared)          # 15 today
 
 
-@pytest.mark.parametrize("name", sorted(set(FACADES) - NOT_YET_DECLARED))
+@pytest.mark.parametrize("name", sorted(set(FACADES) - NOT_YET_DECLARED - NO_CORE))
 def test_the_core_an_fmu_builds_takes_keywords_only(name):
     """The FMU builds its core from its declared parameters, and that core refuses positional arguments."""
     s = _initialised(FACADES[name])
@@ -79,7 +86,7 @@ def _md_variables(project_build, name):
     return {v.name: v for v in md.modelVariables}
 
 
-@pytest.mark.parametrize("name", sorted(set(FACADES) - NOT_YET_DECLARED))
+@pytest.mark.parametrize("name", sorted(set(FACADES) - NOT_YET_DECLARED - NO_CORE))
 def test_modeldescription_defaults_units_ranges_are_the_core_declarations(project_build, name):
     s = _slave(FACADES[name])
     mv = _md_variables(project_build, name)
