@@ -27,7 +27,7 @@ import math
 
 import numpy as np
 
-from aicosim.core import Core, ModelError, rk4_substeps
+from aicosim.core import Core, ModelError, Param, rk4_substeps
 
 __all__ = ["Hammerstein", "hammerstein_x", "DCMotorSpeed", "dc_motor_coefficients",
            "dc_motor_coefficients_as_printed", "ScalarNonlinear", "scalar_rhs", "OutputStep"]
@@ -58,12 +58,16 @@ class Hammerstein(Core):
     before the start (``x(-1) = x(u0)``).
     """
 
-    def __init__(self, y0: float = 0.0, u0: float = 0.0, a: float = 0.5, b0: float = 1.0,
-                 b1: float = 0.1):
-        super().__init__()
-        self.a, self.b0, self.b1 = float(a), float(b0), float(b1)
-        self.y = float(y0)
-        self.x_prev = hammerstein_x(float(u0))    # x(k-1)
+    y0 = Param(0.0, "1", "initial output y(0)")
+    u0 = Param(0.0, "1", "input before the start (x(-1) = x(u0))")
+    a = Param(0.5, "1", "coefficient of y(t-1), eq. (32)")
+    b0 = Param(1.0, "1", "coefficient of x(t-1), eq. (32)")
+    b1 = Param(0.1, "1", "coefficient of x(t-2), eq. (32)")
+
+    def __init__(self, **values):
+        super().__init__(**values)
+        self.y = self.y0
+        self.x_prev = hammerstein_x(self.u0)    # x(k-1)
 
     def step(self, u: float) -> float:
         x = hammerstein_x(float(u))
@@ -161,11 +165,14 @@ class ScalarNonlinear(Core):
     seconds), instead of letting the arithmetic overflow.
     """
 
-    def __init__(self, y0: float = 0.0, substeps: int = 4, y_limit: float = 1e3):
-        super().__init__()
-        self.y = np.array([float(y0)])
-        self.n = int(substeps)
-        self.y_limit = float(y_limit)
+    y0 = Param(0.0, "1", "initial output y(0)")
+    substeps = Param(2, "1", "RK4 substeps per communication step", low=1, high=10000)
+    y_limit = Param(1e3, "1", "|y| beyond which the finite escape is reported", low=1.0)
+
+    def __init__(self, **values):
+        super().__init__(**values)
+        self.y = np.array([self.y0])
+        self.n = self.substeps
         self.t = 0.0
 
     @staticmethod

@@ -37,8 +37,7 @@ class HammersteinPlant(AicoSlave):
     _d_unit = "1"
 
     def define(self):
-        self.parameter("y0", 0.0, "1", "initial output y(0)")
-        self.parameter("u0", 0.0, "1", "input before the start (x(-1) = x(u0))")
+        self.parameters_of(Hammerstein, "y0", "u0")
         _disturbance(self)
         self.input("u", 0.0, "1", "plant input u(t)")
         self.output("y", "1", "measured output y(t) = plant output + disturbance", depends=())
@@ -47,7 +46,7 @@ class HammersteinPlant(AicoSlave):
                     depends=())
 
     def setup(self):
-        self.model = Hammerstein(self.y0, self.u0)
+        self.model = self.make_core(Hammerstein)
         self.dist = OutputStep(self.d_time, self.d_value)
         self.y_p = self.model.y
         self.y = self.y_p + self.dist(self._time)
@@ -129,16 +128,14 @@ class ScalarNonlinearPlant(AicoSlave):
     _d_unit = "1"
 
     def define(self):
-        self.parameter("y0", 0.0, "1", "initial output y(0)")
-        self.parameter("substeps", 2, "1", "RK4 substeps per communication step", low=1, high=10000)
-        self.parameter("y_limit", 1e3, "1", "|y| beyond which the finite escape is reported", low=1.0)
+        self.parameters_of(ScalarNonlinear)      # y0, substeps, y_limit
         _disturbance(self)
         self.input("u", 0.0, "1/s", "plant input u(t), held over the step")
         self.output("y", "1", "measured output y(t) = plant output + disturbance", depends=())
         self.output("y_p", "1", "undisturbed plant output", depends=())
 
     def setup(self):
-        self.model = ScalarNonlinear(self.y0, self.substeps, self.y_limit)
+        self.model = self.make_core(ScalarNonlinear)
         self.model.t = self._time
         self.dist = OutputStep(self.d_time, self.d_value)
         self.y_p = float(self.model.y[0])
