@@ -28,7 +28,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from aicosim.core import Core
+from aicosim.core import Core, Param
 from aicosim.plants.signals import RandomLevels
 
 __all__ = ["HeatExchanger", "ReachableSetpoints", "nonlinearity", "A_COEF", "B_COEF", "X_COEF"]
@@ -56,15 +56,22 @@ class HeatExchanger(Core):
     a direct-feedthrough output).  The FMU facades make that choice.
     """
 
-    def __init__(self, cubic_sign: float = 1.0, y0=(0.0, 0.0), snr_db: float = 20.0, noise: bool = True,
-                 signal_rms=(25.0, 18.0), seed: int = 1):
-        super().__init__()
-        self.cubic_sign = float(cubic_sign)
-        self.y1 = np.array(y0, dtype=float)          # latest output
-        self.y2 = np.array(y0, dtype=float)          # the one before
-        self.noise = bool(noise)
-        self.sigma = np.asarray(signal_rms, dtype=float) / 10.0 ** (snr_db / 20.0)
-        self.rng = np.random.default_rng(seed)
+    cubic_sign = Param(1, "1", "sign of the 24.201 u^3 term of eq. 39",
+                       choices={1: "+ (as printed in A10)", -1: "- (later literature, unverified)"})
+    y0 = Param((0.0, 0.0), "1", "initial outputs y(0) = y(-1)")
+    noise = Param(True, None, "add white Gaussian measurement noise")
+    snr_db = Param(20.0, "1", "signal-to-noise ratio of the noise in dB (paper: 20)")
+    signal_rms = Param((13.6, 10.5), "1", "RMS signal level the SNR refers to (default: RMS of the loops' set-points)",
+                       low=0.0)
+    seed = Param(1, "1", "seed of the measurement noise", low=0)
+
+    def __init__(self, **values):
+        super().__init__(**values)
+        self.cubic_sign = float(self.cubic_sign)
+        self.y1 = self.y0.copy()                     # latest output
+        self.y2 = self.y0.copy()                     # the one before
+        self.sigma = self.signal_rms / 10.0 ** (self.snr_db / 20.0)
+        self.rng = np.random.default_rng(self.seed)
         self.v = np.zeros(2)
         self.u_last = np.zeros(2)                    # the input of the last step
         self.k = 0                                   # steps taken
@@ -94,12 +101,17 @@ class ReachableSetpoints(Core):
     to the steady state they produce, ``G_dc = diag(1/(1 + a1 + a2)) B`` of eqs 40-41.
     """
 
-    def __init__(self, u_low: float, u_high: float, hold: float, seed: int, start_time: float = 0.0,
-                 cubic_sign: float = 1.0):
-        super().__init__()
-        self.levels = [RandomLevels(low=u_low, high=u_high, hold=hold, seed=seed + i, start_time=start_time)
-                       for i in (0, 1)]
-        self.cubic_sign = cubic_sign
+    u_low = Param(0.4, "1", "lowest input level")
+    u_high = Param(0.9, "1", "highest input level")
+    hold = Param(3.0, "s", "hold time of each level", low=0.0, low_open=True)
+    seed = Param(21, "1", "seed of channel 1 (channel 2 uses seed + 1)", low=0)
+    start_time = Param(0.0, "s", "time at which the first levels start")
+    cubic_sign = Param(1, "1", "sign of the cubic term of eq. 39", choices={1: "+", -1: "-"})
+
+    def __init__(self, **values):
+        super().__init__(**values)
+        self.levels = [RandomLevels(low=self.u_low, high=self.u_high, hold=self.hold, seed=self.seed + i,
+                                    start_time=self.start_time) for i in (0, 1)]
 
     def at(self, t: float) -> tuple[np.ndarray, np.ndarray]:
         """``(u_level, r)`` at time ``t``."""

@@ -33,15 +33,7 @@ class _HeatExchangerBase(AicoSlave):
     feedthrough = False
 
     def define(self):
-        self.parameter("cubic_sign", 1, "1", "sign of the 24.201 u^3 term of eq. 39",
-                       choices={1: "+ (as printed in A10)", -1: "- (later literature, unverified)"})
-        self.parameter_vector("y0", [0.0, 0.0], "1", "initial outputs y(0) = y(-1)")
-        self.parameter("noise", True, None, "add white Gaussian measurement noise")
-        self.parameter("snr_db", 20.0, "1", "signal-to-noise ratio of the noise in dB (paper: 20)")
-        self.parameter_vector("signal_rms", [13.6, 10.5], "1",
-                              "RMS signal level the SNR refers to (default: RMS of the loops' set-points)",
-                              low=0.0)
-        self.parameter("seed", 1, "1", "seed of the measurement noise", low=0)
+        self.parameters_of(HeatExchanger)    # cubic_sign, y0[1..2], noise, snr_db, signal_rms[1..2], seed
         self.input_vector("u", 2, "1", "input u_j (valve or heater command; x_j = f(u_j), eq. 39)")
         deps = ("u[1]", "u[2]") if self.feedthrough else ()
         self.output_vector("y", 2, "1", "measured output y_i + noise", depends=deps)
@@ -49,8 +41,7 @@ class _HeatExchangerBase(AicoSlave):
         self.output_vector("x", 2, "1", "static nonlinearity output x_j = f(u_j) (eq. 39)", depends=deps)
 
     def setup(self):
-        self.model = HeatExchanger(self.cubic_sign, self.y0, self.snr_db, self.noise, self.signal_rms,
-                                   self.seed)
+        self.model = self.make_core(HeatExchanger)
         if self.feedthrough:
             self.model.step(self.u)
         self._publish()
@@ -118,11 +109,7 @@ class HeatExchangerSetpoints(AicoSlave):
     default_stop_time = 60.0
 
     def define(self):
-        self.parameter("u_low", 0.4, "1", "lowest input level")
-        self.parameter("u_high", 0.9, "1", "highest input level")
-        self.parameter("hold", 3.0, "s", "hold time of each level", low=0.0, low_open=True)
-        self.parameter("seed", 21, "1", "seed of channel 1 (channel 2 uses seed + 1)", low=0)
-        self.parameter("cubic_sign", 1, "1", "sign of the cubic term of eq. 39", choices={1: "+", -1: "-"})
+        self.parameters_of(ReachableSetpoints, "u_low", "u_high", "hold", "seed", "cubic_sign")
         self.output_vector("r", 2, "1", "set-point r_i", depends=())
         self.output_vector("u_level", 2, "1", "input level whose steady state is r", depends=())
 
@@ -134,8 +121,7 @@ class HeatExchangerSetpoints(AicoSlave):
         self.u_level[:], self.r[:] = self.model.at(t)
 
     def setup(self):
-        self.model = ReachableSetpoints(self.u_low, self.u_high, self.hold, self.seed, self._time,
-                                        self.cubic_sign)
+        self.model = self.make_core(ReachableSetpoints, start_time=self._time)
         self._value(self._time)
 
     def step(self, t, h):

@@ -24,11 +24,8 @@ FACADES = {f.name: f.cls for f in discover_facades(default_packages(ROOT), list(
 #: The test below fails when one of them is converted and not removed here, and when a new FMU is
 #: added without declarations.
 NOT_YET_DECLARED = {
-    "AdaptiveBacksteppingController", "AdaptiveIMCController", "AdaptivePDController",
-    "DCMotorSpeed", "HONNUModelController",
-    "HeatExchangerHammerstein", "HeatExchangerHammersteinDirect", "HeatExchangerSetpoints",
-    "Kinematics", "MA3000Arm", "NonlinearPIDController",
-    "PIDController",
+    "AdaptiveBacksteppingController", "AdaptiveIMCController", "AdaptivePDController", "DCMotorSpeed",
+    "HONNUModelController", "Kinematics", "MA3000Arm", "NonlinearPIDController", "PIDController",
     "TwoLinkArm", "UModelLFFC",
 }
 
@@ -58,7 +55,7 @@ def test_the_list_of_facades_without_declared_parameters_is_exact():
         set(FACADES) - declared - NOT_YET_DECLARED - NO_CORE)
     for name in NO_CORE:
         assert _initialised(FACADES[name]).model is None, name
-    assert len(declared) >= 17, sorted(declared)          # 17 today
+    assert len(declared) >= 20, sorted(declared)          # 20 today
 
 
 @pytest.mark.parametrize("name", sorted(set(FACADES) - NOT_YET_DECLARED - NO_CORE))
