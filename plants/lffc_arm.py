@@ -37,42 +37,57 @@ import math
 
 import numpy as np
 
-from aicosim.core import Core, ModelError
+from aicosim.core import Core, ModelError, Param
 
 __all__ = ["ArmParameters", "TwoLinkArm", "inverse_kinematics", "forward_kinematics", "WorkspaceError"]
 
 
-class ArmParameters:
-    """Mechanical and motor data (defaults: ``docs/models.md#two-link-arm``)."""
+class ArmParameters(Core):
+    """Mechanical and motor data (defaults: ``docs/models.md#two-link-arm``), by keyword.
 
-    def __init__(self, L1=0.30, L2=0.19, m1=0.131, Lc1=0.15, I1=9.8e-4, m_e=0.05, m2=0.023, Lc2=0.095,
-                 I2=6.8e-5, Jm=(5e-4, 1e-4), F=(0.02, 0.01), Ke=(0.57, 1.9), R=(15.0, 85.0),
-                 k=(0.11, 0.044), k3=(0.022, 0.0088), theta_max=(math.radians(60.0), math.pi)):
-        self.L1, self.L2, self.m1, self.Lc1, self.I1 = float(L1), float(L2), float(m1), float(Lc1), float(I1)
-        self.m_e, self.m2, self.Lc2, self.I2 = float(m_e), float(m2), float(Lc2), float(I2)
-        self.Jm = tuple(float(v) for v in Jm)
-        self.F = tuple(float(v) for v in F)
-        self.Ke = tuple(float(v) for v in Ke)
-        self.R = tuple(float(v) for v in R)
-        self.k = tuple(float(v) for v in k)
-        self.k3 = tuple(float(v) for v in k3)
-        self.theta_max = tuple(float(v) for v in theta_max)
+    Vectors are per joint (link) i = 1, 2 and are kept as tuples of floats; the joint stops
+    are declared in degrees (``theta_max``) and kept in radians as ``theta_stop``.
+    """
+
+    L1 = Param(0.30, "m", "length of the primary link (paper: 0.30)", low=0.0, low_open=True)
+    L2 = Param(0.19, "m", "length of the secondary link (paper: 0.19)", low=0.0, low_open=True)
+    m1 = Param(0.131, "kg", "mass of link 1", low=0.0)
+    Lc1 = Param(0.15, "m", "joint 1 to centre of mass of link 1", low=0.0)
+    I1 = Param(9.8e-4, "kg.m2", "inertia of link 1 about its centre of mass", low=0.0)
+    m_e = Param(0.05, "kg", "elbow motor + potentiometer, point mass at L1", low=0.0)
+    m2 = Param(0.023, "kg", "mass of link 2", low=0.0)
+    Lc2 = Param(0.095, "m", "joint 2 to centre of mass of link 2", low=0.0)
+    I2 = Param(6.8e-5, "kg.m2", "inertia of link 2 about its centre of mass", low=0.0)
+    Jm = Param((5e-4, 1e-4), "kg.m2", "reflected rotor inertia of motor i (output side)", low=0.0)
+    F = Param((0.02, 0.01), "N.m.s/rad", "viscous friction of joint i", low=0.0)
+    Ke = Param((0.57, 1.9), "V.s/rad", "motor constant of motor i, output side (Kt = Ke)", low=0.0, low_open=True)
+    R = Param((15.0, 85.0), "Ohm", "armature resistance of motor i", low=0.0, low_open=True)
+    k = Param((0.11, 0.044), "N.m/rad", "linear stiffness of the strings on joint i", low=0.0)
+    k3 = Param((0.022, 0.0088), "N.m/rad", "cubic stiffness of the strings on joint i (N m/rad^3)", low=0.0)
+    theta_max = Param((60.0, 180.0), "deg", "joint stop at +-theta_max", low=0.0, low_open=True)
+
+    def __init__(self, **values):
+        super().__init__(**values)
+        for name in ("Jm", "F", "Ke", "R", "k", "k3", "theta_max"):
+            setattr(self, name, tuple(float(v) for v in getattr(self, name)))
+        self.theta_stop = tuple(float(v) for v in np.radians(self.theta_max))
 
 
 class TwoLinkArm(Core):
     """State ``[th1, th2, w1, w2]``; ``step(v, h, load)`` integrates over ``h`` with ``v`` held."""
 
-    def __init__(self, par: ArmParameters, substeps: int = 10, x0=(0.0, 0.0, 0.0, 0.0)):
-        super().__init__()
-        self.p = par
-        self.substeps = int(substeps)
-        self.x = [float(v) for v in x0]
-        pr = par
+    substeps = Param(10, "1", "RK4 substeps per communication step", low=1, high=10000)
+    x0 = Param((0.0, 0.0, 0.0, 0.0), "1", "initial state: joint angles theta_1, theta_2 (rad), velocities (rad/s)")
+
+    def __init__(self, *, par: ArmParameters | None = None, **values):
+        super().__init__(**values)
+        self.p = pr = ArmParameters() if par is None else par
+        self.x = [float(v) for v in self.x0]
         # constant parts of the inertia matrix
         self._a = pr.m1 * pr.Lc1 ** 2 + pr.I1 + pr.m_e * pr.L1 ** 2 + pr.m2 * (pr.L1 ** 2 + pr.Lc2 ** 2) + pr.I2
         self._b = pr.m2 * pr.L1 * pr.Lc2
         self._d = pr.m2 * pr.Lc2 ** 2 + pr.I2
-        self._limits = tuple(t for t in pr.theta_max)
+        self._limits = pr.theta_stop
         self.current = [0.0, 0.0]
 
     def inertia(self, th2: float) -> np.ndarray:

@@ -145,30 +145,11 @@ class TwoLinkArm(AicoSlave):
     default_stop_time = 60.0
 
     def define(self):
-        d = ArmParameters()
-        self.parameter("L1", d.L1, "m", "length of the primary link (paper: 0.30)", low=0.0, low_open=True)
-        self.parameter("L2", d.L2, "m", "length of the secondary link (paper: 0.19)", low=0.0, low_open=True)
-        self.parameter("m1", d.m1, "kg", "mass of link 1", low=0.0)
-        self.parameter("Lc1", d.Lc1, "m", "joint 1 to centre of mass of link 1", low=0.0)
-        self.parameter("I1", d.I1, "kg.m2", "inertia of link 1 about its centre of mass", low=0.0)
-        self.parameter("m_e", d.m_e, "kg", "elbow motor + potentiometer, point mass at L1", low=0.0)
-        self.parameter("m2", d.m2, "kg", "mass of link 2", low=0.0)
-        self.parameter("Lc2", d.Lc2, "m", "joint 2 to centre of mass of link 2", low=0.0)
-        self.parameter("I2", d.I2, "kg.m2", "inertia of link 2 about its centre of mass", low=0.0)
-        self.parameter_vector("Jm", d.Jm, "kg.m2", "reflected rotor inertia of motor i (output side)", low=0.0)
-        self.parameter_vector("F", d.F, "N.m.s/rad", "viscous friction of joint i", low=0.0)
-        self.parameter_vector("Ke", d.Ke, "V.s/rad", "motor constant of motor i, output side (Kt = Ke)",
-                              low=0.0, low_open=True)
-        self.parameter_vector("R", d.R, "Ohm", "armature resistance of motor i", low=0.0, low_open=True)
-        self.parameter_vector("k", d.k, "N.m/rad", "linear stiffness of the strings on joint i", low=0.0)
-        self.parameter_vector("k3", d.k3, "N.m/rad", "cubic stiffness of the strings on joint i (N m/rad^3)",
-                              low=0.0)
-        self.parameter_vector("theta_max", [60.0, 180.0], "deg", "joint stop at +-theta_max", low=0.0,
-                              low_open=True)
+        self.parameters_of(ArmParameters)    # link and motor data, theta_max[1..2] (deg)
         self.parameter_vector("theta0", [0.0, 0.0], "deg", "initial joint angle")
         self.parameter("load_on_time", 0.0, "s", "strings attached from this time (negative: never)")
         self.parameter("load_off_time", -1.0, "s", "strings detached from this time (negative: never)")
-        self.parameter("substeps", 10, "1", "RK4 substeps per communication step", low=1, high=10000)
+        self.parameters_of(ArmCore, "substeps")
         self.input_vector("v", 2, "V", "armature voltage of motor i")
         self.input("load", 1.0, "1", "scale of the string torque (1: as parametrised)")
         self.output_vector("theta", 2, "rad", "joint angle theta_i", depends=())
@@ -184,10 +165,6 @@ class TwoLinkArm(AicoSlave):
                 p.append(f"invalid parameters: theta0[{i + 1}] = {self.theta0[i]} deg is beyond the stop "
                          f"theta_max[{i + 1}] = {self.theta_max[i]} deg")
         return p
-
-    def _par(self):
-        return ArmParameters(self.L1, self.L2, self.m1, self.Lc1, self.I1, self.m_e, self.m2, self.Lc2, self.I2,
-                             self.Jm, self.F, self.Ke, self.R, self.k, self.k3, np.radians(self.theta_max))
 
     def _load_factor(self, t):
         on = self.load_on_time >= 0 and t >= self.load_on_time - 1e-9 and not (
@@ -205,7 +182,7 @@ class TwoLinkArm(AicoSlave):
 
     def setup(self):
         th = np.radians(self.theta0)
-        self.model = ArmCore(self._par(), self.substeps, (th[0], th[1], 0.0, 0.0))
+        self.model = self.make_core(ArmCore, par=self.make_core(ArmParameters), x0=(th[0], th[1], 0.0, 0.0))
         self._publish(self._load_factor(self._time))
 
     def step(self, t, h):

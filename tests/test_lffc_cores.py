@@ -220,7 +220,7 @@ def test_heat_exchanger_noise_has_the_requested_snr_and_is_seeded():
 
 # ---------------------------------------------------------------------------------- the robot
 def _arm_error(substeps):
-    arm = TwoLinkArm(ArmParameters(), substeps=substeps, x0=(0.2, -1.2, 0.0, 0.0))
+    arm = TwoLinkArm(par=ArmParameters(), substeps=substeps, x0=(0.2, -1.2, 0.0, 0.0))
     h = 0.01
     volts = np.random.default_rng(5).uniform(-3, 3, (150, 2))
     x = np.array(arm.x)
@@ -244,7 +244,7 @@ def test_arm_rk4_agrees_with_solve_ivp_with_load_and_held_voltages():
 
 def test_arm_mass_matrix_and_motor_model():
     par = ArmParameters()
-    arm = TwoLinkArm(par)
+    arm = TwoLinkArm(par=par)
     for th2 in (0.0, 1.0, -2.0):
         M = arm.inertia(th2)
         c = math.cos(th2)
@@ -260,7 +260,7 @@ def test_arm_mass_matrix_and_motor_model():
 
 
 def test_arm_primary_link_stops_at_60_degrees():
-    arm = TwoLinkArm(ArmParameters())
+    arm = TwoLinkArm(par=ArmParameters())
     for _ in range(200):
         arm.step((12.0, 0.0), 0.01)
     assert arm.x[0] == pytest.approx(math.radians(60.0), abs=1e-15) and arm.x[2] == 0.0

@@ -26,7 +26,7 @@ FACADES = {f.name: f.cls for f in discover_facades(default_packages(ROOT), list(
 NOT_YET_DECLARED = {
     "AdaptiveBacksteppingController", "AdaptiveIMCController", "AdaptivePDController", "DCMotorSpeed",
     "HONNUModelController", "Kinematics", "MA3000Arm", "NonlinearPIDController", "PIDController",
-    "TwoLinkArm", "UModelLFFC",
+    "UModelLFFC",
 }
 
 #: Facades without a core: a static map from inputs to outputs, whose parameters the facade declares
@@ -55,7 +55,7 @@ def test_the_list_of_facades_without_declared_parameters_is_exact():
         set(FACADES) - declared - NOT_YET_DECLARED - NO_CORE)
     for name in NO_CORE:
         assert _initialised(FACADES[name]).model is None, name
-    assert len(declared) >= 20, sorted(declared)          # 20 today
+    assert len(declared) >= 21, sorted(declared)          # 21 today
 
 
 @pytest.mark.parametrize("name", sorted(set(FACADES) - NOT_YET_DECLARED - NO_CORE))
