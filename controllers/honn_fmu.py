@@ -7,10 +7,9 @@ from math import comb
 
 from aicosim.facade import AicoSlave
 from aicosim.controllers.honn_backstepping import AdaptiveBackstepping
-from aicosim.controllers.honn_umodel import HONNUModelIMC
+from aicosim.controllers.honn_umodel import MAX_ORDER, HONNUModelIMC
 
 #: largest HONN order the FMU supports (the number of alpha outputs is fixed at build time)
-MAX_ORDER = 7
 MAX_TERMS = 5000
 
 
@@ -55,30 +54,7 @@ class HONNUModelController(AicoSlave):
     default_stop_time = 60.0
 
     def define(self):
-        self.parameter("order", 3, "1", "HONN order N (odd: a real root exists)", low=1, high=MAX_ORDER)
-        self.parameter("n_u", 3, "1", "number of past inputs u(t-d)..u(t-d-n_u+1) in x", low=1, high=20)
-        self.parameter("n_y", 0, "1", "number of past outputs y(t-d)..y(t-d-n_y+1) in x", low=0, high=20)
-        self.parameter("delay", 1, "1", "d: samples from u to its first effect on y (x_1 = u(t-d))",
-                       low=1, high=50)
-        self.parameter("eta", 0.3, "1", "step size of the gradient rules (4)-(5)", low=0.0, low_open=True)
-        self.parameter("seed", 1, "1", "seed of the initial weights", low=0)
-        self.parameter("w_low", 0.0, "1", "initial weights uniform in [w_low, w_high]")
-        self.parameter("w_high", 1.0, "1", "initial weights uniform in [w_low, w_high]")
-        self.parameter("u_scale", 1.0, "1", "the HONN sees u/u_scale", low=0.0, low_open=True)
-        self.parameter("y_scale", 1.0, "1", "the HONN models y/y_scale", low=0.0, low_open=True)
-        self.parameter("u_min", -10.0, "1", "input limit, lower (actuator range)")
-        self.parameter("u_max", 10.0, "1", "input limit, upper (actuator range)")
-        self.parameter("u_start", 0.0, "1", "past inputs before the start (clipped to the limits)")
-        self.parameter("y_start", 0.0, "1", "past outputs before the start (n_y > 0)")
-        self.parameter("mu", 0.8, "1", "Newton-Raphson damping, eq. (24) (1: undamped eq. 17)",
-                       low=0.0, low_open=True, high=1.0)
-        self.parameter("delta", 1e-3, "1", "step when the derivative vanishes, eq. (21) (scaled u)",
-                       low=0.0, low_open=True)
-        self.parameter("deriv_tol", 1e-9, "1", "|derivative| below which eq. (21) applies",
-                       low=0.0, low_open=True)
-        self.parameter("tol", 1e-10, "1", "Newton-Raphson tolerance on the residual (scaled y)",
-                       low=0.0, low_open=True)
-        self.parameter("max_iter", 50, "1", "Newton-Raphson iteration limit", low=1, high=10000)
+        self.parameters_of(HONNUModelIMC)     # order, n_u, n_y, delay, eta, ..., tol, max_iter
         self.input("r", 0.0, "1", "reference r(t)")
         self.input("y", 0.0, "1", "measured plant output y(t)")
         self.output("u", "1", "control u(t), held over the sample", depends=("r", "y"))
@@ -119,11 +95,7 @@ class HONNUModelController(AicoSlave):
         self.converged = 1.0 if (res and res.converged) else 0.0
 
     def setup(self):
-        self.model = HONNUModelIMC(
-            order=self.order, n_u=self.n_u, n_y=self.n_y, delay=self.delay, eta=self.eta, seed=self.seed,
-            w_low=self.w_low, w_high=self.w_high, u_scale=self.u_scale, y_scale=self.y_scale,
-            u_min=self.u_min, u_max=self.u_max, u_start=self.u_start, y_start=self.y_start, mu=self.mu,
-            delta=self.delta, deriv_tol=self.deriv_tol, tol=self.tol, max_iter=self.max_iter)
+        self.model = self.make_core(HONNUModelIMC)
         self._publish()
 
     def step(self, t, h):

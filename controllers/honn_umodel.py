@@ -91,7 +91,10 @@ from itertools import combinations_with_replacement
 
 import numpy as np
 
-from aicosim.core import Core, ModelError
+from aicosim.core import Core, ModelError, Param
+
+#: Highest HONN order of the U-model controller (its FMU has outputs alpha0..alpha7).
+MAX_ORDER = 7
 
 __all__ = ["HONN", "honn_terms", "newton_umodel", "NewtonResult", "HONNUModelIMC"]
 
@@ -262,33 +265,42 @@ class HONNUModelIMC(Core):
     leaves ``eps``, ``U``, ``y_M`` (model output at the next sample), ``alpha`` and
     the Newton-Raphson outcome on the object.
 
-    Parameters
-    ----------
-    order : HONN order N (odd in the paper: an odd-order polynomial has a real root)
-    n_u, n_y : numbers of past inputs and outputs in x (3 and 0 in the paper)
-    delay : d, the lag of the first input, ``x_1 = u(t-d)`` (1 in the paper)
-    eta, seed, w_low, w_high : learning, see :class:`HONN`
-    u_scale, y_scale : signal scaling of the HONN (assumption, module docstring)
-    u_min, u_max : input limits (plant units)
-    u_start, y_start : values of the past inputs / outputs before the start
-    mu, delta, deriv_tol, tol, max_iter : Newton-Raphson, see :func:`newton_umodel`
-        (tol in scaled output units)
+    Parameters (declared below): the HONN order N (odd in the paper: an odd-order polynomial
+    has a real root); n_u, n_y past inputs and outputs in x (3 and 0 in the paper); delay d, the
+    lag of the first input, ``x_1 = u(t-d)`` (1 in the paper); eta, seed, w_low, w_high:
+    learning, see :class:`HONN`; u_scale, y_scale: signal scaling of the HONN (assumption,
+    module docstring); u_min, u_max: input limits (plant units); u_start, y_start: past inputs
+    and outputs before the start; mu, delta, deriv_tol, tol, max_iter: Newton-Raphson, see
+    :func:`newton_umodel` (tol in scaled output units).
     """
 
-    def __init__(self, order: int = 3, n_u: int = 3, n_y: int = 0, delay: int = 1, eta: float = 0.3,
-                 seed: int = 1, w_low: float = 0.0, w_high: float = 1.0, u_scale: float = 1.0,
-                 y_scale: float = 1.0, u_min: float = -math.inf, u_max: float = math.inf,
-                 u_start: float = 0.0, y_start: float = 0.0, mu: float = 0.8, delta: float = 1e-3,
-                 deriv_tol: float = 1e-9, tol: float = 1e-10, max_iter: int = 50):
-        super().__init__()
-        if n_u < 1 or n_y < 0 or delay < 1:
-            raise ValueError("need n_u >= 1, n_y >= 0, delay >= 1")
-        self.n_u, self.n_y, self.d = int(n_u), int(n_y), int(delay)
-        self.honn = HONN(self.n_u + self.n_y, order, eta, seed, w_low, w_high)
-        self.u_scale, self.y_scale = float(u_scale), float(y_scale)
-        self.u_min, self.u_max = float(u_min), float(u_max)
+    order = Param(3, "1", "HONN order N (odd: a real root exists)", low=1, high=MAX_ORDER)
+    n_u = Param(3, "1", "number of past inputs u(t-d)..u(t-d-n_u+1) in x", low=1, high=20)
+    n_y = Param(0, "1", "number of past outputs y(t-d)..y(t-d-n_y+1) in x", low=0, high=20)
+    delay = Param(1, "1", "d: samples from u to its first effect on y (x_1 = u(t-d))", low=1, high=50)
+    eta = Param(0.3, "1", "step size of the gradient rules (4)-(5)", low=0.0, low_open=True)
+    seed = Param(1, "1", "seed of the initial weights", low=0)
+    w_low = Param(0.0, "1", "initial weights uniform in [w_low, w_high]")
+    w_high = Param(1.0, "1", "initial weights uniform in [w_low, w_high]")
+    u_scale = Param(1.0, "1", "the HONN sees u/u_scale", low=0.0, low_open=True)
+    y_scale = Param(1.0, "1", "the HONN models y/y_scale", low=0.0, low_open=True)
+    u_min = Param(-10.0, "1", "input limit, lower (actuator range)")
+    u_max = Param(10.0, "1", "input limit, upper (actuator range)")
+    u_start = Param(0.0, "1", "past inputs before the start (clipped to the limits)")
+    y_start = Param(0.0, "1", "past outputs before the start (n_y > 0)")
+    mu = Param(0.8, "1", "Newton-Raphson damping, eq. (24) (1: undamped eq. 17)", low=0.0, low_open=True, high=1.0)
+    delta = Param(1e-3, "1", "step when the derivative vanishes, eq. (21) (scaled u)", low=0.0, low_open=True)
+    deriv_tol = Param(1e-9, "1", "|derivative| below which eq. (21) applies", low=0.0, low_open=True)
+    tol = Param(1e-10, "1", "Newton-Raphson tolerance on the residual (scaled y)", low=0.0, low_open=True)
+    max_iter = Param(50, "1", "Newton-Raphson iteration limit", low=1, high=10000)
+
+    def __init__(self, **values):
+        super().__init__(**values)
+        order, u_min, u_max, u_start, y_start = self.order, self.u_min, self.u_max, self.u_start, self.y_start
+        self.d = self.delay
+        self.honn = HONN(self.n_u + self.n_y, order, self.eta, self.seed, self.w_low, self.w_high)
         self.lo, self.hi = u_min / self.u_scale, u_max / self.u_scale
-        self.nr = dict(mu=mu, delta=delta, deriv_tol=deriv_tol, tol=tol, max_iter=max_iter)
+        self.nr = dict(mu=self.mu, delta=self.delta, deriv_tol=self.deriv_tol, tol=self.tol, max_iter=self.max_iter)
         # histories, newest first, scaled: uh[j] = u(k-1-j) before step k; yh[j] = y(k-1-j)
         us = min(max(u_start / self.u_scale, self.lo), self.hi)
         self.uh = [us] * (self.d + self.n_u - 1)

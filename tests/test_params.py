@@ -25,13 +25,13 @@ FACADES = {f.name: f.cls for f in discover_facades(default_packages(ROOT), list(
 #: added without declarations.
 NOT_YET_DECLARED = {
     "AdaptiveBacksteppingController", "AdaptiveIMCController", "AdaptivePDController", "DCMotorSpeed",
-    "HONNUModelController", "Kinematics", "MA3000Arm", "NonlinearPIDController", "PIDController",
+    "MA3000Arm", "NonlinearPIDController", "PIDController",
     "UModelLFFC",
 }
 
 #: Facades without a core: a static map from inputs to outputs, whose parameters the facade declares
 #: itself (there is no second place for them).
-NO_CORE = {"OutputFeedback", "Potentiometer"}
+NO_CORE = {"OutputFeedback", "Potentiometer", "Kinematics"}
 
 
 def _slave(cls):
@@ -55,7 +55,7 @@ def test_the_list_of_facades_without_declared_parameters_is_exact():
         set(FACADES) - declared - NOT_YET_DECLARED - NO_CORE)
     for name in NO_CORE:
         assert _initialised(FACADES[name]).model is None, name
-    assert len(declared) >= 21, sorted(declared)          # 21 today
+    assert len(declared) >= 22, sorted(declared)          # 22 today
 
 
 @pytest.mark.parametrize("name", sorted(set(FACADES) - NOT_YET_DECLARED - NO_CORE))
