@@ -88,7 +88,7 @@ def bench_core(kw: dict, R, Y, F) -> float:
 
     kw = dict(kw)
     p, M = kw.pop("p"), kw.pop("M")
-    c = UModelLFFC(p, M, **kw)
+    c = UModelLFFC(p, M=M, **kw)
     t0 = time.perf_counter()
     for k in range(len(R)):
         c.step(R[k], Y[k], F[k])

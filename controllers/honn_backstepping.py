@@ -51,7 +51,7 @@ class AdaptiveBackstepping(Core):
     phi : the known regressor (default :func:`phi_eq38`)
     """
 
-    def __init__(self, c: float = 1.0, Gamma=((1.0, 0.0), (0.0, 1.0)), theta0=(0.0, 0.0), phi=phi_eq38):
+    def __init__(self, c: float = 1.0, *, Gamma=((1.0, 0.0), (0.0, 1.0)), theta0=(0.0, 0.0), phi=phi_eq38):
         super().__init__()
         self.c = float(c)
         self.Gamma = np.array(Gamma, dtype=float)

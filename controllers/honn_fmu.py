@@ -143,8 +143,8 @@ class AdaptiveBacksteppingController(AicoSlave):
         return []
 
     def setup(self):
-        self.model = AdaptiveBackstepping(self.c, ((self.Gamma11, self.Gamma12), (self.Gamma12, self.Gamma22)),
-                                          (self.theta1_0, self.theta2_0))
+        self.model = AdaptiveBackstepping(self.c, Gamma=((self.Gamma11, self.Gamma12), (self.Gamma12, self.Gamma22)),
+                                          theta0=(self.theta1_0, self.theta2_0))
         e = self.y - self.r
         self.e = e
         self.u = -self.c * e + self.dr - float(self.model.phi(self.y) @ self.model.theta)

@@ -221,7 +221,7 @@ class AdaptiveIMC(Core):
     only (``d >= 1``), so there is no algebraic loop inside the sample.
     """
 
-    def __init__(self, n: int, m: int, d: int, p: int, L: int, *, lam=1.0, mu_rls=1.0, delta=1000.0,
+    def __init__(self, n: int, *, m: int, d: int, p: int, L: int, lam=1.0, mu_rls=1.0, delta=1000.0,
                  cov_max=1e6, reset_every=0, filter_D=(1.0,), filter_F=(1.0,), mu=0.5, epsilon=1e-6,
                  inverse_input="plant", u_min=-math.inf, u_max=math.inf, alpha0=None, w0=None,
                  adapt_model=True, adapt_inverse=True, plant=None, diag_every=0):
@@ -231,8 +231,9 @@ class AdaptiveIMC(Core):
         if inverse_input not in ("plant", "model"):
             raise ModelError(f"inverse_input must be 'plant' or 'model' (got {inverse_input!r})")
         self.n, self.m, self.d, self.p, self.L = int(n), int(m), int(d), int(p), int(L)
-        self.rls = RobustRLS(n, m, d, lam, mu_rls, delta, cov_max, reset_every, filter_D, filter_F, alpha0)
-        self.inv = NLMSInverse(p, mu, epsilon, w0)
+        self.rls = RobustRLS(n, m, d, lam=lam, mu=mu_rls, delta=delta, cov_max=cov_max, reset_every=reset_every,
+                             filter_D=filter_D, filter_F=filter_F, alpha0=alpha0)
+        self.inv = NLMSInverse(p, mu=mu, epsilon=epsilon, w0=w0)
         self.inverse_input = inverse_input
         self.u_min, self.u_max = float(u_min), float(u_max)
         self.adapt_model, self.adapt_inverse = bool(adapt_model), bool(adapt_inverse)

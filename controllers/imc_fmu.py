@@ -137,7 +137,7 @@ class AdaptiveIMCController(AicoSlave):
         plant = ((np.concatenate(([1.0], self.plant_a)), self.plant_b, self.plant_d) if self.plant_known
                  else None)
         self.model = AdaptiveIMC(
-            self.n, self.m, self.d, self.p, self.L, lam=self.lam, mu_rls=self.mu_rls, delta=self.delta,
+            self.n, m=self.m, d=self.d, p=self.p, L=self.L, lam=self.lam, mu_rls=self.mu_rls, delta=self.delta,
             cov_max=self.cov_max, reset_every=self.reset_every, filter_D=D, filter_F=F, mu=self.mu,
             epsilon=self.epsilon, inverse_input=("plant", "model")[self.inverse_input],
             u_min=self.u_min, u_max=self.u_max, alpha0=alpha0, w0=w0,

@@ -162,7 +162,7 @@ class UModelLFFC(AicoSlave):
         p = self.p
         A, W, L = self._numbers()
         return LFFCCore(
-            p, self.M, n_rbf=self.n_rbf, width=self.width, centre_low=self.centre_low[:p],
+            p, M=self.M, n_rbf=self.n_rbf, width=self.width, centre_low=self.centre_low[:p],
             centre_high=self.centre_high[:p], ny=self.ny, a0_linear=self.a0_linear,
             rate="constant" if self.rate == 0 else "adaptive", mu=self.mu, fraction=self.fraction,
             mu_max=self.mu_max, eps=self.eps, u_min=self.u_min[:p], u_max=self.u_max[:p], seed=self.seed,
@@ -241,8 +241,8 @@ class PIDController(AicoSlave):
     def setup(self):
         p = self.p
         G = self.G.reshape(P_MAX, P_MAX)[:p, :p]
-        self.model = PID(p, self.kp[:p], self.ki[:p], self.kd[:p], self.tf[:p], self.u_min[:p] - self.u0[:p],
-                         self.u_max[:p] - self.u0[:p], G=G, anti_windup=ANTI_WINDUP[self.anti_windup],
+        self.model = PID(p, kp=self.kp[:p], ki=self.ki[:p], kd=self.kd[:p], tf=self.tf[:p],
+                         u_min=self.u_min[:p] - self.u0[:p], u_max=self.u_max[:p] - self.u0[:p], G=G, anti_windup=ANTI_WINDUP[self.anti_windup],
                          tt=self.tt[:p], d_on_measurement=self.d_on_measurement)
         self.u[:p] = self.u0[:p] + self.model.u
         self.e[:p] = self.model.e
@@ -287,8 +287,9 @@ class NonlinearPIDController(AicoSlave):
 
     def setup(self):
         p = self.p
-        self.model = NonlinearPID(p, self.kp[:p], self.ki[:p], self.kd[:p], self.a_p[:p], self.a_i[:p],
-                                  self.a_d[:p], self.delta[:p], self.tf[:p], self.u_min[:p], self.u_max[:p])
+        self.model = NonlinearPID(p, kp=self.kp[:p], ki=self.ki[:p], kd=self.kd[:p], a_p=self.a_p[:p],
+                                  a_i=self.a_i[:p], a_d=self.a_d[:p], delta=self.delta[:p], tf=self.tf[:p],
+                                  u_min=self.u_min[:p], u_max=self.u_max[:p])
         self.u[:p] = self.model.u
 
     def step(self, t, h):
@@ -333,7 +334,8 @@ class AdaptivePDController(AicoSlave):
     def setup(self):
         p = self.p
         gamma = np.stack([self.gamma_J[:p], self.gamma_b[:p], self.gamma_k[:p], self.gamma_d[:p]], axis=1)
-        self.model = AdaptivePD(p, self.kD[:p], self.lam[:p], gamma, self.tf[:p], self.u_min[:p], self.u_max[:p])
+        self.model = AdaptivePD(p, kD=self.kD[:p], lam=self.lam[:p], gamma=gamma, tf=self.tf[:p],
+                                u_min=self.u_min[:p], u_max=self.u_max[:p])
         self._publish()
 
     def _publish(self):

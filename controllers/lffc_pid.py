@@ -84,7 +84,7 @@ class _Derivative:
 class PID(Core):
     """Discrete PID on ``p`` channels with decoupling matrix, anti-windup and filtered derivative."""
 
-    def __init__(self, p: int, kp, ki, kd, tf, u_min, u_max, *, G=None, anti_windup: str = "back",
+    def __init__(self, p: int, *, kp, ki, kd, tf, u_min, u_max, G=None, anti_windup: str = "back",
                  tt=None, d_on_measurement: bool = False):
         super().__init__()
         self.p = int(p)
@@ -128,7 +128,7 @@ class PID(Core):
 class NonlinearPID(Core):
     """Han's nonlinear PID (see the module docstring) on ``p`` independent channels."""
 
-    def __init__(self, p: int, kp, ki, kd, a_p, a_i, a_d, delta, tf, u_min, u_max):
+    def __init__(self, p: int, *, kp, ki, kd, a_p, a_i, a_d, delta, tf, u_min, u_max):
         super().__init__()
         self.p = int(p)
         vec = lambda v: np.broadcast_to(np.asarray(v, float), (self.p,)).copy()  # noqa: E731
@@ -160,7 +160,7 @@ class AdaptivePD(Core):
 
     N_REG = 4
 
-    def __init__(self, p: int, kD, lam, gamma, tf, u_min, u_max, a0=None):
+    def __init__(self, p: int, *, kD, lam, gamma, tf, u_min, u_max, a0=None):
         super().__init__()
         self.p = int(p)
         vec = lambda v: np.broadcast_to(np.asarray(v, float), (self.p,)).copy()  # noqa: E731

@@ -441,7 +441,7 @@ class UModelLFFC(Core):
     feedforward from the Newton-Raphson inverse, applied input ``clip(U_ff + u_fb)``.
     """
 
-    def __init__(self, p: int, M: int = 3, *, n_rbf: int = 2, width: float = 1.0,
+    def __init__(self, p: int, *, M: int = 3, n_rbf: int = 2, width: float = 1.0,
                  centre_low=None, centre_high=None, ny: int = 1, a0_linear: bool = False,
                  rate: str = "constant", mu: float = 0.05, fraction: float = 0.95, mu_max: float = 1.0,
                  eps: float = 1e-6, u_min=None, u_max=None, seed: int = 1, init_scale: float = 0.1,

@@ -128,7 +128,7 @@ class DCMotorSpeed(Core):
     K1..K5 from :func:`dc_motor_coefficients`.  ``step(v_a)`` returns ``w(n+1)``.
     """
 
-    def __init__(self, coefficients, w0: float = 0.0):
+    def __init__(self, coefficients, *, w0: float = 0.0):
         super().__init__()
         self.K = np.asarray(coefficients, dtype=float)
         self.w = float(w0)

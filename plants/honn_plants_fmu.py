@@ -97,7 +97,7 @@ class DCMotorSpeed(AicoSlave):
 
     def setup(self):
         k = dc_motor_coefficients(self.Ra, self.La, self.J, self.D, self.K, self.xi, self.Ts)
-        self.model = MotorCore(k, self.w0)
+        self.model = MotorCore(k, w0=self.w0)
         self.dist = OutputStep(self.d_time, self.d_value)
         for i in range(5):
             setattr(self, f"K{i + 1}", float(k[i]))

@@ -88,7 +88,7 @@ def test_closed_loop_polynomial_roots_are_the_frozen_loop_eigenvalues():
     ahat = np.array([0.45, 0.13])
     bhat = np.array([0.9, 1.3])
     W = rng.uniform(-0.4, 0.4, 7)
-    c = AdaptiveIMC(2, 1, 1, 6, 3, alpha0=np.concatenate((ahat, bhat)), w0=W,
+    c = AdaptiveIMC(2, m=1, d=1, p=6, L=3, alpha0=np.concatenate((ahat, bhat)), w0=W,
                     adapt_model=False, adapt_inverse=False)
     plant = ARMAPlant(a=A_TRUE[1:], b=B_TRUE, d=1)
     eig = np.linalg.eigvals(_frozen_loop_matrix(c, plant))
@@ -108,7 +108,7 @@ def test_core_keeps_the_delayed_reference_and_diagnoses_every_nth_sample():
     again = random_initial_estimates(2, 1, 6, seed=3, scale=0.1, gain=0.5)
     assert np.array_equal(alpha0, again[0]) and np.array_equal(w0, again[1]) and len(w0) == 7
     L = 4
-    c = AdaptiveIMC(2, 1, 1, 6, L, alpha0=alpha0, w0=w0, plant=(A_TRUE, B_TRUE, 1), diag_every=3)
+    c = AdaptiveIMC(2, m=1, d=1, p=6, L=L, alpha0=alpha0, w0=w0, plant=(A_TRUE, B_TRUE, 1), diag_every=3)
     plant = ARMAPlant(a=A_TRUE[1:], b=B_TRUE, d=1)
     r = np.random.default_rng(6).uniform(-1.0, 1.0, 30)
     y, rho_then = 0.0, c.rho               # diagnosed once at construction

@@ -8,6 +8,7 @@
 """
 from __future__ import annotations
 
+import inspect
 import tempfile
 
 import fmpy
@@ -76,6 +77,18 @@ def test_the_core_an_fmu_builds_takes_keywords_only(name):
         if core.params[core_name].vector:
             continue                                      # cores may trim or slice vectors
         assert got == want, (core_name, got, want)
+
+
+@pytest.mark.parametrize("name", sorted(set(FACADES) - NO_CORE))
+def test_every_core_an_fmu_builds_is_keyword_only_past_its_first_argument(name):
+    """Also for the cores that do not declare their parameters yet: two positional arguments are refused."""
+    core = type(_initialised(FACADES[name]).model)
+    sig = inspect.signature(core)
+    positional = [p.name for p in sig.parameters.values()
+                  if p.kind in (p.POSITIONAL_ONLY, p.POSITIONAL_OR_KEYWORD, p.VAR_POSITIONAL)]
+    assert len(positional) <= 1, (core.__name__, positional)
+    with pytest.raises(TypeError):
+        sig.bind(1, 2)
 
 
 def _md_variables(project_build, name):
