@@ -19,6 +19,11 @@ every FMU passes ``fmpy.validation.validate_fmu`` with no messages:
 * **Variability.**  Parameters are ``fixed``; Real inputs/outputs are
   ``continuous``; Integer/Boolean inputs/outputs are ``discrete`` (pythonfmu
   omits it and fmpy then refuses the FMU).
+* **Parameters declared once, in the core.**  ``parameters_of(Core, ...)``
+  registers FMU parameters from the core's :class:`~aicosim.core.Param`
+  declarations (start value, unit, description, range) and ``make_core(Core)``
+  builds the core from their values by keyword; ``parameter`` registers a
+  parameter the core does not have (``decimation``, a fixed-size FMU vector).
 * **Parameter checks at initialisation.**  Each parameter carries its allowed
   range or choices; ``exit_initialization_mode`` checks them all (plus the
   facade's own cross-checks in :meth:`AicoSlave.validate`) and reports each
