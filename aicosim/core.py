@@ -169,9 +169,12 @@ class Core:
         own = {k: v for k, v in cls.__dict__.items() if isinstance(v, Param)}
         cls.params = {**cls.params, **own}
         if cls.params:
-            cls.__signature__ = inspect.Signature(
-                [inspect.Parameter(k, inspect.Parameter.KEYWORD_ONLY, default=p.default)
-                 for k, p in cls.params.items()])
+            # what inspect.signature and help() show: the constructor's own arguments, then the parameters
+            own_args = [a for a in list(inspect.signature(cls.__init__).parameters.values())[1:]
+                        if a.kind is not inspect.Parameter.VAR_KEYWORD and a.name not in cls.params]
+            cls.__signature__ = inspect.Signature(own_args + [
+                inspect.Parameter(k, inspect.Parameter.KEYWORD_ONLY, default=p.default)
+                for k, p in cls.params.items()])
 
     def __init__(self, **values) -> None:
         self.warnings: list[str] = []

@@ -30,7 +30,7 @@ import math
 
 import numpy as np
 
-from aicosim.core import Core, ModelError
+from aicosim.core import Core, ModelError, Param
 
 __all__ = ["AdaptiveBackstepping", "phi_eq38"]
 
@@ -43,19 +43,25 @@ def phi_eq38(y: float) -> np.ndarray:
 class AdaptiveBackstepping(Core):
     """Eqs. (35)-(37) of [SB11] (standard form, see the module docstring).
 
-    Parameters
-    ----------
-    c : feedback gain (> 0)
-    Gamma : adaptation gain, symmetric positive definite 2x2
-    theta0 : initial estimate ``theta_hat(0)``
-    phi : the known regressor (default :func:`phi_eq38`)
+    Parameters (declared below): the feedback gain c > 0, the adaptation gain Gamma (symmetric
+    positive definite 2x2, by its elements), the initial estimate ``theta_hat(0)``; ``phi`` is
+    the known regressor (default :func:`phi_eq38`).
     """
 
-    def __init__(self, c: float = 1.0, *, Gamma=((1.0, 0.0), (0.0, 1.0)), theta0=(0.0, 0.0), phi=phi_eq38):
-        super().__init__()
-        self.c = float(c)
-        self.Gamma = np.array(Gamma, dtype=float)
-        self.theta = np.array(theta0, dtype=float)
+    c = Param(1.0, "1/s", "feedback gain c", low=0.0, low_open=True)
+    Gamma11 = Param(1.0, "1", "adaptation gain Gamma, element (1,1)")
+    Gamma12 = Param(0.0, "1", "adaptation gain Gamma, elements (1,2) = (2,1)")
+    Gamma22 = Param(1.0, "1", "adaptation gain Gamma, element (2,2)")
+    theta1_0 = Param(0.0, "1", "initial estimate of theta_1 (log term)")
+    theta2_0 = Param(0.0, "1", "initial estimate of theta_2 (y^2 term)")
+
+    def __init__(self, *, phi=phi_eq38, **values):
+        super().__init__(**values)
+        g11, g12, g22 = self.Gamma11, self.Gamma12, self.Gamma22
+        if not (g11 > 0 and g11 * g22 - g12 * g12 > 0):
+            raise ValueError(f"AdaptiveBackstepping: Gamma = [[{g11}, {g12}], [{g12}, {g22}]] must be positive definite")
+        self.Gamma = np.array(((g11, g12), (g12, g22)), dtype=float)
+        self.theta = np.array((self.theta1_0, self.theta2_0), dtype=float)
         self.phi = phi
         self.e = 0.0
         self.u = 0.0

@@ -122,12 +122,7 @@ class AdaptiveBacksteppingController(AicoSlave):
     default_stop_time = 100.0
 
     def define(self):
-        self.parameter("c", 1.0, "1/s", "feedback gain c", low=0.0, low_open=True)
-        self.parameter("Gamma11", 1.0, "1", "adaptation gain Gamma, element (1,1)")
-        self.parameter("Gamma12", 0.0, "1", "adaptation gain Gamma, elements (1,2) = (2,1)")
-        self.parameter("Gamma22", 1.0, "1", "adaptation gain Gamma, element (2,2)")
-        self.parameter("theta1_0", 0.0, "1", "initial estimate of theta_1 (log term)")
-        self.parameter("theta2_0", 0.0, "1", "initial estimate of theta_2 (y^2 term)")
+        self.parameters_of(AdaptiveBackstepping)      # c, Gamma11, Gamma12, Gamma22, theta1_0, theta2_0
         self.input("r", 0.0, "1", "desired output y_d(t)")
         self.input("dr", 0.0, "1/s", "derivative of the desired output y_d'(t)")
         self.input("y", 0.0, "1", "plant output y(t)")
@@ -143,8 +138,7 @@ class AdaptiveBacksteppingController(AicoSlave):
         return []
 
     def setup(self):
-        self.model = AdaptiveBackstepping(self.c, Gamma=((self.Gamma11, self.Gamma12), (self.Gamma12, self.Gamma22)),
-                                          theta0=(self.theta1_0, self.theta2_0))
+        self.model = self.make_core(AdaptiveBackstepping)
         e = self.y - self.r
         self.e = e
         self.u = -self.c * e + self.dr - float(self.model.phi(self.y) @ self.model.theta)

@@ -309,14 +309,14 @@ def test_scalar_plant_finite_escape_is_a_model_error_at_the_right_time():
 def test_backstepping_law_and_lyapunov_decrease():
     """u = -c e + yd' - phi(y)'theta_hat; V = e^2/2 + theta~' Gamma^-1 theta~/2 does not grow."""
     c, G = 2.0, np.diag([0.5, 2.0])
-    bs = AdaptiveBackstepping(c, Gamma=G, theta0=(0.0, 0.0))
+    bs = AdaptiveBackstepping(c=c, Gamma11=G[0, 0], Gamma12=G[0, 1], Gamma22=G[1, 1], theta1_0=0.0, theta2_0=0.0)
     u = bs.step(1.0, 0.1, 0.4, 1e-3)
     e = 0.4 - 1.0
     assert u == pytest.approx(-c * e + 0.1)              # theta_hat = 0
     np.testing.assert_allclose(bs.theta, 1e-3 * (G @ phi_eq38(0.4)) * e, rtol=1e-14)
 
     theta = np.array([-0.1, -0.1])
-    bs = AdaptiveBackstepping(c, Gamma=G, theta0=(0.0, 0.0))
+    bs = AdaptiveBackstepping(c=c, Gamma11=G[0, 0], Gamma12=G[0, 1], Gamma22=G[1, 1], theta1_0=0.0, theta2_0=0.0)
     p = ScalarNonlinear(y0=0.2, substeps=1)
     h, y = 1e-3, 0.2
     Gi = np.linalg.inv(G)

@@ -25,7 +25,7 @@ FACADES = {f.name: f.cls for f in discover_facades(default_packages(ROOT), list(
 #: The test below fails when one of them is converted and not removed here, and when a new FMU is
 #: added without declarations.
 NOT_YET_DECLARED = {
-    "AdaptiveBacksteppingController", "AdaptiveIMCController", "AdaptivePDController", "DCMotorSpeed",
+    "AdaptiveIMCController", "AdaptivePDController", "DCMotorSpeed",
     "MA3000Arm", "NonlinearPIDController", "PIDController",
     "UModelLFFC",
 }
@@ -56,7 +56,7 @@ def test_the_list_of_facades_without_declared_parameters_is_exact():
         set(FACADES) - declared - NOT_YET_DECLARED - NO_CORE)
     for name in NO_CORE:
         assert _initialised(FACADES[name]).model is None, name
-    assert len(declared) >= 22, sorted(declared)          # 22 today
+    assert len(declared) >= 23, sorted(declared)          # 23 today
 
 
 @pytest.mark.parametrize("name", sorted(set(FACADES) - NOT_YET_DECLARED - NO_CORE))
@@ -165,4 +165,27 @@ def test_every_loop_parameter_value_lies_in_its_declared_range(project_build):
             if why is not None:
                 problems.append(f"{where}: {comp}.{var} = {value!r} {why}")
     assert not problems, "\n".join(problems)
-    assert checked >= 500, checked
+    assert checked >= 1400, checked          # 1454 values in the 29 loops and their variants today
+
+
+def test_declarations_are_checked_and_values_converted_to_their_kind():
+    with pytest.raises(ValueError, match=r"Param default 0 must be in \[1, inf\)"):
+        class Bad(Core):                                  # noqa: F841 - a default outside its own range
+            k = Param(0, "1", "gain", low=1)
+
+    class C(Core):
+        n = Param(2, "1", "count", low=1)
+        v = Param((1.0, 2.0), "1", "vector", low=0.0)
+
+        def __init__(self, **values):
+            super().__init__(**values)
+
+    c = C(n=3.0, v=[3, 4])
+    assert type(c.n) is int and c.n == 3 and c.v.dtype == float and list(c.v) == [3.0, 4.0]
+    c.v[0] = 9.0
+    assert list(C().v) == [1.0, 2.0]                      # each core gets its own copy of a vector default
+    with pytest.raises(TypeError, match="must be an integer"):
+        C(n=2.5)
+    with pytest.raises(ValueError, match=r"C: invalid parameter v = .*must be in \[0, inf\)"):
+        C(v=[1.0, -1.0])
+    assert list(C.params) == ["n", "v"] and str(inspect.signature(C)) == "(*, n=2, v=(1.0, 2.0))"
