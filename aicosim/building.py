@@ -226,6 +226,12 @@ def entry_script(facade: Facade, packages: list[str]) -> str:
     )
 
 
+def _after_docstring(script: str, code: str) -> str:
+    """Insert ``code`` right after the entry script's module docstring."""
+    end = script.index('"""\n', 3) + 4
+    return script[:end] + code + script[end:]
+
+
 def _hash(parts: list[bytes]) -> str:
     h = hashlib.sha256()
     for p in parts:
@@ -253,17 +259,26 @@ def _build_lock(out: Path):
             fcntl.flock(lock, fcntl.LOCK_UN)
 
 
-def build_fmu(facade: Facade, packages: dict[str, Path], out: Path, force: bool = False) -> tuple[Path, bool]:
+def build_fmu(facade: Facade, packages: dict[str, Path], out: Path, force: bool = False,
+              shim: "native.Shim | None" = None) -> tuple[Path, bool]:
     """Build one FMU; returns (path, rebuilt)."""
     import pythonfmu
     from pythonfmu import FmuBuilder
 
+    from aicosim import native, requirements
+
     files = import_closure(facade.file, packages)
     used_pkgs = sorted({_module_name(f, packages).split(".")[0] for f in files})
-    script = entry_script(facade, used_pkgs)
+    # what the FMU needs from its host's Python, stated in the FMU and checked first at instantiation
+    needs = requirements.needs_for(requirements.third_party_imports(
+        facade.module, facade.name, {_module_name(f, packages): (f, f.name == "__init__.py") for f in files},
+        set(packages)))
+    script = _after_docstring(entry_script(facade, used_pkgs), needs.check_code(facade.name))
+    shim = native.compile_shim(out) if shim is None else shim
     root_of = {f: packages[_module_name(f, packages).split(".")[0]].parent for f in files}
     rels = [str(f.relative_to(root_of[f])) for f in files]
-    digest = _hash([BUILD_FORMAT.encode(), pythonfmu.__version__.encode(), script.encode()]
+    digest = _hash([BUILD_FORMAT.encode(), pythonfmu.__version__.encode(), script.encode(),
+                    shim.key.encode(), native.python_record().encode(), needs.record().encode()]
                    + [r.encode() + b"\0" + f.read_bytes() for r, f in zip(rels, files)])
     target = out / f"{facade.name}.fmu"
     if not force and target.is_file() and fmu_build_hash(target) == digest:
@@ -283,6 +298,10 @@ def build_fmu(facade: Facade, packages: dict[str, Path], out: Path, force: bool 
         with zipfile.ZipFile(built, "a") as zf:
             zf.writestr(MANIFEST, json.dumps({"hash": digest, "facade": f"{facade.module}.{facade.name}",
                                               "sources": rels}, indent=1))
+            zf.writestr("documentation/_main.html",
+                        needs.main_html(facade.name, getattr(facade.cls, "description", "") or ""))
+            zf.writestr("documentation/requirements.txt", needs.requirements_txt(facade.name))
+        native.install_shim(built, facade.name, shim, needs.record())
         tmp_target = target.with_name(f".{target.name}.{os.getpid()}.tmp")
         os.replace(built, tmp_target)
         os.replace(tmp_target, target)
@@ -358,6 +377,7 @@ class BuildReport:
     fmus: dict[str, Path] = field(default_factory=dict)
     ssps: dict[str, Path] = field(default_factory=dict)
     rebuilt: list[str] = field(default_factory=list)
+    notes: list[str] = field(default_factory=list)     # what the user should know (e.g. no C compiler)
 
 
 def build(root: Path | None = None, out: Path | None = None, *, extra_packages: dict[str, Path] | None = None,
@@ -384,6 +404,10 @@ def build(root: Path | None = None, out: Path | None = None, *, extra_packages: 
         facades = discover_facades(packages, facade_pkgs)
         loops = [d for r in ssp_roots for d in loop_dirs(r)]
         names = [f.name for f in facades]
+        from aicosim.native import compile_shim
+        shim = compile_shim(out)
+        if shim.note:
+            report.notes.append(shim.note)
         for d in loops:
             if d.name in names:
                 raise BuildError(f"loop {d} has the same name as an FMU; rename one")
@@ -392,7 +416,7 @@ def build(root: Path | None = None, out: Path | None = None, *, extra_packages: 
                     f"resources/{f.name}.fmu" in ssd_sources(d / "SystemStructure.ssd")
                     for d in loops if d.name in only):
                 continue
-            path, rebuilt = build_fmu(f, packages, out, force)
+            path, rebuilt = build_fmu(f, packages, out, force, shim=shim)
             report.fmus[f.name] = path
             if rebuilt:
                 report.rebuilt.append(path.name)
