@@ -41,6 +41,8 @@ def cmd_build(args) -> int:
     n = len(report.fmus) + len(report.ssps)
     print(f"{len(report.rebuilt)} of {n} artefacts rebuilt "
           f"({len(report.fmus)} FMUs, {len(report.ssps)} SSPs) in {out or root / 'fmus'}")
+    for note in report.notes:
+        print(f"note: {note}", file=sys.stderr)
     return 0
 
 
@@ -187,6 +189,8 @@ def _info_fmu(p: Path) -> int:
     print(f"{md.modelName}  (FMI {md.fmiVersion} co-simulation, {md.generationTool})")
     if md.description:
         print(f"  {md.description}")
+    from aicosim.requirements import read_needs
+    print(f"  host needs: {read_needs(p) or 'not stated (not built by this aicosim)'}")
     de = md.defaultExperiment
     if de is not None:
         print(f"  default experiment: start {de.startTime}, stop {de.stopTime}, step {de.stepSize}")

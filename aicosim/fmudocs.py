@@ -24,17 +24,14 @@ def _md(path: Path):
 
 
 def host_needs(fmu: Path) -> str:
-    """What the FMU's own Python code imports from the host besides the standard library."""
-    import re
-    import zipfile
+    """The Python packages the FMU states it needs (``documentation/requirements.txt``, written by the
+    build from the import closure it bundles; see :mod:`aicosim.requirements`)."""
+    from aicosim.requirements import read_packages
 
-    with zipfile.ZipFile(fmu) as zf:
-        code = "\n".join(zf.read(n).decode(errors="replace") for n in zf.namelist()
-                         if n.startswith("resources/") and n.endswith(".py") and "/pythonfmu/" not in n)
-    needs = ["numpy"] if re.search(r"^\s*(import|from)\s+numpy", code, re.M) else []
-    if re.search(r"^\s*(import|from)\s+scipy", code, re.M):
-        needs.append("scipy")
-    return ", ".join(needs) or "-"
+    pk = read_packages(fmu)
+    if pk is None:
+        raise UserError(f"{fmu}: no documentation/requirements.txt (built by an older aicosim? rebuild it)")
+    return ", ".join(pk) or "-"
 
 
 def fmu_list(fmus: list[Path]) -> str:
