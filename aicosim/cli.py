@@ -335,6 +335,25 @@ def cmd_docs(args) -> int:
     return 0
 
 
+# --------------------------------------------------------------- crosscheck
+def cmd_crosscheck(args) -> int:
+    from aicosim.building import build
+    from aicosim.crosscheck import IMPORTERS, crosscheck
+
+    report = build(_root())
+    names = args.names or sorted(report.fmus)
+    unknown = [n for n in names if n not in report.fmus]
+    if unknown:
+        raise UserError(f"no FMU named {', '.join(unknown)}; the FMUs are: {', '.join(sorted(report.fmus))}")
+    importers = args.importers.split(",") if args.importers else list(IMPORTERS)
+    verdicts = crosscheck(Path(args.output), {n: report.fmus[n] for n in names}, report.fmus["SineSource"],
+                          importers=importers)
+    failed = sorted(f"{m} ({i})" for (i, m), ok in verdicts.items() if not ok)
+    print(f"{len(verdicts) - len(failed)} of {len(verdicts)} importer results passed; tree in {args.output}"
+          + (f"; failed: {', '.join(failed)}" if failed else ""))
+    return 1 if failed else 0
+
+
 # -------------------------------------------------------------------- sweep
 def cmd_sweep(args) -> int:
     from aicosim.loading import apply_override, load_system
@@ -478,6 +497,13 @@ def _parser() -> argparse.ArgumentParser:
     dc = sub.add_parser("docs", help="regenerate the FMU list in docs/using-the-fmus.md from the FMUs")
     dc.add_argument("--check", action="store_true", help="only check that the document is up to date")
     dc.set_defaults(func=cmd_docs)
+
+    xc = sub.add_parser("crosscheck", help="write an FMI cross-check vendor tree: every FMU, its reference, "
+                                           "and fmpy's, libcosim's and ecos's results")
+    xc.add_argument("-o", "--output", required=True, help="folder of the vendor tree")
+    xc.add_argument("names", nargs="*", help="FMU names (default: every FMU)")
+    xc.add_argument("--importers", help="comma-separated subset of fmpy,libcosim,ecos (default: all)")
+    xc.set_defaults(func=cmd_crosscheck)
 
     lst = sub.add_parser("list", help="the loops in ssp/")
     lst.set_defaults(func=cmd_list)

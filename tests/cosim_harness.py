@@ -117,9 +117,9 @@ def compare_with_libcosim(ssp: Path, rtol: float = 1e-12, stop_time: float | Non
 #   the next step), so only outputs are compared;
 # * its command-line tool writes CSV with six decimals (``%f``), so the 1e-9
 #   comparison goes through ecospy's library (the same engine, in process),
-#   and the command-line run - the C/C++ host, with libpython preloaded because
-#   pythonfmu's Linux binary does not link it - is compared to the CSV's
-#   precision.
+#   and the command-line run - the C/C++ host, with nothing preloaded and no
+#   Python on PATH (our FMUs' shim loads the Python that built them) - is
+#   compared to the CSV's precision.
 # * the command-line host can abort at exit ("corrupted double-linked list" in
 #   OpenBLAS's thread shutdown, after the FMU libraries are unloaded; seen on
 #   gdnn_ex2_map, depends on heap layout): it runs with OPENBLAS_NUM_THREADS=1.
@@ -161,24 +161,56 @@ def libpython() -> str:
     return os.path.join(sysconfig.get_config_var("LIBDIR"), sysconfig.get_config_var("LDLIBRARY"))
 
 
-def ecos_cli_run(ssp: Path, step: float, stop: float, workdir: Path) -> np.ndarray:
-    """Run the ecos command-line tool (a C++ host) on ``ssp``; return its CSV as a structured array."""
+def ssp_fmus_have_shim(ssp: Path) -> bool:
+    """True if every FMU in ``ssp`` carries aicosim's shim (``<model>_pythonfmu.so`` beside ``<model>.so``)."""
+    import io
+    import zipfile
+
+    with zipfile.ZipFile(ssp) as z:
+        fmus = [n for n in z.namelist() if n.endswith(".fmu")]
+        for n in fmus:
+            with zipfile.ZipFile(io.BytesIO(z.read(n))) as f:
+                if not any(m.endswith("_pythonfmu.so") for m in f.namelist()):
+                    return False
+    return bool(fmus)
+
+
+def bare_env() -> dict[str, str]:
+    """An environment with no Python in it: no LD_PRELOAD, LD_LIBRARY_PATH, PYTHON*, nor our venv on PATH."""
     import os
-    import subprocess
+
+    env = {k: v for k, v in os.environ.items()
+           if k not in ("LD_PRELOAD", "LD_LIBRARY_PATH", "VIRTUAL_ENV") and not k.startswith("PYTHON")}
+    env["PATH"] = "/usr/bin:/bin"
+    return env
+
+
+def ecos_cli_run(ssp: Path, step: float, stop: float, workdir: Path) -> np.ndarray:
+    """Run the ecos command-line tool (a C++ host) on ``ssp``; return its CSV as a structured array.
+
+    Nothing is preloaded and no Python is on PATH: our FMUs' shim finds Python itself.  Only FMUs
+    built without a C compiler (pythonfmu's own binary) get the old fallback: libpython preloaded
+    and this Python first on PATH.
+    """
+    import os
     import sys
 
-    env = dict(os.environ, LD_PRELOAD=libpython(),
-               PATH=os.path.dirname(sys.executable) + os.pathsep + os.environ.get("PATH", ""))
+    env = bare_env()
+    shim = ssp_fmus_have_shim(ssp)
+    if not shim:
+        env.update(LD_PRELOAD=libpython(), PATH=os.path.dirname(sys.executable) + os.pathsep + env["PATH"])
     env.setdefault("OPENBLAS_NUM_THREADS", "1")
     cmd = [str(ecos_binary()), "simulate", "--path", str(ssp), "--stopTime", repr(stop), "--stepSize", repr(step),
            "--parameterSet", "default", "--logLevel", "info", "--noParallel"]
+    import subprocess
+
     r = subprocess.run(cmd, cwd=workdir, env=env, capture_output=True, text=True, timeout=600)
-    # A crash *after* ecos wrote its CSV is pythonfmu 0.7's exit-time double destruction (the library
-    # destructor assigns to a static shared_ptr already destroyed by the exit handlers; see
-    # docs/using-the-fmus.md): the run itself is complete, so its CSV is compared.  Any other
-    # failure is one.
+    # Without the shim, a crash *after* ecos wrote its CSV is pythonfmu 0.7's exit-time double
+    # destruction (the library destructor assigns to a static shared_ptr already destroyed by the
+    # exit handlers; see docs/using-the-fmus.md): the run itself is complete, so its CSV is
+    # compared.  The shim resets that pointer first, so with it ecos must exit cleanly.
     finished = "Wrote CSV data to file" in r.stdout
-    if r.returncode != 0 and not finished:
+    if r.returncode != 0 and (shim or not finished):
         raise RuntimeError(f"ecos failed ({r.returncode}): {r.stdout[-2000:]} {r.stderr[-2000:]}")
     csvs = sorted(workdir.glob("*.csv"))
     if not csvs:
