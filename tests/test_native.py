@@ -233,3 +233,36 @@ def test_without_a_c_compiler_the_build_keeps_pythonfmus_binary_and_says_so(tmp_
         assert z.read("binaries/linux64/TestGain.so") == original
     assert "binaries/linux64/TestGain_pythonfmu.so" not in names
     assert shutil.which("cc") or shutil.which("gcc")     # and here, with one, the shim is in
+
+
+def test_normal_exit_has_no_use_after_free_in_pythonfmu(c_host, project_build, tmp_path):
+    """valgrind on the C host's normal exit: no invalid access in the FMU's libraries.
+
+    pythonfmu's own binary, run the same way (libpython preloaded; TransferFunction, measured
+    once), shows an invalid read in finalizePythonInterpreter called from _dl_fini (its static
+    shared_ptr is assigned to after the exit handlers destroyed it) and one in Py_FinalizeEx
+    (scipy's module freed twice).  The shim resets the pointer first and never finalises.
+    """
+    valgrind = shutil.which("valgrind")
+    if valgrind is None:
+        pytest.skip("no valgrind")
+    from fmpy import read_model_description
+
+    fmu = project_build.fmus["OutputFeedback"]
+    md = read_model_description(str(fmu))
+    d = _unpack(fmu, tmp_path)
+    log = tmp_path / "valgrind.txt"
+    env = dict(bare_env(), PYTHONMALLOC="malloc")
+    args = [valgrind, "--undef-value-errors=no", f"--log-file={log}", str(c_host), str(d),
+            md.coSimulation.modelIdentifier, md.guid, "0.001", "2", str(_vr(md, "u_new"))]
+    r = subprocess.run(args, env=env, capture_output=True, text=True, timeout=900)
+    assert r.returncode == 0, r.stderr[-2000:]
+    import re
+
+    text = log.read_text()
+    assert "ERROR SUMMARY" in text
+    lines = [re.sub(r"^==\d+== ?", "", ln) for ln in text.splitlines()]
+    blocks = "\n".join(lines).split("\n\n")
+    # errors whose stack runs through the FMU's libraries (the shim, pythonfmu's, the model's)
+    ours = [b for b in blocks if re.search(r"^Invalid (read|write|free)", b, re.M) and "OutputFeedback" in b]
+    assert ours == [], ours[0][:3000]
