@@ -58,10 +58,28 @@ def libpython() -> str | None:
     return None
 
 
+def python_executable() -> str:
+    """``sys.executable``, spelt ``<its folder>/python3`` when that is the same file.
+
+    One spelling, so that ``python3 -m ...`` and a console script whose interpreter is
+    ``python3.11`` record the same Python (and do not rebuild each other's FMUs).  The folder
+    is kept as it is: a virtual environment's ``bin/python3`` is a symlink to the base Python,
+    and only its own path tells the interpreter to use the environment's site-packages.
+    """
+    exe = sys.executable
+    alias = os.path.join(os.path.dirname(exe), "python3")
+    try:
+        if alias != exe and os.path.samefile(alias, exe):
+            return alias
+    except OSError:
+        pass
+    return exe
+
+
 def python_record() -> str:
     """The text of ``resources/aicosim_python.txt`` for FMUs built by this interpreter."""
     return (f"libpython={libpython() or ''}\n"
-            f"executable={sys.executable}\n"
+            f"executable={python_executable()}\n"
             f"version={sys.version_info.major}.{sys.version_info.minor}.{sys.version_info.micro}\n")
 
 
