@@ -165,7 +165,9 @@ def test_freeing_an_instance_after_a_fatal_parameter_error_is_safe(test_build, t
         ''')
     r = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, capture_output=True, text=True, timeout=300)
     assert r.returncode == 0, r.stderr[-2000:]
-    assert r.stdout.strip() == "150"
+    assert r.stdout.strip().splitlines()[-1] == "150"
+    # fmpy's default logger prints what reaches it: errors do even without debug logging (the shim)
+    assert r.stdout.count("invalid parameter a = 0.0: must be in (0, 10]") == 150
 
 
 def test_decimation_advances_every_nth_step_and_holds_outputs(open_fmu):
