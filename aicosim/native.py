@@ -97,6 +97,9 @@ def compile_shim(out: Path) -> Shim:
         why = f"$CC={os.environ['CC']!r} was not found" if os.environ.get("CC") else "no cc or gcc on PATH"
         return Shim(None, f"no C compiler ({why}): FMUs keep pythonfmu's binary, which C/C++ hosts can load "
                           "only with libpython preloaded (docs/using-the-fmus.md)", "no-shim")
+    if not SHIM_SOURCE.is_file():
+        return Shim(None, f"{SHIM_SOURCE} is missing (a broken installation): FMUs keep pythonfmu's binary, "
+                          "which C/C++ hosts can load only with libpython preloaded", "no-shim")
     src = SHIM_SOURCE.read_bytes()
     try:
         version = subprocess.run([cc, "--version"], capture_output=True, text=True, timeout=60).stdout
