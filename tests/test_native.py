@@ -192,6 +192,28 @@ def test_c_host_names_the_missing_packages(c_host, project_build, tmp_path):
     # a Python that cannot be loaded: said, not crashed
     r = _run_c_host(c_host, d, md, {}, ["y"], 2, dict(bare_env(), AICOSIM_LIBPYTHON="/nonexistent/libpython3.so"))
     assert r.returncode == 1 and "cannot load libpython /nonexistent/libpython3.so" in r.stderr, r.stderr
+    # built by a Python without a shared libpython (a static build): said, with what to set
+    rec = d / "resources" / "aicosim_python.txt"
+    rec.write_text("".join("libpython=\n" if ln.startswith("libpython=") else ln + "\n"
+                           for ln in rec.read_text().splitlines()))
+    r = _run_c_host(c_host, d, md, {}, ["y"], 2, bare_env())
+    assert r.returncode == 1 and "set AICOSIM_LIBPYTHON to a shared libpython" in r.stderr, r.stderr
+    from aicosim.native import libpython
+    r = _run_c_host(c_host, d, md, {"u": 1.0}, ["y"], 2, dict(bare_env(), AICOSIM_LIBPYTHON=libpython()))
+    assert r.returncode == 0, r.stderr     # and the override works
+
+
+def test_a_static_python_builds_with_a_note(monkeypatch, tmp_path):
+    import sysconfig
+
+    from aicosim import native
+
+    real = sysconfig.get_config_var
+    monkeypatch.setattr(sysconfig, "get_config_var", lambda k: 0 if k == "Py_ENABLE_SHARED" else real(k))
+    assert native.libpython() is None
+    shim = native.compile_shim(tmp_path)
+    assert shim.path is not None and "has no shared libpython" in shim.note and "AICOSIM_LIBPYTHON" in shim.note
+    assert native.python_record().startswith("libpython=\n")
 
 
 def test_requirements_follow_what_the_facade_reaches():
