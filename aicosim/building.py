@@ -15,8 +15,11 @@ What the build guarantees:
   and any extra facade packages, such as the tests').
 * **Self-contained.**  Each FMU's ``resources/`` holds exactly the project
   modules its facade imports, found by following the import statements
-  (``ast``) through the project packages, plus pythonfmu's runtime; the host
-  needs Python with numpy (and scipy where a module uses it).  The entry
+  (``ast``) through the project packages, plus pythonfmu's runtime; what the
+  host's Python needs (numpy, scipy where the facade's code reaches it) is found
+  from those files and stated in the FMU and checked first by its entry module
+  (:mod:`aicosim.requirements`).  Its Linux binary is a small C shim that finds
+  Python by itself in front of pythonfmu's library (:mod:`aicosim.native`).  The entry
   script appends the FMU's own package folders to the ``__path__`` of any
   project package already imported in the process, so FMUs that bundle
   different subsets of the same packages can share one interpreter.
