@@ -102,8 +102,9 @@ def _run_isolated(code: str, cwd: Path) -> subprocess.CompletedProcess:
 
     site = sysconfig.get_paths()["purelib"]
     prog = f"import sys; sys.path = [p for p in sys.path if p]; sys.path.append({site!r})\n" + code
+    env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}     # a worktree's PYTHONPATH
     return subprocess.run([sys.executable, "-S", "-c", prog], cwd=cwd, capture_output=True, text=True,
-                          timeout=120)
+                          timeout=120, env=env)
 
 
 def test_rebuilds_only_what_changed(tmp_path):

@@ -20,6 +20,7 @@ documented in ``tests/cosim_harness.py``.
 from __future__ import annotations
 
 import json
+import os
 import shutil
 import subprocess
 import sys
@@ -158,8 +159,9 @@ def test_every_fmu_runs_in_a_bare_environment_like_here(bare_venv, project_build
         dst = tmp_path / f"{name}.fmu"
         shutil.copy(fmu, dst)
         copies.append(str(dst))
+    env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}     # a worktree's PYTHONPATH
     r = subprocess.run([str(bare_venv), "-c", _RUNNER, *copies], cwd=tmp_path, capture_output=True,
-                       text=True, timeout=900)
+                       text=True, timeout=900, env=env)
     assert r.returncode == 0, r.stderr[-3000:]
     there = json.loads(r.stdout.strip().splitlines()[-1])
     assert set(there) == {Path(c).name for c in copies}
