@@ -1,36 +1,33 @@
 """``aicosim crosscheck``: an FMI cross-check vendor tree that fmpy's validator accepts, every importer passing.
 
-A few FMUs chosen to cover the cases (no inputs, one input, several inputs with
-a model that refuses some input values, outputs at rounding-noise level) keep the test
-short; ``aicosim crosscheck -o DIR`` over every FMU is the same code (it passes for all
-33 FMUs and the three importers: see the report in the commit that added this test).
+The whole tree, every FMU and the three importers (about 90 s of wall time on the shared
+2-core machine, 21 s of CPU).  Measured worst differences from the reference over the 33
+FMUs: fmpy 1.8e-13 (AdaptiveIMCController), libcosim 1.8e-16, ecos 5.0e-7 (its CSV's six
+decimals), all relative to max(1, |signal|).
 """
 from __future__ import annotations
 
 import os
 import subprocess
 import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
 
 from aicosim.cli import main
 
-FMUS = ["SineSource", "TransferFunction", "LNTController", "Kinematics"]
-
 
 @pytest.fixture(scope="module")
 def tree(tmp_path_factory, project_build):
     out = tmp_path_factory.mktemp("xc") / "vendor"
-    code = main(["crosscheck", "-o", str(out), *FMUS])
-    return out, code
+    code = main(["crosscheck", "-o", str(out)])
+    return out, code, sorted(project_build.fmus)
 
 
 def test_every_importer_passes_and_the_tree_validates(tree):
     from fmpy.cross_check.validate_vendor_repo import validate_repo
 
-    out, code = tree
+    out, code, FMUS = tree
     assert code == 0
     fmu_count, result_count, problems = validate_repo(str(out))
     assert problems == []
@@ -42,18 +39,23 @@ def test_every_importer_passes_and_the_tree_validates(tree):
 
 
 def test_layout_and_rules(tree):
-    from aicosim import __version__
+    from fmpy import read_model_description
     from fmpy.util import read_ref_opt_file
 
-    out, _ = tree
+    from aicosim import __version__
+
+    out, _, FMUS = tree
     base = out / "fmus" / "2.0" / "cs" / "linux64" / "aicosim" / __version__
+    assert len(FMUS) == 33
     assert sorted(p.name for p in base.iterdir()) == sorted(FMUS)
     for m in FMUS:
         d = base / m
         files = {p.name for p in d.iterdir()}
         want = {f"{m}.fmu", f"{m}_ref.csv", f"{m}_ref.opt", "ReadMe.txt"}
         assert want <= files and files - want <= {f"{m}_in.csv"}
-        assert (f"{m}_in.csv" in files) == (m != "SineSource")      # SineSource has no inputs
+        md = read_model_description(str(d / f"{m}.fmu"))
+        has_inputs = any(v.causality == "input" for v in md.modelVariables)   # 29 of the 33
+        assert (f"{m}_in.csv" in files) == has_inputs, m
         ref = np.genfromtxt(d / f"{m}_ref.csv", delimiter=",", names=True, deletechars="")
         assert 1 <= len(ref.dtype.names) - 1 <= 10                     # the rules: at most 10 variables
         assert all(p.stat().st_size < (10e6 if p.suffix == ".fmu" else 1e6) for p in d.iterdir())
@@ -74,7 +76,7 @@ def test_importers_agree_with_the_reference_closely(tree):
     """Much tighter than the validator's band: fmpy and libcosim to 1e-9, ecos to its CSV's six decimals."""
     from aicosim import __version__
 
-    out, _ = tree
+    out, _, FMUS = tree
     base = out / "fmus" / "2.0" / "cs" / "linux64" / "aicosim" / __version__
     results = out / "results" / "2.0" / "cs" / "linux64"
     for m in FMUS:
