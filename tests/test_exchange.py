@@ -7,8 +7,9 @@ steps) in
 * libcosim (libcosimpy), compared with our Jacobi run (libcosim's decimation);
 * ecos through ecospy's library, compared with our Jacobi run with ecos's
   decimation (``slow_outputs="start"``), to 1e-9 relative;
-* the ecos command-line tool, a C++ host with libpython preloaded, compared to
-  the precision of the CSV it writes (six decimals);
+* the ecos command-line tool, a C++ host with nothing preloaded and no Python on
+  PATH (the FMUs' shim loads Python), compared to the precision of the CSV it
+  writes (six decimals), and it must exit cleanly;
 * fmpy, as one container FMU made by ``aicosim export`` (single-rate loops;
   a multi-rate loop is refused with a clear message).
 

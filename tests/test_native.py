@@ -288,3 +288,13 @@ def test_normal_exit_has_no_use_after_free_in_pythonfmu(c_host, project_build, t
     # errors whose stack runs through the FMU's libraries (the shim, pythonfmu's, the model's)
     ours = [b for b in blocks if re.search(r"^Invalid (read|write|free)", b, re.M) and "OutputFeedback" in b]
     assert ours == [], ours[0][:3000]
+
+
+def test_info_states_what_the_host_needs(project_build, capsys):
+    from aicosim.cli import main
+
+    assert main(["info", str(project_build.fmus["TransferFunction"])]) == 0
+    out = capsys.readouterr().out
+    assert "host needs: CPython 3.11 with numpy, scipy (built and tested with Python 3.11" in out
+    assert main(["info", str(project_build.fmus["SingleLinkArm"])]) == 0
+    assert "host needs: CPython 3.11 with numpy (built" in capsys.readouterr().out
