@@ -39,6 +39,7 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <unistd.h>
 #include <wchar.h>
 
 #define EXPORT __attribute__((visibility("default")))
@@ -230,10 +231,7 @@ static int file_exists(const char* dir, const char* name)
 {
     char path[4096];
     snprintf(path, sizeof path, "%s/%s", dir, name);
-    FILE* f = fopen(path, "r");
-    if (f == NULL) return 0;
-    fclose(f);
-    return 1;
+    return access(path, R_OK) == 0;   /* one system call per fmi2Instantiate */
 }
 
 /* ------------------------------------------------------------------------------ Python */

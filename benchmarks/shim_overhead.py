@@ -11,7 +11,7 @@ so that the load of the other helpers on the machine hits both alike:
 * ``fmi2DoStep`` and ``fmi2GetReal`` per call (raw ctypes functions, pre-built arguments),
   pairs of blocks of calls on two live instances.
 
-Each pair runs the two binaries back to back (alternating which goes first), so the load of
+Each pair runs the two binaries back to back (in a random order), so the load of
 the machine hits both alike; the ratio printed is the median of the paired ratios
 shim / pythonfmu.  Run:
 
@@ -116,10 +116,15 @@ class Live:
 
 
 def paired(a, b, fn, rounds: int) -> tuple[list[float], list[float]]:
-    """fn(x) for x in A B B A A B ...: neighbours in time share the machine's load."""
+    """fn(a) and fn(b) back to back, in a random order per pair (seeded): neighbours in time share
+    the machine's load, and periodic effects (Python's garbage collector runs every so many
+    allocations) do not fall on one side, as they could with a strict A B B A pattern."""
+    import random
+
+    rng = random.Random(14)
     ra, rb = [], []
-    for r in range(rounds):
-        first, second = (a, b) if r % 2 == 0 else (b, a)
+    for _ in range(rounds):
+        first, second = (a, b) if rng.random() < 0.5 else (b, a)
         x, y = fn(first), fn(second)
         (ra if first is a else rb).append(x)
         (rb if first is a else ra).append(y)
