@@ -46,6 +46,8 @@ def cmd_build(args) -> int:
     n = len(report.fmus) + len(report.ssps)
     print(f"{len(report.rebuilt)} of {n} artefacts rebuilt "
           f"({len(report.fmus)} FMUs, {len(report.ssps)} SSPs) in {out or build_dir(root)}")
+    for note in report.notes:
+        print(f"note: {note}", file=sys.stderr)
     return 0
 
 
@@ -269,6 +271,8 @@ def _info_fmu(p: Path) -> int:
     print(f"{md.modelName}  (FMI {md.fmiVersion} co-simulation, {md.generationTool})")
     if md.description:
         print(f"  {md.description}")
+    from aicosim.requirements import read_needs
+    print(f"  host needs: {read_needs(p) or 'not stated (not built by this aicosim)'}")
     de = md.defaultExperiment
     if de is not None:
         print(f"  default experiment: start {de.startTime}, stop {de.stopTime}, step {de.stepSize}")
@@ -424,6 +428,25 @@ def cmd_docs(args) -> int:
     else:
         print(f"{doc}: {'unchanged' if ok else 'updated'} ({len(report.fmus)} FMUs)")
     return 0
+
+
+# --------------------------------------------------------------- crosscheck
+def cmd_crosscheck(args) -> int:
+    from aicosim.building import build
+    from aicosim.crosscheck import IMPORTERS, crosscheck
+
+    report = build(_root())
+    names = args.names or sorted(report.fmus)
+    unknown = [n for n in names if n not in report.fmus]
+    if unknown:
+        raise UserError(f"no FMU named {', '.join(unknown)}; the FMUs are: {', '.join(sorted(report.fmus))}")
+    importers = args.importers.split(",") if args.importers else list(IMPORTERS)
+    verdicts = crosscheck(Path(args.output), {n: report.fmus[n] for n in names}, report.fmus["SineSource"],
+                          importers=importers)
+    failed = sorted(f"{m} ({i})" for (i, m), ok in verdicts.items() if not ok)
+    print(f"{len(verdicts) - len(failed)} of {len(verdicts)} importer results passed; tree in {args.output}"
+          + (f"; failed: {', '.join(failed)}" if failed else ""))
+    return 1 if failed else 0
 
 
 # -------------------------------------------------------------------- sweep
@@ -631,6 +654,13 @@ def _parser() -> argparse.ArgumentParser:
     dc = sub.add_parser("docs", help="regenerate the FMU list in docs/using-the-fmus.md from the FMUs")
     dc.add_argument("--check", action="store_true", help="only check that the document is up to date")
     dc.set_defaults(func=cmd_docs)
+
+    xc = sub.add_parser("crosscheck", help="write an FMI cross-check vendor tree: every FMU, its reference, "
+                                           "and fmpy's, libcosim's and ecos's results")
+    xc.add_argument("-o", "--output", required=True, help="folder of the vendor tree")
+    xc.add_argument("names", nargs="*", help="FMU names (default: every FMU)")
+    xc.add_argument("--importers", help="comma-separated subset of fmpy,libcosim,ecos (default: all)")
+    xc.set_defaults(func=cmd_crosscheck)
 
     lst = sub.add_parser("list", help="the loops that come with aicosim (ssp/), one line each")
     lst.set_defaults(func=cmd_list)

@@ -7,8 +7,9 @@ steps) in
 * libcosim (libcosimpy), compared with our Jacobi run (libcosim's decimation);
 * ecos through ecospy's library, compared with our Jacobi run with ecos's
   decimation (``slow_outputs="start"``), to 1e-9 relative;
-* the ecos command-line tool, a C++ host with libpython preloaded, compared to
-  the precision of the CSV it writes (six decimals);
+* the ecos command-line tool, a C++ host with nothing preloaded and no Python on
+  PATH (the FMUs' shim loads Python), compared to the precision of the CSV it
+  writes (six decimals), and it must exit cleanly;
 * fmpy, as one container FMU made by ``aicosim export`` (single-rate loops;
   a multi-rate loop is refused with a clear message).
 
@@ -20,6 +21,7 @@ documented in ``tests/cosim_harness.py``.
 from __future__ import annotations
 
 import json
+import os
 import shutil
 import subprocess
 import sys
@@ -158,8 +160,9 @@ def test_every_fmu_runs_in_a_bare_environment_like_here(bare_venv, project_build
         dst = tmp_path / f"{name}.fmu"
         shutil.copy(fmu, dst)
         copies.append(str(dst))
+    env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}     # a worktree's PYTHONPATH
     r = subprocess.run([str(bare_venv), "-c", _RUNNER, *copies], cwd=tmp_path, capture_output=True,
-                       text=True, timeout=900)
+                       text=True, timeout=900, env=env)
     assert r.returncode == 0, r.stderr[-3000:]
     there = json.loads(r.stdout.strip().splitlines()[-1])
     assert set(there) == {Path(c).name for c in copies}
