@@ -126,9 +126,10 @@ def test_installed_lists_and_runs_a_loop_from_any_folder(installed, project_buil
     for name in here.dtype.names:
         np.testing.assert_array_equal(rows[name], here[name], err_msg=name)
 
-    # built into $AICOSIM_CACHE, nothing into site-packages, nothing under HOME, nothing else in the folder
+    # built into $AICOSIM_CACHE (the FMUs, the loop, and .native: the compiled C shim of the FMU
+    # binaries), nothing into site-packages, nothing under HOME, nothing else in the folder
     assert sorted(p.name for p in installed["cache"].iterdir()) == [
-        ".build.lock", "LNTController.fmu", "NoisyNonlinearMap.fmu", "SineSource.fmu", "lnt_ex2_map.ssp"]
+        ".build.lock", ".native", "LNTController.fmu", "NoisyNonlinearMap.fmu", "SineSource.fmu", "lnt_ex2_map.ssp"]
     assert _tree(installed["site"]) == before
     assert list(installed["home"].rglob("*")) == []
     assert sorted(p.name for p in work.iterdir()) == ["x.csv"]

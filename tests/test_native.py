@@ -218,13 +218,13 @@ def test_a_static_python_builds_with_a_note(monkeypatch, tmp_path):
 
 def test_requirements_follow_what_the_facade_reaches():
     """Static reachability: lazy scipy imports count only where the facade's code reaches them."""
-    from aicosim.building import _module_name, default_packages, discover_facades, import_closure
+    from aicosim.building import MODEL_PACKAGES, _module_name, default_packages, discover_facades, import_closure
     from aicosim.requirements import third_party_imports
 
     root = TESTS.parent
     packages = default_packages(root)
     got = {}
-    for f in discover_facades(packages, ["controllers", "plants"]):
+    for f in discover_facades(packages, list(MODEL_PACKAGES)):
         files = import_closure(f.file, packages)
         got[f.name] = third_party_imports(f.module, f.name, {_module_name(p, packages): (p, p.name == "__init__.py")
                                                              for p in files}, set(packages))
