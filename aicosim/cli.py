@@ -1,4 +1,4 @@
-"""The ``aicosim`` command line: build, run, sweep, export, info, validate, list, docs.
+"""The ``aicosim`` command line: build, run, sweep, export, info, validate, list, docs, reproduce.
 
 Exit codes: 0 success; 2 user error (bad option, file, SSD, parameter); 1 the
 simulation failed (an FMU error, a NaN or Inf) or an internal error (shown
@@ -396,6 +396,35 @@ def cmd_sweep(args) -> int:
     return 0
 
 
+# ---------------------------------------------------------------- reproduce
+def cmd_reproduce(args) -> int:
+    """Regenerate (or with --check compare) the marked numbers of docs/reproduction.md."""
+    from aicosim.reproducing import reproduce
+
+    root = _root()
+    doc = Path(args.doc) if args.doc else root / "docs" / "reproduction.md"
+    if not doc.is_file():
+        raise UserError(f"reproduce: {doc} does not exist")
+    out = reproduce(doc, args.names, check=args.check, fast=args.fast, workers=args.workers,
+                    figures=root / "docs" / "figures", progress=not args.quiet)
+    for p in out.problems:
+        print(f"aicosim: {p}", file=sys.stderr)
+    for f in out.failures:
+        print(f"aicosim: {f}", file=sys.stderr)
+    for c in out.changes:
+        print(f"updated {c}")
+    for paper, w in sorted(out.walls.items()):
+        print(f"{paper}: {w:.1f} s of experiment wall time")
+    if args.check and not args.quiet and out.unconverted:
+        print(f"{len(out.unconverted)} table rows are not converted yet (numbers without markers):")
+        for r in out.unconverted:
+            print(f"  line {r.line}: {r.section}, {r.label}")
+    if out.problems or out.failures:
+        return 1
+    print("check passed" if args.check else f"{doc}: {len(out.changes)} values changed")
+    return 0
+
+
 # --------------------------------------------------------------------- main
 def _parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="aicosim", description="Adaptive inverse tracking controllers as FMUs: "
@@ -474,6 +503,17 @@ def _parser() -> argparse.ArgumentParser:
     dc = sub.add_parser("docs", help="regenerate the FMU list in docs/using-the-fmus.md from the FMUs")
     dc.add_argument("--check", action="store_true", help="only check that the document is up to date")
     dc.set_defaults(func=cmd_docs)
+
+    rp = sub.add_parser("reproduce", help="rerun the experiments behind docs/reproduction.md and fill in its numbers")
+    rp.add_argument("names", nargs="*", metavar="PAPER", help="papers (lnt, ...) or experiments (lnt.open_loop); "
+                    "default: all")
+    rp.add_argument("--check", action="store_true", help="rewrite nothing; fail naming the row when a committed "
+                    "number differs from the regenerated one beyond its printed precision")
+    rp.add_argument("--fast", action="store_true", help="only the fast experiments (the CI subset)")
+    rp.add_argument("--workers", type=int, help="parallel worker processes (default: one per core; 1: in-process)")
+    rp.add_argument("--doc", help="the document (default: docs/reproduction.md of the project)")
+    rp.add_argument("-q", "--quiet", action="store_true")
+    rp.set_defaults(func=cmd_reproduce)
 
     lst = sub.add_parser("list", help="the loops in ssp/")
     lst.set_defaults(func=cmd_list)

@@ -137,7 +137,7 @@ def test_lnt_networks_equal_closed_form_9_11(ordering):
     got = np.array([(c.sample(float(e)), c.u_E, c.e_E) for e in errs])
     ref = _closed_form(errs, ordering, math.sqrt(2.8), math.sqrt(0.985), uC0, uE0)
     scale = np.max(np.abs(ref))
-    assert np.max(np.abs(got - ref)) / scale < 1e-12          # measured 7e-16 (orderings 0, 2), 1.2e-13 (1)
+    assert np.max(np.abs(got - ref)) / scale < 1e-12          # measured 7.2e-16 (orderings 0, 2), 1.2e-13 (1)
     laf = LinearAdaptiveFilter(2.8, 0.985, ordering, uC0, uE0)
     np.testing.assert_allclose([laf.sample(float(e)) for e in errs], got[:, 0], rtol=0, atol=1e-12 * scale)
     assert c.hidden_drift() < 1e-12

@@ -73,8 +73,8 @@ def test_open_loop_identification_eq17(tmp_path, project_build):
     t10, t90 = t[np.argmax(y >= 0.1 * y_ss)], t[np.argmax(y >= 0.9 * y_ss)]
     t05, t95 = t[np.argmax(y >= 0.05 * y_ss)], t[np.argmax(y >= 0.95 * y_ss)]
     assert t90 - t10 == pytest.approx(0.63, abs=0.01)              # measured 0.632 s (10-90 %)
-    assert t95 - t05 == pytest.approx(0.74, abs=0.01)              # measured 0.744 s (5-95 %); paper 0.7 s
-    assert (t95 - t05) / y_ss == pytest.approx(2.96, abs=0.05)     # eq. (17): 2.96 (paper: 0.7/0.25 = 2.8)
+    assert t95 - t05 == pytest.approx(0.74, abs=0.01)              # measured 0.740 s (5-95 %); paper 0.7 s
+    assert (t95 - t05) / y_ss == pytest.approx(2.96, abs=0.05)     # eq. (17): measured 2.952 (paper: 0.7/0.25 = 2.8)
     assert np.max(y) / y_ss == pytest.approx(1.44, abs=0.01)       # 44 % overshoot (plant_models.md 1.2)
     # noisy map, unit step, noise off: DC gain 3.6426 reached from the first sample 6.0 (Fig. 12)
     mp = _open_loop(tmp_path, project_build, "map_step",

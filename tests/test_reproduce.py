@@ -1,0 +1,119 @@
+"""``aicosim reproduce``: the marker machinery of docs/reproduction.md, and ``--check`` on the fast subset.
+
+The fast subset (experiments declared ``fast=True``: LNT rows 1, 3, 4 and 9) runs in-process
+(``--workers 1``) in about 15 s on this machine; the whole check is ``aicosim reproduce --check``
+(benchmarks/reproduce_all.py).
+"""
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from aicosim import reproducing as R
+from aicosim.cli import main
+
+ROOT = Path(__file__).resolve().parent.parent
+DOC = ROOT / "docs" / "reproduction.md"
+
+HEAD = "## Paper\n\n| # | claim | paper | ours | reproduced |\n|---|---|---|---|---|\n"
+
+
+def _declared():
+    return {"lnt.r1.y_sys": ".4f", "lnt.r9.core1": ".1e", "lnt.r12.rows": "d"}
+
+
+def test_fill_rewrites_only_the_marked_values_and_keeps_the_prose():
+    text = HEAD + "| 1 | step | 0.25 | <!--n:lnt.r1.y_sys-->0.2500<!--/n--> rad, <!--g-->T = 1 ms<!--/g--> | yes |\n"
+    new, changes = R.fill(text, {"lnt.r1.y_sys": 0.250644}, _declared())
+    assert new == text.replace("0.2500<", "0.2506<")
+    assert changes == ["line 5: lnt.r1.y_sys: 0.2500 -> 0.2506"]
+    assert R.compare(new, {"lnt.r1.y_sys": 0.250644}, _declared()) == []
+
+
+def test_a_tampered_number_fails_naming_section_row_and_number():
+    text = HEAD + ("| 1 | Fig. 6(b) step | 0.25 | <!--n:lnt.r1.y_sys-->0.2507<!--/n--> | yes |\n"
+                   "| 9 | finding 2 | -- | <!--n:lnt.r9.core1-->1.2e-13<!--/n--> | yes |\n")
+    probs = R.compare(text, {"lnt.r1.y_sys": 0.250644, "lnt.r9.core1": 1.2458e-13}, _declared())
+    assert [str(p) for p in probs] == [
+        "docs/reproduction.md:5: Paper, row 1 (Fig. 6(b) step): lnt.r1.y_sys: committed 0.2507, regenerated 0.2506"]
+
+
+@pytest.mark.parametrize("committed,value,spec,ok", [
+    ("0.2506", 0.250644, ".4f", True),
+    ("0.2506", 0.25064999, ".4f", True),        # half a unit of the last digit: inside
+    ("0.2506", 0.25066, ".4f", False),          # prints 0.2507
+    ("0.2507", 0.250644, ".4f", False),
+    ("1.2e-13", 1.2458e-13, ".1e", True),
+    ("1.2e-13", 1.26e-13, ".1e", False),        # prints 1.3e-13
+    ("20549", 20549, "d", True),
+    ("20549", 20550, "d", False),
+    ("0.000167", 0.00016666, ".3g", True),
+    ("45", 44.5183, ".0f", True),
+    ("45", 45.6, ".0f", False),
+])
+def test_precision_rule_is_half_a_unit_of_the_last_printed_digit(committed, value, spec, ok):
+    assert R.within_precision(committed, value, spec) is ok
+
+
+def test_an_unknown_marker_name_is_an_error():
+    text = HEAD + "| 1 | step | 0.25 | <!--n:lnt.r1.y_sis-->0.2506<!--/n--> | yes |\n"
+    probs = R.lint(text, _declared())
+    assert len(probs) == 1 and "'lnt.r1.y_sis': no experiment produces this number" in str(probs[0])
+    assert "row 1 (step)" in str(probs[0])
+
+
+def test_a_converted_row_may_not_keep_bare_numbers_in_ours():
+    ok = ("<!--n:lnt.r1.y_sys-->0.2506<!--/n--> (eq. (17), Ex. 1, Fig. 6(b), ordering 1, rows 8-10; w1, e_C(k-1), "
+          "x^2; `test_x` asserts `< 1e-10`; <!--g-->T = 1 ms<!--/g-->)")
+    assert R.bare_numbers(ok) == []
+    bad = HEAD + "| 1 | step | 0.25 | <!--n:lnt.r1.y_sys-->0.2506<!--/n--> rad, rise 0.74 s | yes |\n"
+    probs = R.lint(bad, _declared())
+    assert len(probs) == 1 and "numbers in 'ours' without a marker: 0.74" in str(probs[0])
+    # a row without any marker is not converted: listed, not an error
+    plain = HEAD + "| 2 | other | 1 | 0.5 rad | yes |\n"
+    assert R.lint(plain, _declared()) == []
+    assert [r.label for r in R.unconverted_rows(plain)] == ["row 2 (other)"]
+
+
+def test_unescaped_pipe_in_a_converted_row_is_reported():
+    text = HEAD + "| 1 | step | 0.25 | max |u| <!--n:lnt.r1.y_sys-->0.2506<!--/n--> | yes |\n"
+    probs = R.lint(text, _declared())
+    assert len(probs) == 1 and "7 cells under a header of 5" in str(probs[0])
+
+
+def test_the_committed_document_has_no_marker_problem():
+    """Every marker of docs/reproduction.md names a declared number; converted rows carry no bare numbers."""
+    assert [str(p) for p in R.lint(DOC.read_text(), R.declared_numbers())] == []
+
+
+def test_every_declared_number_is_shown_in_the_document():
+    assert R.missing_markers(DOC.read_text(), list(R.load_registry().values())) == []
+
+
+def test_check_of_the_fast_subset_passes_and_a_tampered_copy_fails(tmp_path, capsys, project_build, monkeypatch):
+    """``aicosim reproduce --check --fast``: passes on the committed document, fails on a tampered copy."""
+    monkeypatch.setenv("TMPDIR", str(tmp_path))
+    import tempfile
+
+    monkeypatch.setattr(tempfile, "tempdir", str(tmp_path))
+    doc = tmp_path / "reproduction.md"
+    text = DOC.read_text()
+    assert "<!--n:lnt.r1.rise0595-->0.740<!--/n-->" in text
+    doc.write_text(text.replace("<!--n:lnt.r1.rise0595-->0.740<!--/n-->", "<!--n:lnt.r1.rise0595-->0.744<!--/n-->"))
+    rc = main(["reproduce", "--check", "--fast", "--workers", "1", "-q", "--doc", str(doc)])
+    err = capsys.readouterr().err
+    assert rc == 1
+    line = text[:text.index("<!--n:lnt.r1.rise0595-->")].count("\n") + 1
+    assert f"reproduction.md:{line}: Aftab & Shafiq 2015 (LNT): simulation examples, row 1 (Fig. 6(b)" in err
+    assert "lnt.r1.rise0595: committed 0.744, regenerated 0.740" in err
+    assert err.count("committed") == 1                      # nothing else differs
+    assert doc.read_text().count("0.744<!--/n-->") == 1      # --check writes nothing
+    doc.write_text(text)
+    assert main(["reproduce", "--check", "--fast", "--workers", "1", "-q", "--doc", str(doc)]) == 0
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["reproduction.md"]     # no temporary files left
+
+
+def test_unknown_paper_is_a_user_error(capsys):
+    assert main(["reproduce", "--check", "nosuchpaper"]) == 2
+    assert "no paper or experiment 'nosuchpaper'" in capsys.readouterr().err
