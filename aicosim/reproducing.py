@@ -21,7 +21,7 @@ Rules that ``--check`` enforces on the document as well:
 
 * a marker whose name no experiment declares is an error (a typo cannot pass);
 * a *converted row* is a table row holding at least one marker; in its "ours"
-  column every number must be inside a marker, except numbers in code spans
+  (or "result") column every number must be inside a marker, except numbers in code spans
   (test names and the bounds tests assert, e.g. ```assert < 1e-10```), in
   references (``eq. (17)``, ``Ex. 1``, ``Fig. 6(b)``, ``row 8``, ``ordering 1``, ...),
   inside identifiers (``w1``, ``u_C0``, ``e(k-1)``), and explicitly *given*
@@ -52,7 +52,8 @@ REFERENCE = re.compile(
     r"\b(?:eqs?\.|Eqs?\.|Ex\.|Figs?\.|Rem\.|Remark|Sec\.|Secs\.|rows?|orderings?|Theorem|Lemma|App\.|Table|"
     r"Assumptions?|finding)\s*\(?\d+(?:\.\d+)?\)?(?:\([a-z]\))?"
     r"(?:\s*(?:,|and|-|\+|or)\s*\(?\d+(?:\.\d+)?\)?(?:\([a-z]\))?)*")
-IDENT = re.compile(r"[A-Za-z_][A-Za-z_0-9]*\d[A-Za-z_0-9]*|\([^()]*[a-z][^()]*\)|\^\d+")
+IDENT = re.compile(r"[A-Za-z_][A-Za-z_0-9]*\d[A-Za-z_0-9]*|\([^()]*[a-z][^()]*\)|\^\d+|\(-1\)|\bk\s*=\s*-?\d+|"
+                   r"\b1/(?=[a-z(])")
 NUMBER = re.compile(r"\d")
 WALL = "wall"
 
@@ -129,9 +130,23 @@ def declared_numbers() -> dict[str, str]:
 
 
 def format_value(value, spec: str) -> str:
+    """``format(value, spec)``; a ``g`` spec keeps its trailing zeros (0.090 for ``.2g``, not 0.09).
+
+    Exponents are written the way the document writes them: 4.95e-6, 1e39 (not 4.95e-06, 1e+39).
+    """
     if isinstance(value, str):
         return value
-    return format(value, spec)
+    if spec.endswith("g") and "#" not in spec:
+        text = format(value, "#" + spec)
+        mant, e, exp = text.partition("e")
+        text = mant.rstrip(".") + e + exp
+    else:
+        text = format(value, spec)
+    mant, e, exp = text.partition("e")
+    if e:
+        sign = "-" if exp.startswith("-") else ""
+        text = f"{mant}e{sign}{exp.lstrip('+-').lstrip('0') or '0'}"
+    return text
 
 
 # ------------------------------------------------------------------ running
@@ -143,12 +158,21 @@ def run_experiment(name: str, ssps: dict, fmus: dict, figures: str | None) -> di
     _exit_quietly_at_shutdown()
     _ensure_importable(default_packages(project_root()))
     exp = load_registry()[name]
+    import logging
+
+    logging.getLogger().setLevel(logging.ERROR)      # the FMUs' guard reports: the numbers are the output
     t0 = time.perf_counter()
     with tempfile.TemporaryDirectory(prefix="aicosim_reproduce_") as tmp:
         ctx = Context({k: Path(v) for k, v in ssps.items()}, {k: Path(v) for k, v in fmus.items()}, Path(tmp),
                       Path(figures) if figures else None)
+        started = time.time()
         values = exp.func(ctx)
     wall = time.perf_counter() - t0
+    if figures:
+        stale = [f for f in exp.figures if not (Path(figures) / f).is_file()
+                 or (Path(figures) / f).stat().st_mtime < started - 1.0]
+        if stale:
+            return {"error": f"experiment {name} declares figures it did not draw: {', '.join(stale)}"}
     missing = sorted(set(exp.numbers) - set(values))
     extra = sorted(set(values) - set(exp.numbers))
     if missing or extra:
@@ -369,7 +393,7 @@ def lint(text: str, declared: dict[str, str]) -> list[Problem]:
             probs.append(Problem(row.line, f"{row.section}, {row.label}",
                                  f"{len(row.cells)} cells under a header of {len(row.header)} (an unescaped '|'?)"))
             continue
-        col = next((j for j, h in enumerate(row.header) if h == "ours"), None)
+        col = _ours(row.header)
         if col is None:
             continue
         bare = bare_numbers(row.cells[col])
@@ -379,15 +403,23 @@ def lint(text: str, declared: dict[str, str]) -> list[Problem]:
     return probs
 
 
+OURS = ("ours", "result")
+
+
+def _ours(header: list[str]) -> int | None:
+    """The column holding our numbers ("ours"; "result" in the sweep tables)."""
+    return next((j for j, h in enumerate(header) if h in OURS), None)
+
+
 def unconverted_rows(text: str) -> list[Row]:
-    """Table rows with an "ours" column and no marker (what is left to convert)."""
+    """Table rows without a marker whose "ours" column holds numbers (what is left to convert)."""
     marks, rows = parse_document(text)
     lines = text.split("\n")
     out = []
     for r in rows.values():
-        if "ours" in r.header and not MARKER.search(lines[r.line - 1]):
-            col = r.header.index("ours")
-            if col < len(r.cells) and NUMBER.search(r.cells[col]):
+        col = _ours(r.header)
+        if col is not None and not MARKER.search(lines[r.line - 1]):
+            if col < len(r.cells) and bare_numbers(r.cells[col]):
                 out.append(r)
     return out
 
@@ -476,6 +508,7 @@ def reproduce(doc: Path, names: list[str], *, check: bool, fast: bool = False, w
     allvals.update({f"{p}.{WALL}": w for p, w in out.walls.items()})
     decl = dict(declared)
     decl.update({f"{p}.{WALL}": ".0f" for p in out.walls})
+    text = doc.read_text()          # again: the document may have been edited while the experiments ran
     new, out.changes = fill(text, allvals, decl)
     if new != text:
         tmp = _atomic_target(doc)

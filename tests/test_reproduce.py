@@ -1,8 +1,7 @@
 """``aicosim reproduce``: the marker machinery of docs/reproduction.md, and ``--check`` on the fast subset.
 
-The fast subset (experiments declared ``fast=True``: LNT rows 1, 3, 4 and 9) runs in-process
-(``--workers 1``) in about 15 s on this machine; the whole check is ``aicosim reproduce --check``
-(benchmarks/reproduce_all.py).
+The fast subset (experiments declared ``fast=True``) runs once, in-process, in about 35 s on this
+machine; the whole check is ``aicosim reproduce --check`` (benchmarks/reproduce_all.py).
 """
 from __future__ import annotations
 
@@ -91,27 +90,72 @@ def test_every_declared_number_is_shown_in_the_document():
     assert R.missing_markers(DOC.read_text(), list(R.load_registry().values())) == []
 
 
-def test_check_of_the_fast_subset_passes_and_a_tampered_copy_fails(tmp_path, capsys, project_build, monkeypatch):
-    """``aicosim reproduce --check --fast``: passes on the committed document, fails on a tampered copy."""
-    monkeypatch.setenv("TMPDIR", str(tmp_path))
+@pytest.fixture(scope="module")
+def fast_values(project_build):
+    """Every fast experiment, run once in this process (about 35 s on this machine)."""
+    chosen = R.select([], fast=True)
+    results = R.run_all(chosen, figures=None, workers=1, progress=False)
+    errors = [r["error"] for r in results.values() if "error" in r]
+    assert errors == []
+    values = {}
+    for r in results.values():
+        values.update(r["values"])
+    return chosen, values
+
+
+def test_the_fast_subset_reproduces_every_committed_number(fast_values):
+    """CI's ``aicosim reproduce --check --fast``: each number of the fast experiments as committed."""
+    chosen, values = fast_values
+    assert {e.paper for e in chosen} >= {"lnt", "honn", "lffc"}
+    assert len(values) >= 60
+    assert [str(p) for p in R.compare(DOC.read_text(), values, R.declared_numbers())] == []
+
+
+def test_a_tampered_number_in_the_document_is_named_with_its_row(fast_values):
+    _, values = fast_values
+    text = DOC.read_text()
+    marked = "<!--n:lnt.r1.rise0595-->0.740<!--/n-->"
+    assert marked in text
+    bad = text.replace(marked, "<!--n:lnt.r1.rise0595-->0.744<!--/n-->")
+    line = text[:text.index(marked)].count("\n") + 1
+    probs = [str(p) for p in R.compare(bad, values, R.declared_numbers())]
+    assert probs == [f"docs/reproduction.md:{line}: Aftab & Shafiq 2015 (LNT): simulation examples, row 1 "
+                     "(Fig. 6(b), eq. (17): stabilised arm, unit step:...): lnt.r1.rise0595: committed 0.744, "
+                     "regenerated 0.740"]
+
+
+def test_cli_check_fails_on_a_tampered_copy_and_writes_nothing(tmp_path, capsys, project_build, monkeypatch):
+    """``aicosim reproduce --check lnt.open_loop --doc COPY``: exit 1 naming the row; no file written or left."""
     import tempfile
 
+    monkeypatch.setenv("TMPDIR", str(tmp_path))
     monkeypatch.setattr(tempfile, "tempdir", str(tmp_path))
     doc = tmp_path / "reproduction.md"
     text = DOC.read_text()
-    assert "<!--n:lnt.r1.rise0595-->0.740<!--/n-->" in text
-    doc.write_text(text.replace("<!--n:lnt.r1.rise0595-->0.740<!--/n-->", "<!--n:lnt.r1.rise0595-->0.744<!--/n-->"))
-    rc = main(["reproduce", "--check", "--fast", "--workers", "1", "-q", "--doc", str(doc)])
+    doc.write_text(text.replace("<!--n:lnt.r3.dc-->3.6426<!--/n-->", "<!--n:lnt.r3.dc-->3.6427<!--/n-->"))
+    before = doc.read_text()
+    rc = main(["reproduce", "--check", "lnt.open_loop", "--workers", "1", "-q", "--doc", str(doc)])
     err = capsys.readouterr().err
     assert rc == 1
-    line = text[:text.index("<!--n:lnt.r1.rise0595-->")].count("\n") + 1
-    assert f"reproduction.md:{line}: Aftab & Shafiq 2015 (LNT): simulation examples, row 1 (Fig. 6(b)" in err
-    assert "lnt.r1.rise0595: committed 0.744, regenerated 0.740" in err
-    assert err.count("committed") == 1                      # nothing else differs
-    assert doc.read_text().count("0.744<!--/n-->") == 1      # --check writes nothing
-    doc.write_text(text)
-    assert main(["reproduce", "--check", "--fast", "--workers", "1", "-q", "--doc", str(doc)]) == 0
+    assert "row 3 (Fig. 12, eq. (17), Ex. 2: DC gain" in err and "lnt.r3.dc: committed 3.6427, regenerated 3.6426" in err
+    assert err.count("committed") == 1
+    assert doc.read_text() == before
     assert sorted(p.name for p in tmp_path.iterdir()) == ["reproduction.md"]     # no temporary files left
+
+
+def test_reproduce_fills_a_copy_and_keeps_the_prose(tmp_path, capsys, project_build, monkeypatch):
+    """``aicosim reproduce lnt.closed_form --doc COPY`` rewrites the tampered value, nothing else."""
+    doc = tmp_path / "reproduction.md"
+    text = DOC.read_text()
+    marked = "<!--n:lnt.r9.samples-->3000<!--/n-->"
+    assert marked in text
+    doc.write_text(text.replace(marked, "<!--n:lnt.r9.samples-->3001<!--/n-->"))
+    monkeypatch.setattr(R, "run_all", lambda chosen, **kw: {"lnt.closed_form": {
+        "values": {n: 3000 if n == "lnt.r9.samples" else float(t) for n, t in
+                   ((m.name, m.text) for m in R.parse_document(text)[0]) if n.startswith("lnt.r9.")}, "wall": 1.0}})
+    assert main(["reproduce", "lnt.closed_form", "-q", "--doc", str(doc)]) == 0
+    assert doc.read_text() == text
+    assert "lnt.r9.samples: 3001 -> 3000" in capsys.readouterr().out
 
 
 def test_unknown_paper_is_a_user_error(capsys):
