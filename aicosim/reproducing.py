@@ -54,7 +54,6 @@ REFERENCE = re.compile(
     r"(?:\s*(?:,|and|-|\+|or)\s*\(?\d+(?:\.\d+)?\)?(?:\([a-z]\))?)*")
 IDENT = re.compile(r"[A-Za-z_][A-Za-z_0-9]*\d[A-Za-z_0-9]*|\([^()]*[a-z][^()]*\)|\^\d+|\(-1\)|\bk\s*=\s*-?\d+|"
                    r"\b1/(?=[a-z(])")
-NUMBER = re.compile(r"\d")
 WALL = "wall"
 
 
