@@ -312,3 +312,66 @@ def seeds(ctx):
             escaped += 1
     v["honn.seeds.wide_lo"], v["honn.seeds.wide_hi"], v["honn.seeds.wide_escape"] = min(wide), max(wide), escaped
     return v
+
+
+# (N, n) pairs of the regrouping check: order N, inputs n
+REGROUP_CASES = ((1, 1), (4, 1), (2, 2), (3, 3), (3, 4), (5, 3), (7, 2), (4, 5))
+MOTOR = dict(Ra=7.56, La=0.055, J=0.068, D=0.03475, K=3.475, xi=0.0039)   # docs/models.md, DC motor candidate set
+
+
+@experiment("honn", "cores", fast=True, numbers={
+    "honn.regroup.worst": ".0e", "honn.regroup.n_max": "d", "honn.regroup.order_max": "d",
+    "honn.eq34.printed_pole": ".3f", "honn.eq34.k1": ".4f", "honn.eq34.k2": ".5f", "honn.eq34.k3": ".2e",
+    "honn.eq34.k4": ".2e", "honn.eq34.k5": ".5g", "honn.eq34.pole_re": ".3f", "honn.eq34.pole_im": ".3f",
+    "honn.eq34.w_ss": ".2f", "honn.eq34.err10": ".1f", "honn.eq34.err1": ".2f"})
+def cores(ctx):
+    """Eqs. (13)-(16): the regrouping of the HONN into a polynomial in x_1 = u(t-1), against the HONN output
+    (50 random points per case); eq. (34): the DC motor's coefficients as printed and as rebuilt, their poles,
+    the exact steady state at 220 V and the discretisation error against the continuous motor (solve_ivp)."""
+    import math
+
+    from scipy.integrate import solve_ivp
+
+    from controllers.honn_umodel import HONN
+    from plants.honn_plants import DCMotorSpeed, dc_motor_coefficients, dc_motor_coefficients_as_printed
+
+    v, worst = {}, 0.0
+    for order, n in REGROUP_CASES:
+        rng = np.random.default_rng(10 * n + order)
+        h = HONN(n, order, seed=n + order)
+        h.w = rng.normal(size=h.n_terms)
+        for _ in range(50):
+            x = rng.uniform(-1.5, 1.5, size=n)
+            alpha = h.regroup(x)
+            ref = h.output(x)
+            worst = max(worst, abs(sum(alpha[j] * x[0] ** j for j in range(order + 1)) - ref) / max(1.0, abs(ref)))
+    v["honn.regroup.worst"] = worst
+    v["honn.regroup.order_max"] = max(c[0] for c in REGROUP_CASES)
+    v["honn.regroup.n_max"] = max(c[1] for c in REGROUP_CASES)
+    kp = dc_motor_coefficients_as_printed(**MOTOR, Ts=0.01)
+    v["honn.eq34.printed_pole"] = float(max(abs(np.roots([1.0, -kp[0], -kp[1]]))))
+    k10 = dc_motor_coefficients(**MOTOR, Ts=0.01)
+    for i, k in enumerate(k10, 1):
+        v[f"honn.eq34.k{i}"] = float(k)
+    pole = max(np.roots([1.0, -k10[0], -k10[1]]), key=lambda z: z.imag)
+    v["honn.eq34.pole_re"], v["honn.eq34.pole_im"] = float(pole.real), float(pole.imag)
+    m = DCMotorSpeed(k10)
+    for _ in range(3000):
+        w = m.step(220.0)
+    v["honn.eq34.w_ss"] = float(w)
+    Ra, La, J, D, K, xi = (MOTOR[k] for k in ("Ra", "La", "J", "D", "K", "xi"))
+
+    def f(t, s, u):
+        i, w = s
+        return [(u - Ra * i - K * w) / La, (K * i - D * w - xi * w * abs(w)) / J]
+
+    T, u = 0.4, 150.0
+    sol = solve_ivp(f, (0, T), [0.0, 0.0], args=(u,), rtol=1e-11, atol=1e-11, dense_output=True)
+    for Ts, key in ((0.01, "err10"), (0.001, "err1")):
+        m = DCMotorSpeed(dc_motor_coefficients(Ra, La, J, D, K, xi, Ts))
+        n = int(round(T / Ts))
+        w = np.array([m.step(u) for _ in range(n)])
+        t = (np.arange(n) + 1) * Ts
+        v[f"honn.eq34.{key}"] = 100.0 * float(np.max(np.abs(w - sol.sol(t)[1]))) / 40.0   # % of 40 rad/s
+    assert math.isfinite(v["honn.eq34.err1"])
+    return v
