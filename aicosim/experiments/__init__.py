@@ -1,8 +1,8 @@
 """The experiments behind docs/reproduction.md, one module per paper (see :mod:`aicosim.reproducing`).
 
 Importing this package registers every experiment.  Converted so far: the LNT simulation examples
-(every row), the HONN U-model IMC section (all rows but the regrouping and eq. (34) ones) and the
-LFFC side studies; the MA3000 experiment, the LNT sweep table, the other LFFC rows and the adaptive
+(every row), the HONN U-model IMC section (every row and the eq. (38) discussion) and the LFFC
+side studies with two of its rows; the MA3000 experiment, the LNT sweep table, the other LFFC rows and the adaptive
 IMC section still quote the tests and scripts they name (``aicosim reproduce --check`` lists them).
 """
 from aicosim.experiments import honn, lffc, lnt  # noqa: F401
