@@ -1,8 +1,9 @@
 """Ali et al. 2010 (U-model LFFC): experiments behind docs/reproduction.md, section U-model LFFC.
 
 So far the side studies the section quotes in its text (Newton-Raphson from a single start, the
-weight seeds, stiffer strings, ``ff_from_reference = false``) and the table row they refer to
-("LFFC better than the feedback alone").  The other rows still come from examples/lffc_figures.py.
+weight seeds, stiffer strings, ``ff_from_reference = false``), the table rows they refer to
+("Newton-Raphson", "LFFC better than the feedback alone") and the robot rows (Figs. 9-13, Sec. 5.4).
+The other rows and the figures still come from examples/lffc_figures.py.
 """
 from __future__ import annotations
 
@@ -125,4 +126,32 @@ def ff_reference(ctx):
         v[f"lffc.t7.{key}1"], v[f"lffc.t7.{key}2"] = a
         worst = max(worst, *(abs(y / x - 1.0) for x, y in zip(a, b)))
     v["lffc.ffref.diff"] = 100.0 * worst
+    return v
+
+
+ROBOT = ("pid_noload", "pid_load", "lffc_noload", "lffc_load", "npid_load", "apd_load", "aic_load", "uimc_load")
+
+
+@experiment("lffc", "robot", numbers={
+    "lffc.f9.j1": ".4f", "lffc.f9.j2": ".4f", "lffc.f10.j1": ".4f", "lffc.f10.j2": ".4f",
+    "lffc.f11.load1": ".4f", "lffc.f11.load2": ".4f", "lffc.f11.noload1": ".4f", "lffc.f11.noload2": ".4f",
+    "lffc.f11.rise1": ".0f", "lffc.f11.rise2": ".0f",
+    "lffc.f12.load1": ".4f", "lffc.f12.load2": ".4f", "lffc.f12.noload1": ".4f", "lffc.f12.noload2": ".4f",
+    "lffc.f13.apd": ".2g", "lffc.f13.pid": ".2g", "lffc.f13.npid": ".2g", "lffc.f13.lffc": ".2g",
+    "lffc.f13.aic": ".2g", "lffc.f13.uimc": ".3g"})
+def robot(ctx):
+    """Figs. 9-13 (Sec. 5.2-5.4): the two-link robot, 60 s, every scheme: MSE of r - theta per joint (whole run
+    at no load; 20-60 s with and without the strings, attached at 20 s) and Fig. 13's sum over both joints."""
+    res = {k: simulate(ctx.ssps[f"robot_{k}"]) for k in ROBOT}
+    v = {}
+    v["lffc.f9.j1"], v["lffc.f9.j2"] = _robot_mse(res["pid_noload"])
+    v["lffc.f10.j1"], v["lffc.f10.j2"] = _robot_mse(res["lffc_noload"])
+    for fig, ctrl in (("f11", "pid"), ("f12", "lffc")):
+        load, noload = _robot_mse(res[f"{ctrl}_load"], "20-60"), _robot_mse(res[f"{ctrl}_noload"], "20-60")
+        v[f"lffc.{fig}.load1"], v[f"lffc.{fig}.load2"] = load
+        v[f"lffc.{fig}.noload1"], v[f"lffc.{fig}.noload2"] = noload
+        if fig == "f11":
+            v["lffc.f11.rise1"], v["lffc.f11.rise2"] = (100.0 * (a / b - 1.0) for a, b in zip(load, noload))
+    for key in ("apd", "pid", "npid", "lffc", "aic", "uimc"):
+        v[f"lffc.f13.{key}"] = sum(_robot_mse(res[f"{key}_load"]))
     return v
