@@ -332,8 +332,8 @@ def cores(ctx):
 
     from scipy.integrate import solve_ivp
 
-    from controllers.honn_umodel import HONN
-    from plants.honn_plants import DCMotorSpeed, dc_motor_coefficients, dc_motor_coefficients_as_printed
+    from aicosim.controllers.honn_umodel import HONN
+    from aicosim.plants.honn_plants import DCMotorSpeed, dc_motor_coefficients, dc_motor_coefficients_as_printed
 
     v, worst = {}, 0.0
     for order, n in REGROUP_CASES:

@@ -29,7 +29,7 @@ def _robot_mse(r, window="all"):
 def newton_single_start(ctx):
     """Newton-Raphson (eqs. 10-16) on random 2x2 U-models (M = 3) with a solution in range: how often a single
     random start fails without the restart lattice, and with it (same models, same starts)."""
-    from controllers.lffc_umodel import NewtonRaphsonInverse, RBFNetwork, UModel
+    from aicosim.controllers.lffc_umodel import NewtonRaphsonInverse, RBFNetwork, UModel
 
     p, n = 2, 2000
     rng = np.random.default_rng(2010)

@@ -143,7 +143,7 @@ def closed_form(ctx):
     errors, every ordering: max relative difference.  Loop: LNTController against
     LinearAdaptiveFilterController started from the same outputs on Remark 4.2's plant, 40 s.
     """
-    from controllers.lnt import LNT
+    from aicosim.controllers.lnt import LNT
 
     v = {}
     n = 3000
@@ -422,7 +422,7 @@ def _fig_ex2(ctx, res):
     "lnt.r7.rem_slope": ".3f", "lnt.r7.rem_gamma": ".3f", "lnt.r7.rem_gap": ".0e"})
 def rem42(ctx):
     """Rows 7, 19 (Fig. 4, Remark 4.2, eq. (18)): LNT against the linear adaptive filter of eqs. (9), (11), 200 s."""
-    from controllers.lnt import LNT
+    from aicosim.controllers.lnt import LNT
 
     S = ctx.ssps
     uC0, uE0 = LNT(beta_C=0.65, beta_E=0.985, seed=1).initial_outputs
@@ -525,7 +525,7 @@ def identities(ctx):
     Lemma 1 / eqs. (8), (9), (11): u_E(k) = delta_E(k), u_C(k) = delta_C(k); Theorem 1 / eq. (7):
     V(k) = beta V(k-1) for the network whose error is its own (ordering 1, the NNE).
     """
-    from controllers.lnt import LyapunovNetwork
+    from aicosim.controllers.lnt import LyapunovNetwork
     from aicosim.core import Core
 
     v = {}
