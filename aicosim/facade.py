@@ -66,6 +66,7 @@ import copy
 import math
 import pickle
 import traceback
+from operator import attrgetter
 from typing import Any, Callable, Iterable, Sequence
 from xml.etree.ElementTree import Element, SubElement
 
@@ -174,7 +175,7 @@ class AicoSlave(Fmi2Slave):
 
     #: instance attributes that are bookkeeping, never FMU state (besides pythonfmu's own)
     _BOOKKEEPING = frozenset({"_units", "_specs", "_depends", "_inputs", "default_experiment",
-                              "get_real", "_refs_donated", "_bookkeeping"})
+                              "get_real", "_refs_donated", "_bookkeeping", "_computed", "_rget", "_rtab"})
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
@@ -185,6 +186,7 @@ class AicoSlave(Fmi2Slave):
         self._specs: list[ParameterSpec] = []
         self._depends: dict[str, tuple[str, ...]] = {}
         self._inputs: list[str] = []
+        self._computed: set[str] = set()        # outputs evaluated when read (``compute=``)
         self._time = 0.0
         self.default_experiment = DefaultExperiment(
             start_time=0.0, stop_time=self.default_stop_time, step_size=self.default_step_size)
@@ -262,6 +264,7 @@ class AicoSlave(Fmi2Slave):
             getter, setter = (lambda: getattr(self, name)), (lambda v: setattr(self, name, v))
         else:
             getter, setter = compute, (lambda v: None)
+            self._computed.add(name)
         self._add(Real(name, causality=Fmi2Causality.output, variability=Fmi2Variability.continuous,
                        initial=Fmi2Initial.calculated, description=description,
                        getter=getter, setter=setter), unit)
@@ -360,6 +363,89 @@ class AicoSlave(Fmi2Slave):
         except Exception:  # noqa: BLE001 - provisional evaluation only
             pass
         return Fmi2Slave.get_real(self, vrs)
+
+    # ------------------------------------------------ per-call fast paths
+    def _real_tables(self) -> tuple[dict, dict]:
+        """Value reference -> how to read / write each Real variable, built on first use.
+
+        A scalar variable registered by :meth:`parameter`, :meth:`input` or :meth:`output`
+        (without ``compute``) is the instance attribute of its name: the entry is that name,
+        read from and written to ``self.__dict__`` directly (what its getter and setter do,
+        without two Python calls).  Every other Real (vector elements, computed outputs, an
+        attribute shadowed by a class descriptor) keeps its registered getter and setter.
+        """
+        try:
+            return self._rtab
+        except AttributeError:
+            pass
+        d, cls = self.__dict__, type(self)
+        get, put = {}, {}
+        for vr, var in self.vars.items():
+            if not isinstance(var, Real):
+                continue
+            name = var.name
+            plain = (name not in self._computed and name in d
+                     and not hasattr(type(getattr(cls, name, None)), "__set__"))
+            get[vr] = name if plain else var.getter
+            put[vr] = name if plain else var.setter
+        self._rtab = get, put
+        return get, put
+
+    def get_real(self, vrs):
+        """``fmi2GetReal``: what pythonfmu's does, with one C-level read per request.
+
+        The readers are cached per requested list of value references (a master asks
+        for the same list every step): an ``operator.attrgetter`` of the names when
+        every variable is a plain attribute, else the registered getters.
+        """
+        key = tuple(vrs)
+        try:
+            read = self._rget[key]
+        except (AttributeError, KeyError):
+            read = self._reader(key)
+        return read()
+
+    def _reader(self, key: tuple):
+        try:
+            cache = self._rget
+        except AttributeError:
+            cache = self._rget = {}
+        if len(cache) > 64:                     # an importer asking for ever new lists
+            cache.clear()
+        table = self._real_tables()[0]
+        if any(table.get(vr) is None for vr in key):   # not a Real: pythonfmu's own error
+            return lambda: Fmi2Slave.get_real(self, list(key))
+        entries = [table[vr] for vr in key]
+        if all(e.__class__ is str for e in entries):
+            names = attrgetter(*entries) if entries else None
+            if len(entries) == 1:
+                read = lambda: [float(names(self))]  # noqa: E731
+            elif entries:
+                read = lambda: list(map(float, names(self)))  # noqa: E731
+            else:
+                read = list
+        else:
+            d = self.__dict__
+            read = lambda: [float(d[e]) if e.__class__ is str else float(e()) for e in entries]  # noqa: E731
+        cache[key] = read
+        return read
+
+    def set_real(self, vrs, values):
+        """``fmi2SetReal`` (what pythonfmu's does, with one dictionary store per plain variable)."""
+        try:
+            table = self._rtab[1]
+        except AttributeError:
+            table = self._real_tables()[1]
+        d = self.__dict__
+        try:
+            for vr, v in zip(vrs, values):
+                e = table[vr]
+                if e.__class__ is str:
+                    d[e] = v
+                else:
+                    e(v)
+        except KeyError:                        # not a Real: pythonfmu's own error
+            Fmi2Slave.set_real(self, vrs, values)
 
     def setup_experiment(self, start_time: float, stop_time, tolerance):
         self._time = float(start_time)

@@ -202,10 +202,12 @@ class LyapunovNetwork:
         """
         if not math.isfinite(delta):
             raise ModelError(f"{self.name}: learning signal delta became {delta}; the loop diverged")
-        S, tmp = self.S, self.tmp
+        S = self.S
         dn = delta / self.n
-        np.abs(S, out=tmp)
-        if _MIN(tmp) < S_MIN or _MAX(tmp) > S_SAFE or abs(delta) < self.n * W2_MIN:
+        # the guard test on plain floats (exact: |.|, min and max round nothing); four
+        # ufunc reductions on a 4-element array cost more than the update itself
+        absS = [abs(s) for s in S.tolist()]
+        if min(absS) < S_MIN or max(absS) > S_SAFE or abs(delta) < self.n * W2_MIN:
             self._guarded_update(dn)
         else:
             np.divide(dn, S, out=self.w2)                    # eq. (5): delta / (n S_j(k-1))
@@ -253,16 +255,32 @@ class LyapunovNetwork:
                                  f"hidden neuron); it is clipped to +-{ATANH_MAX!r}")
 
     def max_abs_weight(self) -> float:
-        """Largest absolute weight of the network."""
-        np.abs(self.w1, out=self.wabs)
-        np.abs(self.w2, out=self.tmp)
-        return max(float(_MAX(self.wabs, axis=None)), float(_MAX(self.tmp)))
+        """Largest absolute weight of the network.
+
+        On plain floats: ``max(max w, -min w)`` is ``max |w|`` exactly, and for a network
+        of 20 weights this is a third of the time of the numpy reductions.  A non-finite
+        weight takes the numpy path, which propagates NaN.
+        """
+        w = self.w1.ravel().tolist()
+        w += self.w2.tolist()
+        if not math.isfinite(sum(w)):
+            np.abs(self.w1, out=self.wabs)
+            np.abs(self.w2, out=self.tmp)
+            return max(float(_MAX(self.wabs, axis=None)), float(_MAX(self.tmp)))
+        return max(max(w), -min(w))
 
     def hidden_drift(self) -> float:
-        """max_j |S_j(k) - S_j(-1)|: how far the hidden layer moved from its initial outputs."""
-        np.subtract(self.S, self.S0, out=self.tmp)
-        np.abs(self.tmp, out=self.tmp)
-        return float(_MAX(self.tmp))
+        """max_j |S_j(k) - S_j(-1)|: how far the hidden layer moved from its initial outputs.
+
+        On plain floats (the same IEEE subtraction and |.| as numpy's, so the same value);
+        a non-finite difference takes the numpy path, which propagates NaN.
+        """
+        d = [abs(a - b) for a, b in zip(self.S.tolist(), self.S0.tolist())]
+        if not math.isfinite(sum(d)):
+            np.subtract(self.S, self.S0, out=self.tmp)
+            np.abs(self.tmp, out=self.tmp)
+            return float(_MAX(self.tmp))
+        return max(d)
 
 
 def _check_common(beta_C: float, beta_E: float, ordering: int) -> None:
