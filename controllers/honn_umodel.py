@@ -225,16 +225,22 @@ def newton_umodel(alpha, U: float, u0: float, *, mu: float = 0.8, delta: float =
     alpha = [float(a) for a in alpha]
     alpha[0] -= float(U)
     u = min(max(float(u0), u_min), u_max)
-    best_u, best_g = u, math.inf
+    best_u, best_g, best_abs = u, math.inf, math.inf
     flat = 0
+    coeffs = alpha[::-1]                              # Horner order, as in _poly
+    isfinite = math.isfinite
     for it in range(max_iter + 1):
-        g, dg = _poly(alpha, u)
-        if not math.isfinite(g):
+        g = dg = 0.0                                  # _poly(alpha, u), inlined: the same operations
+        for a in coeffs:
+            dg = dg * u + g
+            g = g * u + a
+        if not isfinite(g):
             raise ModelError(f"Newton-Raphson: the U-model polynomial is {g} at u = {u!r} "
                              f"(coefficients {alpha}): the HONN weights have diverged")
-        if abs(g) < abs(best_g):
-            best_u, best_g = u, g
-        if abs(g) <= tol:
+        ag = abs(g)
+        if ag < best_abs:
+            best_u, best_g, best_abs = u, g, ag
+        if ag <= tol:
             return NewtonResult(u, g, it, True, False, flat)
         if it == max_iter:
             break

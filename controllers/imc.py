@@ -250,8 +250,8 @@ class AdaptiveIMC(Core):
             plant = (np.asarray(A, dtype=float), np.trim_zeros(np.asarray(B, dtype=float), "b"), int(dp))
         self.plant = plant
         self.diag_every = int(diag_every)
-        self.rho = self.rho_model = self.margin7 = 0.0
-        self.diagnose()
+        self._diagnosis: tuple[float, float, float] | None = None
+        self._diagnosed = (self.rls.alpha, self.inv.W)      # diagnosed once at construction
 
     def model_output(self) -> float:
         """``yhat(k) = -sum a_i yhat(k-i) + sum b_j u(k-d-j)`` ([S05] eq. 1, parallel model)."""
@@ -292,9 +292,11 @@ class AdaptiveIMC(Core):
         self.r_delayed = float(rh[self.L - 1])
         self.k += 1
         if self.diag_every > 0 and self.k % self.diag_every == 0:
-            self.diagnose()
-        if not (math.isfinite(self.rho) and math.isfinite(self.margin7)):
-            raise ModelError("closed-loop diagnosis became non-finite")
+            # the diagnosis of this sample is computed when it is read (see diagnose); RLS and
+            # NLMS replace alpha and W by new arrays at every update, so these references
+            # keep the estimates and taps of this sample
+            self._diagnosed = (self.rls.alpha, self.inv.W)
+            self._diagnosis = None
         return u, yhat
 
     # ------------------------------------------------------------ diagnosis
@@ -302,25 +304,50 @@ class AdaptiveIMC(Core):
         """Largest modulus of the roots of ``Ahat(z)`` (0 for n = 0)."""
         return max_root_modulus(np.concatenate(([1.0], self.rls.a)))
 
-    def diagnose(self) -> None:
-        """Update ``rho``, ``rho_model`` and ``margin7`` ([S05] Sec. 4, eqs. 6-7).
+    @property
+    def rho(self) -> float:
+        """Largest |root| of ``D(z)`` at the last diagnosed sample (see :meth:`diagnose`)."""
+        return self.diagnose()[0]
+
+    @property
+    def rho_model(self) -> float:
+        """Largest |pole| of ``Ahat`` at the last diagnosed sample (see :meth:`diagnose`)."""
+        return self.diagnose()[1]
+
+    @property
+    def margin7(self) -> float:
+        """Margin of [S05] eq. (7) at the last diagnosed sample (see :meth:`diagnose`)."""
+        return self.diagnose()[2]
+
+    def diagnose(self) -> tuple[float, float, float]:
+        """``(rho, rho_model, margin7)`` of the last diagnosed sample ([S05] Sec. 4, eqs. 6-7).
 
         ``rho`` is the largest |root| of ``D(z)`` (:func:`closed_loop_polynomial`) with the
         true plant when it is known, else with the model in its place (``D = Ahat^2``);
         ``rho_model`` the largest |pole| of ``Ahat``; ``margin7`` the margin of eq. (7)
         (:func:`condition7_margin`; with a plant delay other than the model's, ``z^-d B``
         is compared with ``z^-dhat Bhat``).
+
+        The diagnosed samples are the construction and every ``diag_every``-th sample.  The
+        roots and the unit-circle scan cost four times the control law, so they are computed
+        only when read (the FMU's outputs ``rho``, ``rho_model``, ``margin7`` are evaluated when
+        an importer reads them), from the estimates and taps of the last diagnosed sample, and
+        kept until the next one: the values are those an evaluation at that sample gives.
         """
-        Ahat = np.concatenate(([1.0], self.rls.a))
-        Bhat = self.rls.b
-        W = self.inv.W
+        if self._diagnosis is not None:
+            return self._diagnosis
+        alpha, W = self._diagnosed
+        Ahat = np.concatenate(([1.0], alpha[:self.n]))
+        Bhat = alpha[self.n:]
         A, B, dp = self.plant if self.plant is not None else (Ahat, Bhat, self.d)
-        self.rho = max_root_modulus(closed_loop_polynomial(A, B, dp, Ahat, Bhat, self.d, W))
-        self.rho_model = max_root_modulus(Ahat)
+        rho = max_root_modulus(closed_loop_polynomial(A, B, dp, Ahat, Bhat, self.d, W))
+        rho_model = max_root_modulus(Ahat)
         if dp == self.d:
-            self.margin7 = condition7_margin(A, B, dp, Ahat, Bhat, W)
+            margin7 = condition7_margin(A, B, dp, Ahat, Bhat, W)
         else:
-            self.margin7 = condition7_margin(A, _delayed(B, dp), 0, Ahat, _delayed(Bhat, self.d), W)
+            margin7 = condition7_margin(A, _delayed(B, dp), 0, Ahat, _delayed(Bhat, self.d), W)
+        self._diagnosis = (rho, rho_model, margin7)
+        return self._diagnosis
 
 
 def random_initial_estimates(n: int, m: int, p: int, seed: int, scale: float, gain: float = 0.0):

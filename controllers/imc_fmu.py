@@ -101,10 +101,13 @@ class AdaptiveIMCController(AicoSlave):
         self.output_vector("a", N_MAX, "1", "estimate a_i of A(q) (0 beyond n)", depends=("y",))
         self.output_vector("b", M_MAX + 1, "1", "estimate b_(j-1) of B(q) (0 beyond m)", depends=("y",))
         self.output_vector("q", P_MAX + 1, "1", "inverse tap q_(i-1) of Q(q) (0 beyond p)", depends=("y",))
-        self.output("rho", "1", "largest |root| of the closed-loop polynomial D(z) (Sec. 4)", depends=("y",))
-        self.output("rho_model", "1", "largest |pole| of the internal model Ahat(z)", depends=("y",))
+        # the diagnosis is computed only when an importer reads it (AdaptiveIMC.diagnose)
+        self.output("rho", "1", "largest |root| of the closed-loop polynomial D(z) (Sec. 4)", depends=("y",),
+                    compute=lambda: self.model.rho if self.model is not None else 0.0)
+        self.output("rho_model", "1", "largest |pole| of the internal model Ahat(z)", depends=("y",),
+                    compute=lambda: self.model.rho_model if self.model is not None else 0.0)
         self.output("margin7", "1", "min over the unit circle of |A Ahat| - |Q (Ahat B - A Bhat)| (eq. 7)",
-                    depends=("y",))
+                    depends=("y",), compute=lambda: self.model.margin7 if self.model is not None else 0.0)
         self.output("e_model", "1", "RLS a-priori error E_f(k) (App. A)", depends=("y",))
         self.output("e_inv", "1", "NLMS error u(k-L) - y_1(k) (App. B)", depends=("y",))
 
@@ -155,7 +158,6 @@ class AdaptiveIMCController(AicoSlave):
         self.a[:c.n] = c.rls.a
         self.b[:c.m + 1] = c.rls.b
         self.q[:c.p + 1] = c.inv.W
-        self.rho, self.rho_model, self.margin7 = c.rho, c.rho_model, c.margin7
 
     def step(self, t, h):
         self.model.step(self.r, self.y)

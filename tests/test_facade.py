@@ -215,3 +215,50 @@ def test_decimation_advances_every_nth_step_and_holds_outputs(open_fmu):
     np.testing.assert_allclose(t_last, [0, 0, 0, 0.3, 0.3, 0.3, 0.6], atol=1e-15)
     np.testing.assert_allclose(h_last, 0.3, rtol=1e-12)
     assert list(u_seen) == [0, 0, 0, 3, 3, 3, 6]      # inputs are sampled when the model steps
+
+
+def _facade_classes():
+    import importlib
+    import inspect
+    from pathlib import Path
+
+    from aicosim.facade import AicoSlave
+
+    root = Path(__file__).resolve().parent.parent
+    classes = []
+    for pkg in ("controllers", "plants"):
+        for f in sorted((root / pkg).glob("*_fmu.py")):
+            mod = importlib.import_module(f"aicosim.{pkg}.{f.stem}")
+            classes += [c for _, c in inspect.getmembers(mod, inspect.isclass)
+                        if issubclass(c, AicoSlave) and c.__module__ == mod.__name__ and not c.__dict__.get("abstract")]
+    return classes
+
+
+@pytest.mark.parametrize("cls", _facade_classes(), ids=lambda c: c.__name__)
+def test_fast_get_and_set_real_equal_pythonfmus_for_every_fmu(cls):
+    """The facade's fmi2GetReal/fmi2SetReal fast paths (issue 18) against pythonfmu's own, every Real."""
+    from pythonfmu import Fmi2Slave
+    from pythonfmu.variables import Real
+
+    fast, ref = cls(instance_name="fast"), cls(instance_name="ref")
+    for s in (fast, ref):
+        s.setup_experiment(0.0, None, None)
+        s.exit_initialization_mode()
+    reals = [vr for vr, v in fast.vars.items() if isinstance(v, Real)]
+    inputs = [vr for vr in reals if fast.vars[vr].name in fast._inputs]
+    values = [0.1 * (i + 1) for i in range(len(inputs))]
+    h = cls.default_step_size
+    for k in range(3):
+        fast.set_real(inputs, values)
+        Fmi2Slave.set_real(ref, inputs, values)
+        assert fast.do_step(k * h, h) == ref.do_step(k * h, h)              # (an input out of range: both fail)
+        whole = fast.get_real(reals)
+        assert whole == Fmi2Slave.get_real(ref, reals)                       # every Real at once
+        assert [fast.get_real([vr])[0] for vr in reals] == whole              # one by one (cached readers)
+        assert fast.get_real(reals[::-1]) == whole[::-1]
+    others = [vr for vr, v in fast.vars.items() if not isinstance(v, Real)]
+    if others:
+        with pytest.raises(TypeError, match="not of type Real"):
+            fast.get_real([others[0]])
+        with pytest.raises(TypeError, match="not of type Real"):
+            fast.set_real([others[0]], [1.0])
