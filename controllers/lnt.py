@@ -137,6 +137,12 @@ ATANH_MAX = 1.0 - 2.0 ** -53
 S_SAFE = 1.0 - 2.0 ** -49
 
 
+def _max_abs(values: list) -> float:
+    """``max |v|`` of finite floats, exactly (|.|, min and max round nothing; +0.0 for zeros)."""
+    lo, hi = min(values), max(values)
+    return abs(hi) if hi >= -lo else -lo
+
+
 class LyapunovNetwork:
     """One single-hidden-layer tanh network with the updates of [LNT] Theorem 1.
 
@@ -213,7 +219,8 @@ class LyapunovNetwork:
             np.divide(dn, S, out=self.w2)                    # eq. (5): delta / (n S_j(k-1))
             np.divide(dn, self.w2, out=self.ratio)           # eq. (6): delta / (n w2_1j(k))
             np.arctanh(self.ratio, out=self.at)              #          phi^-1 = atanh / alpha
-            np.outer(self.at, self.inv_amx, out=self.w1)     #          / (alpha m x_N(k-i+1))
+            np.multiply(self.at[:, None], self.inv_amx, out=self.w1)   # / (alpha m x_N(k-i+1)):
+            #                                                  the outer product, without np.outer's checks
         # eqs. (3), (2): forward pass with the new weights
         self._forward()
         u = float(np.dot(self.w2, S))
@@ -267,7 +274,7 @@ class LyapunovNetwork:
             np.abs(self.w1, out=self.wabs)
             np.abs(self.w2, out=self.tmp)
             return max(float(_MAX(self.wabs, axis=None)), float(_MAX(self.tmp)))
-        return max(max(w), -min(w))
+        return _max_abs(w)
 
     def hidden_drift(self) -> float:
         """max_j |S_j(k) - S_j(-1)|: how far the hidden layer moved from its initial outputs.

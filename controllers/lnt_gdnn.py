@@ -40,6 +40,7 @@ import math
 
 import numpy as np
 
+from aicosim.controllers.lnt import _max_abs
 from aicosim.core import Core, ModelError
 
 __all__ = ["GDNN", "GDNN_INPUTS"]
@@ -166,5 +167,9 @@ class GDNN(Core):
         return float(np.dot(self.w2, np.tanh(h))) + float(self.b2[0])
 
     def max_abs_weight(self) -> float:
-        np.abs(self.theta, out=self.absw)
-        return float(np.maximum.reduce(self.absw))
+        """Largest absolute weight (on plain floats, exact; a non-finite weight: numpy, which keeps NaN)."""
+        w = self.theta.tolist()
+        if not math.isfinite(sum(w)):
+            np.abs(self.theta, out=self.absw)
+            return float(np.maximum.reduce(self.absw))
+        return _max_abs(w)

@@ -316,3 +316,21 @@ def test_deep_copies_continue_exactly():
         ua = [feed(a, k) for k in range(10, 40)]
         ub = [feed(b, k) for k in range(10, 40)]
         assert ua == ub
+
+
+def test_weight_and_drift_diagnostics_equal_numpys_exactly():
+    """w_max and s_drift on plain floats (issue 18) against numpy's max |w| and max |S - S0|, bit for bit."""
+    from aicosim.controllers.lnt import LNT
+    from aicosim.controllers.lnt_gdnn import GDNN
+
+    c, g = LNT(beta_C=0.00016, beta_E=0.75), GDNN(eta=1e-4)
+    for k in range(300):
+        r = 1.5 * np.sin(2 * np.pi * k * 1e-3 / 10.0)
+        c.sample(r - 0.9 * r)
+        g.sample(r, 0.9 * r)
+        nets = (c.nnc, c.nne)
+        assert c.max_abs_weight() == max(max(np.max(np.abs(n.w1)), np.max(np.abs(n.w2))) for n in nets)
+        assert c.hidden_drift() == max(np.max(np.abs(n.S - n.S0)) for n in nets)
+        assert g.max_abs_weight() == np.max(np.abs(g.theta))
+    c.nnc.w1[0, 0] = np.nan                                  # a non-finite weight is not hidden
+    assert np.isnan(c.max_abs_weight())
