@@ -54,14 +54,27 @@ class Converter(Core):
         self.lsb = (self.vmax - self.vmin) / (1 << self.bits)
 
     def convert(self, v: np.ndarray) -> np.ndarray:
-        out = np.zeros_like(v, dtype=float)
-        n = self.channels
-        x = v[:n]
-        if np.any((x < self.vmin) | (x > self.vmax)):
-            self.warn_once("saturation", f"a channel left the range [{self.vmin:g}, {self.vmax:g}] V "
+        """The first ``channels`` of ``v`` through :func:`quantise`; the other channels read 0.
+
+        Computed on plain floats, channel by channel, with the operations of :func:`quantise`
+        (``round`` is round-half-even, as ``numpy.rint``; a NaN stays NaN and an infinite
+        value saturates), so the values are the same; numpy calls on eight channels cost
+        several times the arithmetic.
+        """
+        vmin, vmax, n = self.vmin, self.vmax, self.channels
+        x = v.tolist()
+        if any(a < vmin or a > vmax for a in x[:n]):
+            self.warn_once("saturation", f"a channel left the range [{vmin:g}, {vmax:g}] V "
                                          "and was clipped")
-        out[:n] = quantise(x, self.bits, self.vmin, self.vmax)
-        return out
+        levels = 1 << self.bits
+        lsb = (vmax - vmin) / levels
+        top = float(levels - 1)
+        out = [0.0] * len(x)
+        for i, a in enumerate(x[:n]):
+            q = (a - vmin) / lsb
+            code = float(round(q)) if math.isfinite(q) else q
+            out[i] = vmin + min(max(code, 0.0), top) * lsb
+        return np.array(out)
 
 
 class DAQ(Core):

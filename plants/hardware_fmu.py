@@ -14,6 +14,8 @@ from aicosim.plants.hardware import DAQ, potentiometer
 from aicosim.plants.hardware import ServoAmplifier as AmplifierCore
 
 MAX_CHANNELS = 8
+_AO_OUT = tuple(f"ao_out[{i + 1}]" for i in range(MAX_CHANNELS))   # output names, formed once
+_AI_OUT = tuple(f"ai_out[{i + 1}]" for i in range(MAX_CHANNELS))
 
 
 class DAQCard(AicoSlave):
@@ -52,9 +54,9 @@ class DAQCard(AicoSlave):
 
     def _convert(self):
         ao_v, ai_v = self.model.convert(self.ao_in, self.ai_in)
-        for i in range(MAX_CHANNELS):
-            setattr(self, f"ao_out[{i + 1}]", float(ao_v[i]))
-            setattr(self, f"ai_out[{i + 1}]", float(ai_v[i]))
+        d = self.__dict__                   # the outputs are plain attributes named ao_out[i], ai_out[i]
+        d.update(zip(_AO_OUT, ao_v.tolist()))
+        d.update(zip(_AI_OUT, ai_v.tolist()))
 
     def setup(self):
         self.model = DAQ((self.ao_bits, self.ao_min, self.ao_max, self.ao_channels),

@@ -84,21 +84,27 @@ class TwoLinkArm(Core):
 
     def rhs(self, x, v, load: float):
         """Time derivative of the state ``[th1, th2, w1, w2]`` (plain floats, for speed)."""
-        p = self.p
+        try:
+            a, b, d, Jm0, Jm1, Ke0, Ke1, R0, R1, F0, F1, k0, k1, k30, k31 = self._rhs_constants
+        except AttributeError:              # the parameters as plain floats, gathered once
+            p = self.p
+            self._rhs_constants = (self._a, self._b, self._d, p.Jm[0], p.Jm[1], p.Ke[0], p.Ke[1], p.R[0],
+                                   p.R[1], p.F[0], p.F[1], p.k[0], p.k[1], p.k3[0], p.k3[1])
+            return self.rhs(x, v, load)
         th1, th2, w1, w2 = x
         c, s = math.cos(th2), math.sin(th2)
-        m11 = self._a + 2.0 * self._b * c + p.Jm[0]
-        m12 = self._d + self._b * c
-        m22 = self._d + p.Jm[1]
-        h = self._b * s
+        m11 = a + 2.0 * b * c + Jm0
+        m12 = d + b * c
+        m22 = d + Jm1
+        h = b * s
         # motor torques (output side)
-        t1 = p.Ke[0] * (v[0] - p.Ke[0] * w1) / p.R[0]
-        t2 = p.Ke[1] * (v[1] - p.Ke[1] * w2) / p.R[1]
+        t1 = Ke0 * (v[0] - Ke0 * w1) / R0
+        t2 = Ke1 * (v[1] - Ke1 * w2) / R1
         # Coriolis/centrifugal C th', friction, springs
         c1 = -h * w2 * w1 - h * (w1 + w2) * w2
         c2 = h * w1 * w1
-        b1 = t1 - c1 - p.F[0] * w1 - load * (p.k[0] * th1 + p.k3[0] * th1 ** 3)
-        b2 = t2 - c2 - p.F[1] * w2 - load * (p.k[1] * th2 + p.k3[1] * th2 ** 3)
+        b1 = t1 - c1 - F0 * w1 - load * (k0 * th1 + k30 * th1 ** 3)
+        b2 = t2 - c2 - F1 * w2 - load * (k1 * th2 + k31 * th2 ** 3)
         det = m11 * m22 - m12 * m12
         a1 = (m22 * b1 - m12 * b2) / det
         a2 = (m11 * b2 - m12 * b1) / det
@@ -127,13 +133,17 @@ class TwoLinkArm(Core):
         dt = h / self.substeps
         half = 0.5 * dt
         f = self.rhs
-        for _ in range(self.substeps):
-            k1 = f(x, v, load)
-            k2 = f([x[i] + half * k1[i] for i in range(4)], v, load)
-            k3 = f([x[i] + half * k2[i] for i in range(4)], v, load)
-            k4 = f([x[i] + dt * k3[i] for i in range(4)], v, load)
-            x = [x[i] + (dt / 6.0) * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]) for i in range(4)]
-            x = self._stop(x)
+        sixth = dt / 6.0
+        for _ in range(self.substeps):      # classical RK4, written out per state (plain floats)
+            x0, x1, x2, x3 = x
+            a0, a1, a2, a3 = f(x, v, load)
+            b0, b1, b2, b3 = f([x0 + half * a0, x1 + half * a1, x2 + half * a2, x3 + half * a3], v, load)
+            c0, c1, c2, c3 = f([x0 + half * b0, x1 + half * b1, x2 + half * b2, x3 + half * b3], v, load)
+            d0, d1, d2, d3 = f([x0 + dt * c0, x1 + dt * c1, x2 + dt * c2, x3 + dt * c3], v, load)
+            x = self._stop([x0 + sixth * (a0 + 2.0 * b0 + 2.0 * c0 + d0),
+                            x1 + sixth * (a1 + 2.0 * b1 + 2.0 * c1 + d1),
+                            x2 + sixth * (a2 + 2.0 * b2 + 2.0 * c2 + d2),
+                            x3 + sixth * (a3 + 2.0 * b3 + 2.0 * c3 + d3)])
         if not all(math.isfinite(a) for a in x):
             raise ModelError(f"two-link arm state became non-finite: {x}")
         self.x = x

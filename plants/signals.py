@@ -40,8 +40,13 @@ class SineSum(Core):
         y = self.offset + float(self.a @ s)
         if t >= self.step_time - 1e-9 * max(1.0, abs(self.step_time)):
             y += self.step_value
-        dy = float((self.a * self.w) @ c)
-        d2y = -float((self.a * self.w * self.w) @ s)
+        try:
+            aw, aww = self._aw, self._aww
+        except AttributeError:              # the constant factors a_i w_i, a_i w_i^2, formed once
+            aw = self._aw = self.a * self.w
+            aww = self._aww = aw * self.w
+        dy = float(aw @ c)
+        d2y = -float(aww @ s)
         return y, dy, d2y
 
 
