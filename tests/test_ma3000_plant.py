@@ -327,3 +327,22 @@ def simulate_short(ssp, **kw):
     from aicosim.stepping import simulate
 
     return simulate(ssp, stop_time=0.1, **kw)
+
+
+def test_daq_converter_on_plain_floats_equals_vectorised_quantise():
+    """The DAQ's per-channel conversion (issue 18) against numpy's quantise, bit for bit, on
+    random voltages, exact half-LSB points (round half to even), both ends, NaN and +-inf."""
+    from aicosim.plants.hardware import Converter, quantise
+
+    c = Converter(12, -10.0, 10.0, 6)
+    lsb = 20.0 / 4096
+    rng = np.random.default_rng(3)
+    special = [math.nan, math.inf, -math.inf, 0.0, -0.0, 10.0, -10.0, 12.0, -12.0]
+    for k in range(3000):
+        v = rng.uniform(-12, 12, 8)
+        v[k % 8] = -10.0 + (rng.integers(0, 4096) + 0.5) * lsb           # a half-LSB point
+        v[(k + 3) % 8] = special[k % len(special)]
+        ref = np.zeros(8)
+        ref[:6] = quantise(v[:6], 12, -10.0, 10.0)
+        out = c.convert(v)
+        assert np.array_equal(out, ref, equal_nan=True) and np.array_equal(np.signbit(out), np.signbit(ref))
