@@ -61,7 +61,7 @@ import math
 
 import numpy as np
 
-from aicosim.core import Core, ModelError, rk4_substeps
+from aicosim.core import Core, ModelError
 
 G = 9.81
 JOINTS = ("waist", "shoulder", "elbow")
@@ -204,7 +204,11 @@ class MA3000Arm(Core):
         evaluated once and M's structure (waist decoupled from the shoulder/elbow 2x2 block, since
         M12 = M13 = 0) is solved in closed form; a test checks that the two agree.
         """
-        q1, q2, q3, w1, w2, w3, i1, i2, i3 = x.tolist()
+        return np.array(self._rhs(np.asarray(x, dtype=float).tolist(), v))
+
+    def _rhs(self, x: list, v) -> tuple:
+        """:meth:`rhs` on plain floats: a list of the 9 states in, a tuple of their derivatives out."""
+        q1, q2, q3, w1, w2, w3, i1, i2, i3 = x
         N1, N2, N3 = self.N
         Ke, R, L = self.K_e, self.R, self.L
         kt = self.eta * self.K_t
@@ -256,16 +260,30 @@ class MA3000Arm(Core):
             tau3 -= m3lc3g * math.cos(t0[1] + q3)
             d = self.Mdiag0
             a1, a2, a3 = tau1 / d[0], tau2 / d[1], tau3 / d[2]
-        return np.array([w1, w2, w3, a1, a2, a3,
-                         (v[0] - R * i1 - Ke * N1 * w1) / L,
-                         (v[1] - R * i2 - Ke * N2 * w2) / L,
-                         (v[2] - R * i3 - Ke * N3 * w3) / L])
+        return (w1, w2, w3, a1, a2, a3,
+                (v[0] - R * i1 - Ke * N1 * w1) / L,
+                (v[1] - R * i2 - Ke * N2 * w2) / L,
+                (v[2] - R * i3 - Ke * N3 * w3) / L)
 
     # ------------------------------------------------------------- stepping
     def step(self, v, h: float) -> None:
         """Integrate over [t, t+h] with the armature voltages ``v`` (waist, shoulder, elbow) held."""
         v = [float(v[0]), float(v[1]), float(v[2])]
-        x = rk4_substeps(self.rhs, self.x, v, h, self.substeps)
+        # aicosim.core.rk4_substeps written out on plain floats: the same operations, element by
+        # element, as its numpy form (elementwise IEEE arithmetic rounds alike), without the array
+        # overhead that costs more than the nine-state right-hand side
+        f = self._rhs
+        dt = h / self.substeps
+        half = 0.5 * dt
+        sixth = dt / 6.0
+        x = self.x.tolist()
+        for _ in range(self.substeps):
+            k1 = f(x, v)
+            k2 = f([a + half * b for a, b in zip(x, k1)], v)
+            k3 = f([a + half * b for a, b in zip(x, k2)], v)
+            k4 = f([a + dt * b for a, b in zip(x, k3)], v)
+            x = [a + sixth * (p + 2.0 * q + 2.0 * r + s) for a, p, q, r, s in zip(x, k1, k2, k3, k4)]
+        x = np.array(x)
         if not np.all(np.isfinite(x)):
             raise ModelError(f"MA3000 state became non-finite ({x.tolist()}); reduce the step or add "
                              "substeps")

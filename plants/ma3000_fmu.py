@@ -13,6 +13,9 @@ from aicosim.facade import AicoSlave
 from aicosim.plants.ma3000 import DEFAULTS, JOINTS
 from aicosim.plants.ma3000 import MA3000Arm as Core
 
+#: output names per joint: (theta_, omega_, current_, angle_) + joint name
+_NAMES = tuple((f"theta_{n}", f"omega_{n}", f"current_{n}", f"angle_{n}") for n in JOINTS)
+
 
 class MA3000Arm(AicoSlave):
     """TQ MA3000 waist, shoulder and elbow: coupled 3-link arm with gravity, driven by DC gearmotors."""
@@ -81,12 +84,13 @@ class MA3000Arm(AicoSlave):
         return p
 
     def _outputs(self):
-        m = self.model
-        for j, name in enumerate(JOINTS):
-            setattr(self, f"theta_{name}", float(m.x[j]))
-            setattr(self, f"omega_{name}", float(m.x[3 + j]))
-            setattr(self, f"current_{name}", float(m.x[6 + j]))
-            setattr(self, f"angle_{name}", math.degrees(m.x[j]))
+        x = self.model.x.tolist()
+        d = self.__dict__                   # plain attributes; their names formed once (_NAMES)
+        for j, (theta, omega, current, angle) in enumerate(_NAMES):
+            d[theta] = x[j]
+            d[omega] = x[3 + j]
+            d[current] = x[6 + j]
+            d[angle] = math.degrees(x[j])
 
     def setup(self):
         self.model = Core(
