@@ -11,6 +11,7 @@ from aicosim.controllers.honn_umodel import HONNUModelIMC
 
 #: largest HONN order the FMU supports (the number of alpha outputs is fixed at build time)
 MAX_ORDER = 7
+_ALPHA = tuple(f"alpha{j}" for j in range(MAX_ORDER + 1))   # output names, formed once
 MAX_TERMS = 5000
 
 
@@ -110,8 +111,10 @@ class HONNUModelController(AicoSlave):
     def _publish(self):
         m = self.model
         self.u, self.y_M, self.eps, self.U = m.u, m.y_M, m.eps, m.U
-        for j in range(MAX_ORDER + 1):
-            setattr(self, f"alpha{j}", float(m.alpha[j]) if j < len(m.alpha) else 0.0)
+        alpha = m.alpha.tolist()
+        d = self.__dict__                   # plain attributes alpha0, alpha1, ... (names formed once)
+        for j, name in enumerate(_ALPHA):
+            d[name] = alpha[j] if j < len(alpha) else 0.0
         res = m.result
         self.nr_iterations = float(res.iterations) if res else 0.0
         self.nr_residual = float(res.residual) if res else 0.0

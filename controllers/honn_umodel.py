@@ -151,7 +151,7 @@ class HONN(Core):
 
     def features(self, x) -> np.ndarray:
         """The correlation terms v of eqs. (6)-(8) (with v_0 = 1 for the bias)."""
-        return np.prod(self._powers(x)[self._rows, self.E], axis=1)
+        return _prod_rows(self._powers(x)[self._rows, self.E])
 
     def output(self, x) -> float:
         """``y_M = phi(z) = z``, eqs. (1)-(2)."""
@@ -173,8 +173,13 @@ class HONN(Core):
         """
         P = self._powers(x_rest)
         P[0, :] = 1.0                               # drop the x_1 factors
-        rest = np.prod(P[self._rows, self.E_rest], axis=1)
+        rest = _prod_rows(P[self._rows, self.E_rest])
         return np.bincount(self.m, weights=self.w * rest, minlength=self.order + 1)
+
+
+def _prod_rows(P: np.ndarray) -> np.ndarray:
+    """``np.prod(P, axis=1)``: the same reduction, without the wrapper's cost (a third of the sample)."""
+    return np.multiply.reduce(P, axis=1)
 
 
 class NewtonResult:
@@ -338,7 +343,7 @@ class HONNUModelIMC(Core):
         x_k = self._x_now()
         # 2. eps and learning (eqs. 4-5); the HONN returns the a-priori error in scaled units
         e = self.honn.learn(x_k, ys)
-        if not math.isfinite(e) or not np.all(np.isfinite(self.honn.w)):
+        if not math.isfinite(e) or not np.isfinite(self.honn.w).all():
             raise ModelError("HONN weights diverged (eta |v|^2 too large: scale u and y, "
                              "parameters u_scale / y_scale)")
         if self.honn.last_gain >= 2.0:
