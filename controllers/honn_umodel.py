@@ -154,7 +154,7 @@ class HONN(Core):
 
     def features(self, x) -> np.ndarray:
         """The correlation terms v of eqs. (6)-(8) (with v_0 = 1 for the bias)."""
-        return np.prod(self._powers(x)[self._rows, self.E], axis=1)
+        return _prod_rows(self._powers(x)[self._rows, self.E])
 
     def output(self, x) -> float:
         """``y_M = phi(z) = z``, eqs. (1)-(2)."""
@@ -176,8 +176,13 @@ class HONN(Core):
         """
         P = self._powers(x_rest)
         P[0, :] = 1.0                               # drop the x_1 factors
-        rest = np.prod(P[self._rows, self.E_rest], axis=1)
+        rest = _prod_rows(P[self._rows, self.E_rest])
         return np.bincount(self.m, weights=self.w * rest, minlength=self.order + 1)
+
+
+def _prod_rows(P: np.ndarray) -> np.ndarray:
+    """``np.prod(P, axis=1)``: the same reduction, without the wrapper's cost (a third of the sample)."""
+    return np.multiply.reduce(P, axis=1)
 
 
 class NewtonResult:
@@ -228,16 +233,22 @@ def newton_umodel(alpha, U: float, u0: float, *, mu: float = 0.8, delta: float =
     alpha = [float(a) for a in alpha]
     alpha[0] -= float(U)
     u = min(max(float(u0), u_min), u_max)
-    best_u, best_g = u, math.inf
+    best_u, best_g, best_abs = u, math.inf, math.inf
     flat = 0
+    coeffs = alpha[::-1]                              # Horner order, as in _poly
+    isfinite = math.isfinite
     for it in range(max_iter + 1):
-        g, dg = _poly(alpha, u)
-        if not math.isfinite(g):
+        g = dg = 0.0                                  # _poly(alpha, u), inlined: the same operations
+        for a in coeffs:
+            dg = dg * u + g
+            g = g * u + a
+        if not isfinite(g):
             raise ModelError(f"Newton-Raphson: the U-model polynomial is {g} at u = {u!r} "
                              f"(coefficients {alpha}): the HONN weights have diverged")
-        if abs(g) < abs(best_g):
-            best_u, best_g = u, g
-        if abs(g) <= tol:
+        ag = abs(g)
+        if ag < best_abs:
+            best_u, best_g, best_abs = u, g, ag
+        if ag <= tol:
             return NewtonResult(u, g, it, True, False, flat)
         if it == max_iter:
             break
@@ -344,7 +355,7 @@ class HONNUModelIMC(Core):
         x_k = self._x_now()
         # 2. eps and learning (eqs. 4-5); the HONN returns the a-priori error in scaled units
         e = self.honn.learn(x_k, ys)
-        if not math.isfinite(e) or not np.all(np.isfinite(self.honn.w)):
+        if not math.isfinite(e) or not np.isfinite(self.honn.w).all():
             raise ModelError("HONN weights diverged (eta |v|^2 too large: scale u and y, "
                              "parameters u_scale / y_scale)")
         if self.honn.last_gain >= 2.0:

@@ -13,6 +13,9 @@ from aicosim.facade import AicoSlave
 from aicosim.plants.hardware import DAQ, MAX_CHANNELS, potentiometer
 from aicosim.plants.hardware import ServoAmplifier as AmplifierCore
 
+_AO_OUT = tuple(f"ao_out[{i + 1}]" for i in range(MAX_CHANNELS))   # output names, formed once
+_AI_OUT = tuple(f"ai_out[{i + 1}]" for i in range(MAX_CHANNELS))
+
 
 class DAQCard(AicoSlave):
     """D/A and A/D converters with resolution, range saturation and sample-and-hold."""
@@ -43,9 +46,9 @@ class DAQCard(AicoSlave):
 
     def _convert(self):
         ao_v, ai_v = self.model.convert(self.ao_in, self.ai_in)
-        for i in range(MAX_CHANNELS):
-            setattr(self, f"ao_out[{i + 1}]", float(ao_v[i]))
-            setattr(self, f"ai_out[{i + 1}]", float(ai_v[i]))
+        d = self.__dict__                   # the outputs are plain attributes named ao_out[i], ai_out[i]
+        d.update(zip(_AO_OUT, ao_v.tolist()))
+        d.update(zip(_AI_OUT, ai_v.tolist()))
 
     def setup(self):
         self.model = self.make_core(DAQ)
