@@ -14,7 +14,7 @@ internal step), configured from the loop's SSD:
   (the loop's references, outputs, controls and diagnostics).
 
 Three things the container needs that ``fmpy.container_fmu`` does not do by
-itself (found by trying, see ``fmi_notes.md``): the first model variable is
+itself (found by trying): the first model variable is
 ``time`` (causality independent), else every value reference is off by one;
 connection variables of FMI 2 components are typed ``Float64`` (fmpy writes
 ``Real``, which the container rejects); and ``ModelStructure`` lists the

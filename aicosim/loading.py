@@ -23,7 +23,7 @@ limits and is self-contained (every source and binding is a member of it);
 in a folder every reference stays inside the folder, and only there is a
 missing ``resources/X.fmu`` taken from the built FMUs (``fmu_dirs``).
 
-Supported subset (the one external importers accept, see ``fmi_notes.md``):
+Supported subset (the one external importers accept, found by running libcosim and ecos):
 one flat ``ssd:System`` of FMU components with FMU-to-FMU connections, Real
 connections, component-level parameter bindings (inline or ``.ssv``).
 Variants of a loop are ``.ssv`` files under ``variants/`` whose parameter

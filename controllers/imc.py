@@ -1,8 +1,7 @@
 """Adaptive internal model control with an adaptive FIR inverse ([S05], cores, no FMI).
 
 [S05] M. Shafiq, "Internal model control structure using adaptive inverse control
-strategy", ISA Transactions 44 (2005) 353-362 (``seed_papers.txt`` lines 630-749;
-plant readings in ``docs/models.md#arma-simulation-plant`` and the sections after it).
+strategy", ISA Transactions 44 (2005) 353-362 (plant readings in ``docs/models.md#arma-simulation-plant`` and the sections after it).
 
 The scheme of [S05] Fig. 2, one sample ``k`` at a time:
 

@@ -1,7 +1,7 @@
 """MIMO U-model, its Newton-Raphson inverse and the U-model learning feedforward controller (cores).
 
 Ali, Al-Sunni, Shafiq & Bakhashwain, "U-model based learning feedforward control of MIMO
-nonlinear systems", Electr. Eng. 91 (2010) 405-415 ([A10]; ``seed_papers.txt`` lines 431-629).
+nonlinear systems", Electr. Eng. 91 (2010) 405-415 ([A10]).
 
 Model ([A10] eqs 4-8)
 ---------------------
