@@ -4,8 +4,15 @@ The FMU is fmpy's container FMU (``fmpy.container_fmu``, a Rust binary that
 holds the loop's FMUs under ``resources/`` and steps them Jacobi at a fixed
 internal step), configured from the loop's SSD:
 
-* every component and every connection of the loop (linear transformations
-  are not supported by the container: such a loop is refused);
+* every component and every connection of the loop; the container copies
+  connection values unchanged, so a connection with a linear transformation
+  or a unit conversion (composed into one ``factor * x + offset`` by the
+  loader, :mod:`aicosim.units`) runs through one channel of our
+  ``LinearTransform`` FMU (``plants/transform_fmu.py``; instances
+  ``transform1``, ``transform2``, ... of 8 channels each, so a loop gets as few
+  extra FMU instances as its transformed connections allow), wired so that it
+  adds no delay (see the connection order below) and with its factor and
+  offset as container parameters ``transformN.factor[i]``/``offset[i]``;
 * every parameter value the SSD binds (and ``--set`` overrides) becomes a
   container parameter ``component.parameter`` with that start value, so the
   exported FMU runs the loop exactly as ``aicosim run`` does, and a user can
@@ -43,8 +50,12 @@ def _container_type(var) -> str:
 
 
 def export_container(system: SystemSpec, out: Path, step_size: float | None = None,
-                     stop_time: float | None = None) -> Path:
-    """Write ``system`` as a container FMU at ``out``; returns ``out``."""
+                     stop_time: float | None = None, transform_fmu: Path | None = None) -> Path:
+    """Write ``system`` as a container FMU at ``out``; returns ``out``.
+
+    ``transform_fmu``: the ``LinearTransform`` FMU to use for transformed
+    connections (default: built from this source tree on demand).
+    """
     from attrs import evolve
     from fmpy import read_model_description
     from fmpy.container_fmu.cli import create_container_fmu
@@ -68,25 +79,53 @@ def export_container(system: SystemSpec, out: Path, step_size: float | None = No
                             "its FMU has no Integer parameter 'decimation'; the container FMU steps every "
                             "component at one rate, so this multi-rate loop cannot be exported")
         decimation[c.name] = m
-    for conn in system.connections:
-        if (conn.factor, conn.offset) != (1.0, 0.0):
-            raise UserError(f"{system.ssd} line {conn.line}: connection {conn} has a linear transformation, "
-                            "which the container FMU does not support")
+    transformed = [conn for conn in system.connections if (conn.factor, conn.offset) != (1.0, 0.0)]
 
     components, by_name, variables = [], {}, {}
-    for c in system.components:
-        md = read_model_description(str(c.fmu))
-        comp = Component(name=c.name, filename=Path(c.fmu), modelDescription=md)
-        components.append(comp)
-        by_name[c.name] = comp
-        variables[c.name] = {v.name: v for v in md.modelVariables}
 
-    connections = []
-    for conn in system.connections:
-        src = evolve(variables[conn.src[0]][conn.src[1]])
-        dst = evolve(variables[conn.dst[0]][conn.dst[1]])
+    def add_component(name: str, fmu: Path):
+        md = read_model_description(str(fmu))
+        comp = Component(name=name, filename=Path(fmu), modelDescription=md)
+        components.append(comp)
+        by_name[name] = comp
+        variables[name] = {v.name: v for v in md.modelVariables}
+
+    for c in system.components:
+        add_component(c.name, c.fmu)
+    # transformed connections: src -> transform.u[i], transform.y[i] -> dst (one channel each)
+    channels = []                       # (connection, instance name, channel number)
+    if transformed:
+        fmu = Path(transform_fmu) if transform_fmu is not None else _transform_fmu()
+        CHANNELS = sum(1 for v in read_model_description(str(fmu)).modelVariables
+                       if v.causality == "input" and v.name.startswith("u["))
+        for k in range(0, len(transformed), CHANNELS):
+            name = _free_name(f"transform{k // CHANNELS + 1}", by_name)
+            add_component(name, fmu)
+            channels += [(conn, name, j + 1) for j, conn in enumerate(transformed[k:k + CHANNELS])]
+
+    def connection(src_comp, src_name, dst_comp, dst_name):
+        src = evolve(variables[src_comp][src_name])
+        dst = evolve(variables[dst_comp][dst_name])
         src.type = dst.type = _container_type(src)       # workaround 2
-        connections.append(Connection(by_name[conn.src[0]], [src], by_name[conn.dst[0]], [dst]))
+        return Connection(by_name[src_comp], [src], by_name[dst_comp], [dst])
+
+    # The container transfers its connections one after the other, in the order given, once when
+    # initialisation ends and after every step (``get`` from the source, ``set`` into the
+    # destination).  Order them so that a connection into an input comes before every connection
+    # from an output with direct feedthrough from that input: the one transfer at initialisation
+    # then propagates initial values along feedthrough chains as our master's initialisation
+    # rounds do; after a step the order does not matter (outputs hold their values).  A
+    # transformed connection is the pair src -> transform.u[i], transform.y[i] -> dst in that
+    # order, so the destination gets the transformed value of the same transfer: no added delay,
+    # the transform is instantaneous.
+    channel_of = {id(conn): (name, j) for conn, name, j in channels}
+    connections = []
+    for conn in _transfer_order(system):
+        if id(conn) in channel_of:
+            name, j = channel_of[id(conn)]
+            connections += [connection(*conn.src, name, f"u[{j}]"), connection(name, f"y[{j}]", *conn.dst)]
+        else:
+            connections.append(connection(*conn.src, *conn.dst))
 
     time_var = ModelVariable(type="Real", variability="continuous", causality="independent", name="time",
                              description="simulation time")      # workaround 1: first variable
@@ -105,6 +144,15 @@ def export_container(system: SystemSpec, out: Path, step_size: float | None = No
                                description=f"{c.name}: {v.description or name}")
             model_vars.append(cv)
             mappings[cv] = [(by_name[c.name], v)]
+    for conn, name, j in channels:
+        for par, value in (("factor", conn.factor), ("offset", conn.offset)):
+            v = variables[name][f"{par}[{j}]"]
+            cv = ModelVariable(type="Real", variability="fixed", causality="parameter", initial="exact",
+                               name=f"{name}.{par}[{j}]", start=repr(float(value)), unit="1",
+                               description=f"{par} applied on the connection {conn} (SSD line {conn.line}: "
+                                           "its linear transformation composed with unit conversions)")
+            model_vars.append(cv)
+            mappings[cv] = [(by_name[name], v)]
     outputs = []
     for c in system.components:
         for name, kind in c.connectors.items():
@@ -119,8 +167,8 @@ def export_container(system: SystemSpec, out: Path, step_size: float | None = No
             outputs.append(cv)
     units = []
     seen = set()
-    for c in system.components:
-        for u in read_model_description(str(c.fmu)).unitDefinitions:
+    for comp in components:
+        for u in comp.modelDescription.unitDefinitions:
             if u.name not in seen:
                 seen.add(u.name)
                 units.append(u)
@@ -147,6 +195,39 @@ def export_container(system: SystemSpec, out: Path, step_size: float | None = No
         create_container_fmu(config, Path(tmp) / "unzip", target)
         shutil.move(str(target), str(out))
     return out
+
+
+def _transform_fmu() -> Path:
+    """The LinearTransform FMU of this source tree (built, incrementally, into its fmus/)."""
+    from aicosim.building import build
+
+    return build(only=["LinearTransform"]).fmus["LinearTransform"]
+
+
+def _transfer_order(system: SystemSpec) -> list:
+    """The connections, each after every connection into an input its source output depends on
+    (SSD order otherwise; the rest in SSD order where feedthrough forms a cycle)."""
+    from aicosim.ordering import feedthrough_outputs
+
+    ft = feedthrough_outputs(system)
+    conns = list(system.connections)
+    before = {i: {j for j, a in enumerate(conns)
+                  if a.dst[0] == b.src[0] and a.dst[1] in (ft[b.src[0]].get(b.src[1]) or ())}
+              for i, b in enumerate(conns)}
+    done, order = set(), []
+    while len(order) < len(conns):
+        ready = [i for i in range(len(conns)) if i not in done and before[i] <= done]
+        if not ready:                   # an algebraic loop (allowed in Jacobi): keep SSD order
+            ready = [i for i in range(len(conns)) if i not in done]
+        done.add(ready[0])
+        order.append(conns[ready[0]])
+    return order
+
+
+def _free_name(name: str, taken) -> str:
+    while name in taken:
+        name = "_" + name
+    return name
 
 
 def _text(value) -> str:

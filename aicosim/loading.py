@@ -37,6 +37,7 @@ from pathlib import Path
 
 from lxml import etree
 
+from aicosim import units as _units
 from aicosim.errors import UserError
 
 NS = {
@@ -100,6 +101,8 @@ class ComponentSpec:
     values: dict = field(default_factory=dict)         # name -> (python value, origin)
     step_hint: float | None = None
     step_multiple: int = 1
+    connector_units: dict = field(default_factory=dict)   # connector name -> declared unit (Unit)
+    units: dict = field(default_factory=dict)             # the FMU's unit definitions (aicosim.units)
 
     @property
     def model_name(self) -> str:
@@ -118,9 +121,10 @@ class ComponentSpec:
 class ConnectionSpec:
     src: tuple[str, str]
     dst: tuple[str, str]
-    factor: float = 1.0
+    factor: float = 1.0            # the value applied: unit conversions composed with the transformation
     offset: float = 0.0
     line: int = 0
+    transformation: tuple = (1.0, 0.0)   # the ssc:LinearTransformation as written
 
     def __str__(self) -> str:
         return f"{self.src[0]}.{self.src[1]} -> {self.dst[0]}.{self.dst[1]}"
@@ -139,6 +143,7 @@ class SystemSpec:
     variants: dict[str, Path] = field(default_factory=dict)
     description: str | None = None
     ssd_file: Path | None = None   # the SSD on disk (inside the extracted archive for an .ssp)
+    units: dict = field(default_factory=dict)   # the SSD's ssd:Units (aicosim.units.Unit by name)
     _tmp: str | None = None
 
     def component(self, name: str) -> ComponentSpec:
@@ -198,7 +203,11 @@ def _settable(var) -> bool:
 
 
 def _parameter_set(ps, where: str) -> list[tuple[str, str, str, int]]:
-    """(name, type, value, line) of an ssv:ParameterSet element."""
+    """(name, type, value, line) of an ssv:ParameterSet element.
+
+    A value's ``unit`` attribute and the set's ``ssv:Units`` are read by
+    :func:`value_units`.
+    """
     out = []
     for p in ps.iterfind("ssv:Parameters/ssv:Parameter", NS):
         for child in p:
@@ -215,9 +224,37 @@ def _parameter_set(ps, where: str) -> list[tuple[str, str, str, int]]:
 
 
 def read_ssv(path: Path, where: str) -> list[tuple[str, str, str, int]]:
+    return _parameter_set(read_ssv_tree(path, where), where)
+
+
+def read_ssv_tree(path: Path, where: str):
+    """The validated root ssv:ParameterSet element of an .ssv file."""
     tree = _parse(path, where)
     _validate(tree, "SystemStructureParameterValues.xsd", where)
-    return _parameter_set(tree.getroot(), where)
+    return tree.getroot()
+
+
+def value_units(ps, where: str) -> tuple[dict, dict]:
+    """Units of a parameter set: ({parameter name: unit name}, the set's own ssv:Units definitions)."""
+    named = {}
+    for p in ps.iterfind("ssv:Parameters/ssv:Parameter", NS):
+        real = p.find("ssv:Real", NS)
+        if real is not None and real.get("unit") is not None:
+            named[p.get("name")] = real.get("unit")
+    return named, _units.parse_units(ps.find("ssv:Units", NS), where)
+
+
+def apply_value_unit(comp: ComponentSpec, name: str, unit: str | None, tables: tuple, origin: str) -> None:
+    """Convert the value just set for ``comp.name`` from ``unit`` to its variable's unit (SSP 1.0)."""
+    if unit is None or name not in comp.values:
+        return
+    value, where = comp.values[name]
+    var = comp.variables[name]
+    if var.type != "Real":
+        return
+    given = _units.require(unit, tables + (comp.units,), origin)
+    target = _units.lookup(var.unit, comp.units)
+    comp.values[name] = (_units.convert_value(value, given, target, origin, f"{comp.name}.{name}"), where)
 
 
 def apply_value(comp: ComponentSpec, name: str, text: str, origin: str) -> None:
@@ -313,6 +350,7 @@ def _load_folder(folder: Path, path: Path, ssd_name: str, fmu_dirs: list[Path]) 
         raise UserError(f"{ssd_name} line {system_el.sourceline}: system-level connectors are not "
                         "supported; connect FMU to FMU")
 
+    ssd_units = _units.parse_units(root.find("ssd:Units", NS), ssd_name)
     start, stop, step = 0.0, None, None
     de = root.find("ssd:DefaultExperiment", NS)
     if de is not None:
@@ -342,11 +380,12 @@ def _load_folder(folder: Path, path: Path, ssd_name: str, fmu_dirs: list[Path]) 
         if md.fmiVersion != "2.0":
             raise UserError(f"{where}: FMU {source} is FMI {md.fmiVersion}; aicosim runs FMI 2.0 FMUs")
         comp = ComponentSpec(name=name, source=source, fmu=fmu, md=md, line=el.sourceline,
-                             variables={v.name: v for v in md.modelVariables})
+                             variables={v.name: v for v in md.modelVariables},
+                             units=_units.fmu_units(md, f"FMU {source}"))
         for c in el.iterfind("ssd:Connectors/ssd:Connector", NS):
-            _check_connector(comp, c, ssd_name)
+            _check_connector(comp, c, ssd_name, ssd_units)
         for b in el.iterfind("ssd:ParameterBindings/ssd:ParameterBinding", NS):
-            _apply_binding(comp, b, folder, ssd_name)
+            _apply_binding(comp, b, folder, ssd_name, ssd_units)
         for hint in el.iterfind("ssd:Annotations/ssc:Annotation/osp:StepSizeHint", NS):
             comp.step_hint = float(hint.get("value"))
         components.append(comp)
@@ -355,7 +394,7 @@ def _load_folder(folder: Path, path: Path, ssd_name: str, fmu_dirs: list[Path]) 
     connections = []
     fed: dict[tuple[str, str], ConnectionSpec] = {}
     for el in system_el.iterfind("ssd:Connections/ssd:Connection", NS):
-        conn = _check_connection(el, by_name, ssd_name)
+        conn = _check_connection(el, by_name, ssd_name, ssd_units)
         if conn.dst in fed:
             raise UserError(f"{ssd_name} line {el.sourceline}: input {conn.dst[0]}.{conn.dst[1]} is "
                             f"already connected (line {fed[conn.dst].line}); an input takes one connection")
@@ -370,7 +409,7 @@ def _load_folder(folder: Path, path: Path, ssd_name: str, fmu_dirs: list[Path]) 
                         components=components, connections=connections, start_time=start,
                         stop_time=stop, step_size=step, variants=variants,
                         description=system_el.get("description") or root.get("description"),
-                        ssd_file=folder / "SystemStructure.ssd")
+                        ssd_file=folder / "SystemStructure.ssd", units=ssd_units)
     return system
 
 
@@ -412,7 +451,7 @@ def _resolve_source(folder: Path, source: str, fmu_dirs: list[Path], where: str)
     raise UserError(f"{where}: FMU {source} not found (looked at {', '.join(looked)})")
 
 
-def _check_connector(comp: ComponentSpec, c, ssd_name: str) -> None:
+def _check_connector(comp: ComponentSpec, c, ssd_name: str, ssd_units: dict | None = None) -> None:
     name, kind = c.get("name"), c.get("kind")
     where = f"{ssd_name} line {c.sourceline}: connector {comp.name}.{name}"
     var = comp.variables.get(name)
@@ -428,10 +467,17 @@ def _check_connector(comp: ComponentSpec, c, ssd_name: str) -> None:
             typ = etree.QName(child).localname
             if typ != var.type:
                 raise UserError(f"{where}: connector type {typ} does not match the variable's type {var.type}")
+            if child.get("unit") is not None:           # SSP 1.0: a unit of the SSD's ssd:Units
+                declared = _units.require(child.get("unit"), (ssd_units or {}, comp.units), where)
+                if _units.conversion(_units.lookup(var.unit, comp.units), declared) is None:
+                    raise UserError(f"{where}: declared in {declared.text()}, but the FMU variable "
+                                    f"{comp.name}.{name} is in {_units.lookup(var.unit, comp.units).text()}: "
+                                    "units not commensurable")
+                comp.connector_units[name] = declared
     comp.connectors[name] = kind
 
 
-def _apply_binding(comp: ComponentSpec, b, folder: Path, ssd_name: str) -> None:
+def _apply_binding(comp: ComponentSpec, b, folder: Path, ssd_name: str, ssd_units: dict | None = None) -> None:
     if b.get("prefix"):
         raise UserError(f"{ssd_name} line {b.sourceline}: parameter binding prefixes are not supported; "
                         "use unprefixed names in a component-level binding")
@@ -441,19 +487,23 @@ def _apply_binding(comp: ComponentSpec, b, folder: Path, ssd_name: str) -> None:
     if source is not None:
         ssv = folder / source
         where = f"{ssd_name} line {b.sourceline}: {source}"
-        entries = read_ssv(ssv, where)
+        ps_el = read_ssv_tree(ssv, where)
+        sets = [(ps_el, (), source)]                 # an .ssv names the units of its own ssv:Units
         origin_file = f"{source}"
     else:
-        where = f"{ssd_name} line {b.sourceline}"
-        entries = []
-        for ps in b.iterfind("ssd:ParameterValues/ssv:ParameterSet", NS):
-            entries += _parameter_set(ps, ssd_name)
+        sets = [(ps, (ssd_units or {},), ssd_name)   # inline: its own ssv:Units, then the SSD's
+                for ps in b.iterfind("ssd:ParameterValues/ssv:ParameterSet", NS)]
         origin_file = ssd_name
-    for name, _typ, value, line in entries:
-        apply_value(comp, name, value, f"{origin_file} line {line} ({comp.name})")
+    for ps, outer, file_name in sets:
+        named, own = value_units(ps, file_name)
+        for name, _typ, value, line in _parameter_set(ps, file_name):
+            origin = f"{origin_file} line {line} ({comp.name})"
+            apply_value(comp, name, value, origin)
+            apply_value_unit(comp, name, named.get(name), (own,) + outer, origin)
 
 
-def _check_connection(el, by_name: dict[str, ComponentSpec], ssd_name: str) -> ConnectionSpec:
+def _check_connection(el, by_name: dict[str, ComponentSpec], ssd_name: str,
+                      ssd_units: dict | None = None) -> ConnectionSpec:
     se, sc, ee, ec = (el.get(a) for a in ("startElement", "startConnector", "endElement", "endConnector"))
     where = f"{ssd_name} line {el.sourceline}: connection {se}.{sc} -> {ee}.{ec}"
     if se is None or ee is None:
@@ -488,7 +538,13 @@ def _check_connection(el, by_name: dict[str, ComponentSpec], ssd_name: str) -> C
     if lt is not None:
         factor = float(lt.get("factor", 1.0))
         offset = float(lt.get("offset", 0.0))
-    return ConnectionSpec((se, sc), (ee, ec), factor, offset, el.sourceline)
+    # SSP 1.0: convert from the start's unit to the end connector's, then the transformation
+    sconn, econn = by_name[se], by_name[ee]
+    f, o = _units.connection_map(
+        _units.lookup(src.unit, sconn.units), sconn.connector_units.get(sc),
+        econn.connector_units.get(ec), _units.lookup(dst.unit, econn.units), (factor, offset),
+        el.get("suppressUnitConversion", "false").strip() in ("true", "1"), where, f"{se}.{sc}", f"{ee}.{ec}")
+    return ConnectionSpec((se, sc), (ee, ec), f, o, el.sourceline, (factor, offset))
 
 
 def apply_variant(system: SystemSpec, variant: str) -> None:
@@ -497,11 +553,15 @@ def apply_variant(system: SystemSpec, variant: str) -> None:
         have = ", ".join(system.variants) or "none"
         raise UserError(f"{system.path}: no variant {variant!r} (variants: {have})")
     where = f"{system.path}: variants/{ssv.name}"
-    for name, _typ, value, line in read_ssv(ssv, where):
+    ps = read_ssv_tree(ssv, where)
+    named, own = value_units(ps, where)
+    for name, _typ, value, line in _parameter_set(ps, where):
         comp_name, _, var = name.partition(".")
         if not var:
             raise UserError(f"{where} line {line}: parameter name {name!r} must be component.variable")
-        apply_value(system.component(comp_name), var, value, f"{where} line {line}")
+        comp = system.component(comp_name)
+        apply_value(comp, var, value, f"{where} line {line}")
+        apply_value_unit(comp, var, named.get(name), (own, system.units), f"{where} line {line}")
 
 
 def apply_override(system: SystemSpec, text: str) -> None:

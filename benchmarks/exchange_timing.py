@@ -1,20 +1,30 @@
-"""Every loop in three importers: wall time per loop and the largest difference from our master.
+"""Every loop and variant in three importers: wall time and the largest difference from our master.
 
 Usage::
 
-    python benchmarks/exchange_timing.py [--steps 2000] [--loops a,b,...]
+    python benchmarks/exchange_timing.py [--steps N] [--loops a,b,...] [--no-variants]
 
-For each built loop (``ssp/``), run for at most ``--steps`` base steps: our
-master (Jacobi, libcosim's clock and decimation), libcosim (libcosimpy), ecos
-through ecospy (in process) and, for single-rate loops, the loop exported as
-one container FMU run by fmpy (a loop with linear transformations on its
-connections cannot be exported: "nan").  Prints the wall time of each and the largest
-relative difference of each importer from our matching Jacobi run (see
-``tests/cosim_harness.py`` for what "matching" means per importer).
+For each built loop (``ssp/``) and each of its variants, over the compared run
+of the exchange tests (the whole default run or its first 20,000 base steps,
+whichever is shorter; ``--steps`` shortens it further), the three comparisons
+of ``tests/test_exchange.py`` through the same harness (``tests/cosim_harness.py``
+says what "matching" means per importer): libcosim (libcosimpy) against our
+Jacobi run, ecos (ecospy, in process) against our Jacobi run with ecos's clock
+and decimation, and the loop exported as one container FMU (``aicosim
+export``; linear transformations and unit conversions through the
+LinearTransform FMU) run by fmpy against our Jacobi run with fmpy's clock.
+Every loop is compared by every importer, the transformed ones included.
+
+Prints, per loop and variant: the base steps compared, the wall time of our
+Jacobi run alone and of each comparison (our matching run plus the importer's),
+and the largest relative difference per importer (relative to
+``max(1, |column|)``, the measure the tests bound by 1e-9); then the largest
+difference per importer over all loops and the total wall time.
 """
 from __future__ import annotations
 
 import argparse
+import math
 import os
 import sys
 import tempfile
@@ -29,74 +39,55 @@ sys.path.insert(0, str(ROOT / "tests"))
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--steps", type=int, default=2000)
+    ap.add_argument("--steps", type=int, default=None, help="at most this many base steps (default: 20,000)")
     ap.add_argument("--loops", help="comma-separated loop names (default: all)")
+    ap.add_argument("--no-variants", action="store_true", help="the loops' default parameters only")
     args = ap.parse_args()
 
-    import numpy as np
-    from fmpy import simulate_fmu
-
     from aicosim.building import build
-    from aicosim.errors import UserError
-    from aicosim.exporting import export_container
     from aicosim.loading import load_system
     from aicosim.stepping import Execution
-    from cosim_harness import compare, ecos_run, libcosim_run
+    from cosim_harness import LONG_STEPS, compare_with_ecos, compare_with_export, compare_with_libcosim
 
+    steps = LONG_STEPS if args.steps is None else args.steps
     rep = build(ROOT)
     names = args.loops.split(",") if args.loops else sorted(rep.ssps)
-    print(f"{'loop':<24} {'steps':>6} {'ours s':>7} {'libcosim s':>10} {'ecos s':>7} {'fmu s':>7}"
+    print(f"{'loop':<40} {'steps':>6} {'ours s':>7} {'libcosim s':>10} {'ecos s':>7} {'fmu s':>7}"
           f" {'d libcosim':>10} {'d ecos':>8} {'d fmu':>8}")
     worst = {"libcosim": 0.0, "ecos": 0.0, "fmu": 0.0}
+    where = dict.fromkeys(worst, "")
+    t_all = time.perf_counter()
     for name in names:
         ssp = rep.ssps[name]
         with load_system(ssp) as system:
-            stop = min(system.stop_time, args.steps * system.step_size)
-            t = time.perf_counter()
-            with Execution(system, algorithm="jacobi", stop_time=stop) as ex:
-                ex.advance()
-                ours = ex.result()
-            t_ours = time.perf_counter() - t
-            h, n = ex.h, ex.n_steps
-            variables = [tuple(c.split(".", 1)) for c in ours.dtype.names[1:]]
-            outputs = [f"{c.name}.{v}" for c in system.components for v, k in c.connectors.items()
-                       if k == "output" and c.variables[v].type == "Real"]
-            with Execution(system, algorithm="jacobi", stop_time=stop, record=outputs, slow_outputs="start",
-                           clock="accumulate") as ex:
-                ex.advance()
-                ours_ecos = ex.result()
-            multirate = any(c.step_hint for c in system.components)
-            with Execution(system, algorithm="jacobi", stop_time=stop, clock="float",
-                           slow_outputs="start" if multirate else "end") as ex:
-                ex.advance()
-                ours_fmu = ex.result()
-            t = time.perf_counter()
-            d_lc = max(compare(ours, libcosim_run(ssp, h, stop, variables), rtol=1.0).values())
-            t_lc = time.perf_counter() - t
-            t = time.perf_counter()
-            d_ec = max(compare(ours_ecos, ecos_run(ssp, h, stop, [tuple(o.split(".", 1)) for o in outputs]),
-                               rtol=1.0).values())
-            t_ec = time.perf_counter() - t
-            t_fmu, d_fmu = float("nan"), float("nan")
-            with tempfile.TemporaryDirectory() as tmp:
-                try:
-                    fmu = export_container(system, Path(tmp) / f"{name}.fmu", stop_time=stop)
-                except UserError:
-                    fmu = None
-                if fmu is not None:
+            variants = [] if args.no_variants else sorted(system.variants)
+            stop = system.start_time + min(round((system.stop_time - system.start_time) / system.step_size),
+                                           steps) * system.step_size
+        for variant in [None] + variants:
+            label = name + (f" --variant {variant}" if variant else "")
+            with tempfile.TemporaryDirectory(prefix="aicosim_exchange_") as tmp:
+                tmp = Path(tmp)
+                with load_system(ssp, variant=variant) as system:
                     t = time.perf_counter()
-                    theirs = simulate_fmu(str(fmu), stop_time=stop, output_interval=h)
-                    t_fmu = time.perf_counter() - t
-                    m = min(len(theirs), len(ours_fmu))
-                    d_fmu = max(float(np.max(np.abs(theirs[c][:m] - ours_fmu[c][:m])))
-                                / max(1.0, float(np.max(np.abs(ours_fmu[c][:m])))) for c in theirs.dtype.names[1:])
-        worst["libcosim"] = max(worst["libcosim"], d_lc)
-        worst["ecos"] = max(worst["ecos"], d_ec)
-        if d_fmu == d_fmu:
-            worst["fmu"] = max(worst["fmu"], d_fmu)
-        print(f"{name:<24} {n:>6} {t_ours:7.2f} {t_lc:10.2f} {t_ec:7.2f} {t_fmu:7.2f}"
-              f" {d_lc:10.2g} {d_ec:8.2g} {d_fmu:8.2g}", flush=True)
-    print("largest relative difference: " + ", ".join(f"{k} {v:.2g}" for k, v in worst.items()))
+                    with Execution(system, algorithm="jacobi", stop_time=stop) as ex:
+                        ex.advance()
+                        n = ex.n_steps
+                    t_ours = time.perf_counter() - t
+                d, dt = {}, {}
+                for importer, run in (
+                        ("libcosim", lambda: compare_with_libcosim(ssp, math.inf, stop, variant, tmp)),
+                        ("ecos", lambda: compare_with_ecos(ssp, stop, math.inf, variant, tmp)[0]),
+                        ("fmu", lambda: compare_with_export(ssp, tmp, stop, math.inf, variant))):
+                    t = time.perf_counter()
+                    d[importer] = max(run().values())
+                    dt[importer] = time.perf_counter() - t
+                    if d[importer] > worst[importer]:
+                        worst[importer], where[importer] = d[importer], label
+            print(f"{label:<40} {n:>6} {t_ours:7.2f} {dt['libcosim']:10.2f} {dt['ecos']:7.2f} {dt['fmu']:7.2f}"
+                  f" {d['libcosim']:10.2g} {d['ecos']:8.2g} {d['fmu']:8.2g}", flush=True)
+    print("largest relative difference over all loops: "
+          + ", ".join(f"{k} {v:.2g} ({where[k] or '-'})" for k, v in worst.items()))
+    print(f"total wall time {time.perf_counter() - t_all:.0f} s")
 
 
 if __name__ == "__main__":

@@ -12,16 +12,108 @@ Known libcosim behaviours handled here, not in the loops:
 * its Python helper for time-series samples trims the result by counting
   zero step numbers, which drops a real sample at step 0 (or the last one);
   we call the C function ourselves and use the count it returns;
-* only the first parameter set of each component is applied, so variants
-  (``--variant``) are not compared;
+* only the first parameter set of each component is applied, and there is
+  no way to choose a variant: a variant (``--variant``) is compared by giving
+  libcosim (and ecos) a copy of the SSP in which the variant's values are the
+  components' own parameter sets (:func:`variant_ssp`), while our master runs
+  the original SSP with ``variant=``;
+* its default time-series observer keeps only the last 10,000 samples
+  (measured: a 20,000-step run returned steps 10,001..20,000); the observer
+  is created with a buffer for the whole run;
 * the real error text of a failed call is in ``get_last_error_message()``.
+
+Neither libcosim nor ecos converts units (measured: a connection from 90 deg to
+an input in rad with a transformation factor 2, offset 0.1 delivers 180.1 in
+both, pi + 0.1 in ours, as SSP 1.0 says).  The loops compared here declare no
+units, so nothing depends on it; ``tests/test_units.py`` checks the conversions
+in our master and in the exported FMU.
+
+What is asserted, per importer (the README states the same):
+
+* libcosim: every recorded connector (inputs and outputs), every sample of
+  libcosim's time grid, equal to our Jacobi run (integer-nanosecond clock,
+  slow outputs published when their interval ends) within ``rtol`` relative to
+  ``max(1, |column|)``; the tests use 1e-9;
+* ecos (ecospy): every connector output at every tick, and every connector
+  input one tick later (see below), equal within ``rtol`` to our Jacobi run
+  with ecos's clock and decimation; the tests use 1e-9;
+* the exported FMU run by fmpy: every container output at every output
+  point, with as many rows as our run, within ``rtol`` (1e-9 in the tests).
+
+Compared runs are whole default runs or their first :data:`LONG_STEPS` base
+steps, whichever is shorter (:func:`compared_stop`).
 """
 from __future__ import annotations
 
+import zipfile
 from ctypes import POINTER, c_double, c_int, c_int64, c_size_t, c_uint32
 from pathlib import Path
 
 import numpy as np
+
+#: compared runs: the whole default run, or this many base steps if that is shorter
+LONG_STEPS = 20_000
+
+
+def compared_stop(system) -> float:
+    """Stop time of a compared run: the default run or LONG_STEPS base steps, whichever is shorter."""
+    n = round((system.stop_time - system.start_time) / system.step_size)
+    return system.start_time + min(n, LONG_STEPS) * system.step_size
+
+
+def _value_element(value) -> tuple[str, str]:
+    if isinstance(value, bool):
+        return "Boolean", "true" if value else "false"
+    if isinstance(value, int):
+        return "Integer", str(value)
+    if isinstance(value, float):
+        return "Real", repr(value)
+    return "String", str(value)
+
+
+def variant_ssp(ssp: Path, variant: str, out: Path) -> Path:
+    """A copy of ``ssp`` whose parameter sets hold the values of ``variant`` (for importers that
+    cannot choose one).
+
+    Every component the variant sets gets one inline parameter set named
+    ``default`` with all its values (the SSD's, its ``.ssv`` files' and the
+    variant's, as our loader resolved them); the other components are unchanged.
+    """
+    from lxml import etree
+
+    from aicosim.loading import NS, load_system
+
+    with load_system(ssp, variant=variant) as system:
+        touched = {}
+        for c in system.components:
+            if any(origin.startswith(f"{system.path}: variants/") for _v, origin in c.values.values()):
+                touched[c.name] = dict(c.values)
+    with zipfile.ZipFile(ssp) as zf:
+        members = {n: zf.read(n) for n in zf.namelist()}
+    root = etree.fromstring(members["SystemStructure.ssd"])
+    ssd, ssv = "{%s}" % NS["ssd"], "{%s}" % NS["ssv"]
+    for comp in root.iter(ssd + "Component"):
+        values = touched.get(comp.get("name"))
+        if values is None:
+            continue
+        for old in comp.findall(ssd + "ParameterBindings"):
+            comp.remove(old)
+        bindings = etree.Element(ssd + "ParameterBindings")
+        # ssd:ParameterBindings comes after ssd:Connectors (and before annotations) in the schema
+        connectors = comp.find(ssd + "Connectors")
+        comp.insert(0 if connectors is None else comp.index(connectors) + 1, bindings)
+        pv = etree.SubElement(etree.SubElement(bindings, ssd + "ParameterBinding"), ssd + "ParameterValues")
+        ps = etree.SubElement(pv, ssv + "ParameterSet", version="1.0", name="default")
+        params = etree.SubElement(ps, ssv + "Parameters")
+        for name, (value, _origin) in values.items():
+            typ, text = _value_element(value)
+            etree.SubElement(etree.SubElement(params, ssv + "Parameter", name=name), ssv + typ, value=text)
+    members["SystemStructure.ssd"] = etree.tostring(root, xml_declaration=True, encoding="UTF-8")
+    out.parent.mkdir(parents=True, exist_ok=True)
+    with zipfile.ZipFile(out, "w") as zf:
+        for name, data in members.items():
+            zf.writestr(name, data)
+    return out
 
 
 def libcosim_run(ssp: Path, step: float, stop: float, variables: list[tuple[str, str]]):
@@ -37,7 +129,9 @@ def libcosim_run(ssp: Path, step: float, stop: float, variables: list[tuple[str,
     ex = CosimExecution.from_ssp_file(str(ssp), step_size=step_ns)
     if ex is None:
         raise RuntimeError(f"libcosim cannot load {ssp}: {get_last_error_message()}")
-    obs = CosimObserver.create_time_series()
+    n_steps = int(round(stop / step))
+    # the default time-series observer keeps only the last 10,000 samples: size it for the whole run
+    obs = CosimObserver.create_time_series(buffer_size=n_steps + 2)
     ex.add_observer(obs)
     refs = {}
     for comp, var in variables:
@@ -45,7 +139,6 @@ def libcosim_run(ssp: Path, step: float, stop: float, variables: list[tuple[str,
         vr = {v.name.decode(): v.reference for v in ex.slave_variables(idx)}[var]
         obs.start_time_series(idx, vr, CosimVariableType.REAL)
         refs[f"{comp}.{var}"] = (idx, vr)
-    n_steps = int(round(stop / step))
     if not ex.simulate_until(n_steps * step_ns):
         raise RuntimeError(f"libcosim failed: {get_last_error_message()}")
     get = wrap_function(lib=libcosimc(), funcname="cosim_observer_slave_get_real_samples", restype=c_int64,
@@ -64,14 +157,20 @@ def libcosim_run(ssp: Path, step: float, stop: float, variables: list[tuple[str,
     return out
 
 
-def compare(ours: np.ndarray, theirs: dict, rtol: float = 1e-12) -> dict[str, float]:
+def compare(ours: np.ndarray, theirs: dict, rtol: float = 1e-12, shift: dict | None = None) -> dict[str, float]:
     """Largest difference per column, relative to the column's magnitude; asserts <= rtol.
 
     ``ours`` is our master's result in Jacobi mode; row i is tick i.
+    ``shift[name] = s`` compares their sample at step k with our row k + s
+    (their samples whose row k + s does not exist are dropped).
     """
     worst = {}
     for name, (steps, values) in theirs.items():
-        assert steps.size > 0, f"libcosim recorded no samples of {name}"
+        s = (shift or {}).get(name, 0)
+        if s:
+            keep = steps + s < len(ours)
+            steps, values = steps[keep] + s, values[keep]
+        assert steps.size > 0, f"the importer recorded no samples of {name}"
         mine = ours[name][steps]
         scale = max(1.0, float(np.max(np.abs(mine))), float(np.max(np.abs(values))))
         diff = float(np.max(np.abs(mine - values))) / scale
@@ -81,18 +180,28 @@ def compare(ours: np.ndarray, theirs: dict, rtol: float = 1e-12) -> dict[str, fl
     return worst
 
 
-def compare_with_libcosim(ssp: Path, rtol: float = 1e-12, stop_time: float | None = None):
-    """Run ``ssp`` in our master (Jacobi) and in libcosim; compare every recorded connector."""
+def compare_with_libcosim(ssp: Path, rtol: float = 1e-12, stop_time: float | None = None,
+                          variant: str | None = None, workdir: Path | None = None):
+    """Run ``ssp`` in our master (Jacobi) and in libcosim; compare every recorded connector.
+
+    ``stop_time=None``: the compared run (:func:`compared_stop`).  A
+    ``variant`` needs a ``workdir`` for libcosim's copy of the SSP.
+    """
     from aicosim.loading import load_system
     from aicosim.stepping import Execution
 
-    with load_system(ssp) as system:
+    with load_system(ssp, variant=variant) as system:
+        stop_time = compared_stop(system) if stop_time is None else stop_time
         with Execution(system, algorithm="jacobi", stop_time=stop_time) as ex:
             ex.advance()
             ours = ex.result()
             step, stop = ex.h, ex.stop
         variables = [tuple(n.split(".", 1)) for n in ours.dtype.names[1:]]
-    theirs = libcosim_run(ssp, step, stop, variables)
+    theirs_ssp = ssp if variant is None else variant_ssp(ssp, variant, workdir / f"{variant}.ssp")
+    theirs = libcosim_run(theirs_ssp, step, stop, variables)
+    for name, (steps, _v) in theirs.items():    # the whole run: first and last tick sampled
+        assert steps.size and steps[0] == 0 and steps[-1] == len(ours) - 1, \
+            f"{name}: libcosim sampled steps {steps[:1]}..{steps[-1:]}, our run has {len(ours)} rows"
     return compare(ours, theirs, rtol)
 
 
@@ -114,7 +223,9 @@ def compare_with_libcosim(ssp: Path, rtol: float = 1e-12, stop_time: float | Non
 #   (heap corruption when the interpreter is finalised while its worker threads
 #   still hold thread states); the command-line run uses ``--noParallel``;
 # * inputs are reported after the transfer that follows a step (the value for
-#   the next step), so only outputs are compared;
+#   the next step), where we (and libcosim) record the value used in the step
+#   just taken: ecos's input at tick k is compared with our row k + 1 (its
+#   last sample has no counterpart);
 # * its command-line tool writes CSV with six decimals (``%f``), so the 1e-9
 #   comparison goes through ecospy's library (the same engine, in process),
 #   and the command-line run - the C/C++ host, with libpython preloaded because
@@ -189,18 +300,67 @@ def ecos_cli_run(ssp: Path, step: float, stop: float, workdir: Path) -> np.ndarr
     return out
 
 
-def compare_with_ecos(ssp: Path, stop_time: float | None = None, rtol: float = 1e-9):
-    """Our Jacobi (ecos's decimation) against ecospy, every connector output; returns worst differences."""
+def compare_with_ecos(ssp: Path, stop_time: float | None = None, rtol: float = 1e-9,
+                      variant: str | None = None, workdir: Path | None = None):
+    """Our Jacobi (ecos's clock and decimation) against ecospy: every connector output at every tick,
+    every connector input one tick later (see above); returns (worst differences, our result).
+
+    ``stop_time=None``: the compared run (:func:`compared_stop`).  A
+    ``variant`` needs a ``workdir`` for ecos's copy of the SSP.
+    """
     from aicosim.loading import load_system
     from aicosim.stepping import Execution
 
-    with load_system(ssp) as system:
+    with load_system(ssp, variant=variant) as system:
+        stop_time = compared_stop(system) if stop_time is None else stop_time
         outputs = [f"{c.name}.{n}" for c in system.components for n, k in c.connectors.items()
                    if k == "output" and c.variables[n].type == "Real"]
-        with Execution(system, algorithm="jacobi", stop_time=stop_time, record=outputs,
+        inputs = [f"{c.name}.{n}" for c in system.components for n, k in c.connectors.items()
+                  if k == "input" and c.variables[n].type == "Real"]
+        with Execution(system, algorithm="jacobi", stop_time=stop_time, record=outputs + inputs,
                        slow_outputs="start", clock="accumulate") as ex:
             ex.advance()
             ours = ex.result()
             step, stop = ex.h, ex.stop
-    theirs = ecos_run(ssp, step, stop, [tuple(n.split(".", 1)) for n in outputs])
-    return compare(ours, theirs, rtol), ours
+    theirs_ssp = ssp if variant is None else variant_ssp(ssp, variant, workdir / f"{variant}.ssp")
+    theirs = ecos_run(theirs_ssp, step, stop, [tuple(n.split(".", 1)) for n in outputs + inputs])
+    assert all(len(v) == len(ours) for _s, v in theirs.values()), "ecos's row count differs from ours"
+    return compare(ours, theirs, rtol, shift={n: 1 for n in inputs}), ours
+
+
+def compare_with_export(ssp: Path, workdir: Path, stop_time: float | None = None, rtol: float = 1e-9,
+                        variant: str | None = None):
+    """Export the loop as one container FMU, check it validates, run it in fmpy and compare every
+    container output with our Jacobi run of the loop; returns the worst differences.
+
+    Known differences of fmpy's container, handled here: fmpy and the container count time as
+    a float (``k*h`` for the outer steps, a float sum inside), compared with our ``clock="float"``
+    run; a slow component steps by its ``decimation`` parameter and publishes right after it
+    steps (``slow_outputs="start"``).  Linear transformations run through the LinearTransform
+    FMU without delay (``aicosim/exporting.py``), so the Jacobi semantics are the loop's.
+    """
+    from fmpy import simulate_fmu
+    from fmpy.validation import validate_fmu
+
+    from aicosim.exporting import export_container
+    from aicosim.loading import load_system
+    from aicosim.stepping import Execution
+
+    with load_system(ssp, variant=variant) as system:
+        stop = compared_stop(system) if stop_time is None else stop_time
+        multirate = any(c.step_hint for c in system.components)
+        out = workdir / f"{system.name}{'_' + variant if variant else ''}.fmu"
+        export_container(system, out, stop_time=stop)
+        problems = validate_fmu(str(out))
+        assert problems == [], problems
+        with Execution(system, algorithm="jacobi", stop_time=stop, clock="float",
+                       slow_outputs="start" if multirate else "end") as ex:
+            ex.advance()
+            ours = ex.result()
+            step = ex.h
+    theirs = simulate_fmu(str(out), stop_time=stop, output_interval=step)
+    assert len(theirs) == len(ours), f"the exported FMU gave {len(theirs)} rows, our run {len(ours)}"
+    names = theirs.dtype.names[1:]
+    assert names and set(names) <= set(ours.dtype.names), names
+    steps = np.arange(len(ours))
+    return compare(ours, {n: (steps, theirs[n]) for n in names}, rtol)

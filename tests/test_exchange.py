@@ -1,16 +1,29 @@
 """Exchange with other tools: every loop and every FMU runs elsewhere with identical results.
 
-Generic: every loop in ``ssp/`` (and the test loops in ``tests/ssp``) is covered
-without new test code.  Each is run for a short stop time (at most 2000 base
-steps) in
+Generic: every loop in ``ssp/`` (and the test loops in ``tests/ssp``), and
+every variant of each (``variants/*.ssv``), is covered without new test code.
+Each is run over its whole default run or its first 20,000 base steps,
+whichever is shorter (``cosim_harness.compared_stop``), in
 
-* libcosim (libcosimpy), compared with our Jacobi run (libcosim's decimation);
+* libcosim (libcosimpy), compared with our Jacobi run (libcosim's decimation):
+  every recorded connector, inputs and outputs, to 1e-9 relative to
+  ``max(1, |column|)``;
 * ecos through ecospy's library, compared with our Jacobi run with ecos's
-  decimation (``slow_outputs="start"``), to 1e-9 relative;
-* the ecos command-line tool, a C++ host with libpython preloaded, compared to
-  the precision of the CSV it writes (six decimals);
-* fmpy, as one container FMU made by ``aicosim export`` (single-rate loops;
-  a multi-rate loop is refused with a clear message).
+  clock and decimation (``slow_outputs="start"``): every connector output, and
+  every connector input one tick later (ecos reports an input after the
+  transfer that follows a step), to 1e-9 relative;
+* fmpy, as one container FMU made by ``aicosim export`` (multi-rate loops by
+  the components' ``decimation`` parameters, linear transformations through
+  the LinearTransform FMU): it validates with no messages and every container
+  output equals our Jacobi run (fmpy's float clock) to 1e-9 relative, with
+  equal row counts.
+
+Variants reach libcosim and ecos, which cannot choose a parameter set, as a
+copy of the SSP whose parameter sets hold the variant's values
+(``cosim_harness.variant_ssp``); our master runs the original with
+``variant=``.  The ecos command-line tool, a C++ host with libpython
+preloaded, runs each loop for at most 2000 base steps and is compared to the
+precision of the CSV it writes (six decimals).
 
 And every project FMU runs in a fresh virtual environment that has only
 numpy, scipy and fmpy, from a copy outside the project, with results equal
@@ -33,21 +46,21 @@ from lxml import etree
 from aicosim.loading import NS, load_system
 
 ROOT = Path(__file__).resolve().parent.parent
-MAX_STEPS = 2000
+CLI_STEPS = 2000
 LOOP_DIRS = sorted(p.parent for p in (ROOT / "ssp").glob("*/SystemStructure.ssd"))
-TEST_LOOPS = sorted(p.parent.name for p in (ROOT / "tests" / "ssp").glob("*/SystemStructure.ssd"))
-ALL = [("ssp", d.name) for d in LOOP_DIRS] + [("tests", n) for n in TEST_LOOPS]
+TEST_LOOP_DIRS = sorted(p.parent for p in (ROOT / "tests" / "ssp").glob("*/SystemStructure.ssd"))
+ALL = [("ssp", d.name) for d in LOOP_DIRS] + [("tests", d.name) for d in TEST_LOOP_DIRS]
+#: every loop with its default parameters (variant None) and with each of its variants
+CASES = [(where, d.name, v) for where, dirs in (("ssp", LOOP_DIRS), ("tests", TEST_LOOP_DIRS)) for d in dirs
+         for v in [None] + sorted(p.stem for p in (d / "variants").glob("*.ssv"))]
+CASE_IDS = [f"{where}-{loop}" + (f"-{v}" if v else "") for where, loop, v in CASES]
+RTOL = 1e-9
 
 
 @pytest.fixture(scope="module")
 def built(test_build, project_build):
     return {("tests", k): v for k, v in test_build.ssps.items()} | {("ssp", k): v
                                                                     for k, v in project_build.ssps.items()}
-
-
-def _short_stop(ssp: Path) -> float:
-    with load_system(ssp) as s:
-        return min(s.stop_time, MAX_STEPS * s.step_size)
 
 
 def test_every_loop_names_its_parameter_sets_default():
@@ -60,25 +73,38 @@ def test_every_loop_names_its_parameter_sets_default():
             assert ps.get("name") == "default", f"{f}: parameter set named {ps.get('name')!r}"
 
 
-@pytest.mark.parametrize("where, loop", ALL)
-def test_libcosim_equals_our_jacobi(built, where, loop):
+@pytest.mark.parametrize("where, loop, variant", CASES, ids=CASE_IDS)
+def test_libcosim_equals_our_jacobi(built, where, loop, variant, tmp_path):
     from cosim_harness import compare_with_libcosim
 
-    ssp = built[(where, loop)]
-    worst = compare_with_libcosim(ssp, rtol=1e-9, stop_time=_short_stop(ssp))
+    worst = compare_with_libcosim(built[(where, loop)], rtol=RTOL, variant=variant, workdir=tmp_path)
+    assert worst
+
+
+@pytest.mark.parametrize("where, loop, variant", CASES, ids=CASE_IDS)
+def test_ecos_equals_our_jacobi(built, where, loop, variant, tmp_path):
+    from cosim_harness import compare_with_ecos
+
+    worst, _ours = compare_with_ecos(built[(where, loop)], rtol=RTOL, variant=variant, workdir=tmp_path)
     assert worst
 
 
 @pytest.mark.parametrize("where, loop", ALL)
-def test_ecos_equals_our_jacobi(built, where, loop, tmp_path):
-    from cosim_harness import compare_with_ecos, ecos_cli_run
+def test_ecos_command_line_equals_our_jacobi(built, where, loop, tmp_path):
+    """The command-line tool: a C++ host process, CSV with six decimals, drops the last sample."""
+    from aicosim.stepping import Execution
+    from cosim_harness import ecos_cli_run
 
     ssp = built[(where, loop)]
-    stop = _short_stop(ssp)
-    worst, ours = compare_with_ecos(ssp, stop_time=stop, rtol=1e-9)
-    assert worst
-    # the command-line tool: a C++ host process, CSV with six decimals, drops the last sample
-    cli = ecos_cli_run(ssp, float(ours["time"][1] - ours["time"][0]), stop, tmp_path)
+    with load_system(ssp) as system:
+        stop = min(system.stop_time, CLI_STEPS * system.step_size)
+        outputs = [f"{c.name}.{n}" for c in system.components for n, k in c.connectors.items()
+                   if k == "output" and c.variables[n].type == "Real"]
+        with Execution(system, algorithm="jacobi", stop_time=stop, record=outputs, slow_outputs="start",
+                       clock="accumulate") as ex:
+            ex.advance()
+            ours = ex.result()
+    cli = ecos_cli_run(ssp, ex.h, stop, tmp_path)
     n = len(cli["time"])
     assert n >= len(ours) - 1
     for name in ours.dtype.names[1:]:
@@ -86,40 +112,12 @@ def test_ecos_equals_our_jacobi(built, where, loop, tmp_path):
         assert np.max(np.abs(cli[name][:len(mine)] - mine)) <= 5.1e-7 + 1e-9 * np.max(np.abs(mine)), name
 
 
-@pytest.mark.parametrize("where, loop", ALL)
-def test_exported_container_fmu_equals_our_jacobi(built, where, loop, tmp_path):
-    from fmpy import simulate_fmu
-    from fmpy.validation import validate_fmu
+@pytest.mark.parametrize("where, loop, variant", CASES, ids=CASE_IDS)
+def test_exported_container_fmu_equals_our_jacobi(built, where, loop, variant, tmp_path):
+    from cosim_harness import compare_with_export
 
-    from aicosim.errors import UserError
-    from aicosim.exporting import export_container
-    from aicosim.stepping import Execution
-
-    ssp = built[(where, loop)]
-    stop = _short_stop(ssp)
-    with load_system(ssp) as system:
-        multirate = any(c.step_hint for c in system.components)
-        transformed = any((c.factor, c.offset) != (1.0, 0.0) for c in system.connections)
-        out = tmp_path / f"{loop}.fmu"
-        if transformed:
-            with pytest.raises(UserError, match="linear transformation"):
-                export_container(system, out)
-            return
-        export_container(system, out, stop_time=stop)
-        step = system.step_size
-    assert validate_fmu(str(out)) == []
-    theirs = simulate_fmu(str(out), stop_time=stop, output_interval=step)
-    # fmpy and the container count time as k*h; slow components (decimation) publish when they step
-    with load_system(ssp) as system, Execution(system, algorithm="jacobi", stop_time=stop, clock="float",
-                                               slow_outputs="start" if multirate else "end") as ex:
-        ex.advance()
-        ours = ex.result()
-    names = theirs.dtype.names[1:]
-    assert names
-    for n in names:
-        m = min(len(theirs), len(ours))
-        scale = max(1.0, float(np.max(np.abs(ours[n][:m]))))
-        assert np.max(np.abs(theirs[n][:m] - ours[n][:m])) <= 1e-9 * scale, n
+    worst = compare_with_export(built[(where, loop)], tmp_path, rtol=RTOL, variant=variant)
+    assert worst
 
 
 @pytest.fixture(scope="module")

@@ -64,3 +64,46 @@ class TestCounter(AicoSlave):
         self.t_last = t
         self.h_last = h
         self.u_seen = self.u
+
+
+class TestUnitSource(AicoSlave):
+    """Constant outputs in deg, degC and s (for unit-conversion tests)."""
+
+    description = "Test block: constant outputs angle (deg), temp (degC), period (s)"
+
+    def define(self):
+        self.parameter("angle0", 0.0, "deg", "angle output")
+        self.parameter("temp0", 0.0, "degC", "temperature output")
+        self.parameter("period0", 1.0, "s", "period output")
+        self.output("angle", "deg", "angle0", depends=())
+        self.output("temp", "degC", "temp0", depends=())
+        self.output("period", "s", "period0", depends=())
+
+    def setup(self):
+        self.angle, self.temp, self.period = self.angle0, self.temp0, self.period0
+
+    def step(self, t, h):
+        self.setup()
+
+
+class TestUnitSink(AicoSlave):
+    """Inputs in rad, K, s and 1/s and a parameter in s, echoed as outputs (feedthrough)."""
+
+    description = "Test block: echoes its inputs angle (rad), temp (K), period (s), rate (1/s) and parameter tau (s)"
+
+    def define(self):
+        self.parameter("tau", 1.0, "s", "a time constant")
+        self.input("angle", 0.0, "rad", "an angle")
+        self.input("temp", 0.0, "K", "a temperature")
+        self.input("period", 0.0, "s", "a period")
+        self.input("rate", 0.0, "1/s", "a rate")
+        for n, unit in (("angle", "rad"), ("temp", "K"), ("period", "s"), ("rate", "1/s")):
+            self.output(f"{n}_seen", unit, f"the input {n}", depends=(n,))
+        self.output("tau_seen", "s", "the parameter tau", depends=())
+
+    def setup(self):
+        self.angle_seen, self.temp_seen, self.period_seen = self.angle, self.temp, self.period
+        self.rate_seen, self.tau_seen = self.rate, self.tau
+
+    def step(self, t, h):
+        self.setup()
