@@ -37,6 +37,7 @@ third-party FMU without that parameter is refused.
 """
 from __future__ import annotations
 
+import functools
 import shutil
 import tempfile
 from pathlib import Path
@@ -197,11 +198,29 @@ def export_container(system: SystemSpec, out: Path, step_size: float | None = No
     return out
 
 
+@functools.cache
 def _transform_fmu() -> Path:
-    """The LinearTransform FMU of this source tree (built, incrementally, into its fmus/)."""
-    from aicosim.building import build
+    """The LinearTransform FMU of this source tree (built, incrementally, into its fmus/).
 
-    return build(only=["LinearTransform"]).fmus["LinearTransform"]
+    In a process that has loaded FMUs already, the ``plants`` package may be an
+    FMU's bundled copy without ``transform_fmu`` (the first FMU loaded decides,
+    see ``docs/developing.md``); the build then runs in a fresh process.
+    """
+    import subprocess
+    import sys
+
+    from aicosim.building import build
+    from aicosim.errors import BuildError
+
+    try:
+        return build(only=["LinearTransform"]).fmus["LinearTransform"]
+    except BuildError:
+        code = ("from aicosim.building import build; from aicosim.fmi import exit_process; "
+                "print(build(only=['LinearTransform']).fmus['LinearTransform']); exit_process()")
+        r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=600)
+        if r.returncode != 0:
+            raise BuildError(f"cannot build the LinearTransform FMU: {r.stderr[-2000:]}") from None
+        return Path(r.stdout.strip().splitlines()[-1])
 
 
 def _transfer_order(system: SystemSpec) -> list:

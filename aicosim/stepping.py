@@ -8,7 +8,8 @@ Semantics (design principle 5):
   ``start + tick * h``.  The step size passed to ``fmi2DoStep`` is
   ``time(tick + m) - time(tick)``, so that every step ends exactly on the grid.
   Other importers count time differently in the last bits (fmpy: ``k*h``, ecos:
-  a float sum); ``clock="float"`` and ``clock="accumulate"`` reproduce them, so
+  a float sum, fmpy's container FMU: ``k*h`` with every step exactly ``h``); ``clock="float"``,
+  ``clock="accumulate"`` and ``clock="container"`` reproduce them, so
   that a loop that amplifies such differences can still be compared exactly.  A component with
   step-size hint ``m * h`` (OSP ``StepSizeHint``) steps at ticks that are
   multiples of ``m`` with step size ``m * h``.
@@ -72,7 +73,7 @@ from aicosim.ordering import feedthrough_outputs, gauss_seidel_order, is_state_c
 
 ALGORITHMS = ("gauss-seidel", "jacobi")
 #: how time is counted (see Execution): integer ns like libcosim, float k*h like fmpy, float sum like ecos
-CLOCKS = ("nanoseconds", "float", "accumulate")
+CLOCKS = ("nanoseconds", "float", "accumulate", "container")
 
 
 @dataclass
@@ -152,7 +153,8 @@ class Execution:
         # Time of tick k is (t0 + k*hn) / den.  clock="nanoseconds" (default): when start and step
         # are whole nanoseconds, libcosim's representation (integer ns converted by division), so an
         # FMU sees bit-identical times and step sizes in both masters; otherwise, and with
-        # clock="float", start + k*h (fmpy's and its container FMU's).
+        # clock="float", start + k*h (fmpy's); clock="container": start + k*h with every step
+        # exactly m*h (fmpy's container FMU steps its components so: measured).
         h_ns, t0_ns = round(self.h * 1e9), round(self.start * 1e9)
         if clock == "nanoseconds" and h_ns > 0 and h_ns / 1e9 == self.h and t0_ns / 1e9 == self.start:
             self._t0, self._hn, self._den = t0_ns, h_ns, 1e9
@@ -393,6 +395,7 @@ class Execution:
         bus = self.bus
         rec = self.recorder
         acc, h, tacc = self.clock == "accumulate", self.h, self._tacc
+        fixed = acc or self.clock == "container"
         k = self.tick
         while k < stop:
             tk = t0 + k * hn
@@ -411,7 +414,7 @@ class Execution:
                 if multirate and k % m:
                     continue
                 # the step ends exactly on the grid: t + hc == time(k + m) (libcosim does the same)
-                hc = m * h if acc else (tk + mhn) / den - t
+                hc = m * h if fixed else (tk + mhn) / den - t
                 for d, s in copies:
                     bus[d] = bus[s]
                 if tcopies:
@@ -443,6 +446,7 @@ class Execution:
         rec = self.recorder
         t0, hn, den = self._t0, self._hn, self._den
         acc, h, tacc = self.clock == "accumulate", self.h, self._tacc
+        fixed = acc or self.clock == "container"
         k = self.tick
         while k < stop:
             tk = t0 + k * hn
@@ -456,7 +460,7 @@ class Execution:
                     if p.n_in and (st := inst.raw_set_real(inst.component, p.in_vr, p.n_in, p.in_ptr)) > 1:
                         self.tick = k
                         self._fail_call(p, "fmi2SetReal", t, st)
-                    hc = p.m * h if acc else (tk + p.m * hn) / den - t
+                    hc = p.m * h if fixed else (tk + p.m * hn) / den - t
                     if (st := inst.raw_do_step(inst.component, t, hc, 1)) > 1:
                         self.tick = k
                         self._fail_call(p, "fmi2DoStep", t, st)

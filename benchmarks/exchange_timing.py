@@ -12,7 +12,7 @@ says what "matching" means per importer): libcosim (libcosimpy) against our
 Jacobi run, ecos (ecospy, in process) against our Jacobi run with ecos's clock
 and decimation, and the loop exported as one container FMU (``aicosim
 export``; linear transformations and unit conversions through the
-LinearTransform FMU) run by fmpy against our Jacobi run with fmpy's clock.
+LinearTransform FMU) run by fmpy against our Jacobi run with the container's clock.
 Every loop is compared by every importer, the transformed ones included.
 
 Prints, per loop and variant: the base steps compared, the wall time of our

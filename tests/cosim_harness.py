@@ -181,11 +181,13 @@ def compare(ours: np.ndarray, theirs: dict, rtol: float = 1e-12, shift: dict | N
 
 
 def compare_with_libcosim(ssp: Path, rtol: float = 1e-12, stop_time: float | None = None,
-                          variant: str | None = None, workdir: Path | None = None):
+                          variant: str | None = None, workdir: Path | None = None, importers=None):
     """Run ``ssp`` in our master (Jacobi) and in libcosim; compare every recorded connector.
 
     ``stop_time=None``: the compared run (:func:`compared_stop`).  A
     ``variant`` needs a ``workdir`` for libcosim's copy of the SSP.
+    ``importers``: an :class:`Importers` process that runs libcosim while this
+    process runs our master.
     """
     from aicosim.loading import load_system
     from aicosim.stepping import Execution
@@ -193,16 +195,22 @@ def compare_with_libcosim(ssp: Path, rtol: float = 1e-12, stop_time: float | Non
     with load_system(ssp, variant=variant) as system:
         stop_time = compared_stop(system) if stop_time is None else stop_time
         with Execution(system, algorithm="jacobi", stop_time=stop_time) as ex:
+            variables = [tuple(n.split(".", 1)) for n in ex.record_names]
+            theirs = _run("libcosim", importers, ssp=ssp, step=ex.h, stop=ex.stop, variables=variables,
+                          variant=variant, workdir=workdir)
             ex.advance()
             ours = ex.result()
-            step, stop = ex.h, ex.stop
-        variables = [tuple(n.split(".", 1)) for n in ours.dtype.names[1:]]
-    theirs_ssp = ssp if variant is None else variant_ssp(ssp, variant, workdir / f"{variant}.ssp")
-    theirs = libcosim_run(theirs_ssp, step, stop, variables)
+    theirs = theirs()
     for name, (steps, _v) in theirs.items():    # the whole run: first and last tick sampled
         assert steps.size and steps[0] == 0 and steps[-1] == len(ours) - 1, \
             f"{name}: libcosim sampled steps {steps[:1]}..{steps[-1:]}, our run has {len(ours)} rows"
     return compare(ours, theirs, rtol)
+
+
+def _libcosim_job(ssp, step, stop, variables, variant=None, workdir=None):
+    if variant is not None:
+        ssp = variant_ssp(Path(ssp), variant, Path(workdir) / f"{variant}.ssp")
+    return libcosim_run(Path(ssp), step, stop, [tuple(v) for v in variables])
 
 
 # ------------------------------------------------------------------- ecos
@@ -240,16 +248,29 @@ def ecos_run(ssp: Path, step: float, stop: float, variables: list[tuple[str, str
     """Run ``ssp`` through ecospy (in process); return {"comp.var": values at ticks 0..N}."""
     from ecospy.EcosSimulation import EcosSimulation
 
+    from ctypes import byref
+
     n_steps = int(round(stop / step))
     sim = EcosSimulation(ssp_path=str(ssp), step_size=step)
     try:
         sim.init(parameter_set="default")
-        names = [f"{c}::{v}" for c, v in variables]
+        names = [f"{c}::{v}".encode() for c, v in variables]
         out = np.empty((n_steps + 1, len(names)))
-        out[0] = [sim.get_real(n) for n in names]
+        # EcosSimulation.get_real's own C call with the identifiers encoded once (it encodes
+        # and allocates per call: most of the comparison's time on loops with many connectors)
+        get, handle, val = sim._get_real, sim.sim, c_double()
+        ref = byref(val)
+
+        def row(k):
+            for j, n in enumerate(names):
+                if not get(handle, n, ref):
+                    raise RuntimeError(f"ecos get_real {n.decode()}: {sim.get_real(n.decode())}")
+                out[k, j] = val.value
+
+        row(0)
         for k in range(1, n_steps + 1):
             sim.step()
-            out[k] = [sim.get_real(n) for n in names]
+            row(k)
         sim.terminate()
     finally:
         sim.free()
@@ -301,7 +322,7 @@ def ecos_cli_run(ssp: Path, step: float, stop: float, workdir: Path) -> np.ndarr
 
 
 def compare_with_ecos(ssp: Path, stop_time: float | None = None, rtol: float = 1e-9,
-                      variant: str | None = None, workdir: Path | None = None):
+                      variant: str | None = None, workdir: Path | None = None, importers=None):
     """Our Jacobi (ecos's clock and decimation) against ecospy: every connector output at every tick,
     every connector input one tick later (see above); returns (worst differences, our result).
 
@@ -319,48 +340,179 @@ def compare_with_ecos(ssp: Path, stop_time: float | None = None, rtol: float = 1
                   if k == "input" and c.variables[n].type == "Real"]
         with Execution(system, algorithm="jacobi", stop_time=stop_time, record=outputs + inputs,
                        slow_outputs="start", clock="accumulate") as ex:
+            theirs = _run("ecos", importers, ssp=ssp, step=ex.h, stop=ex.stop,
+                          variables=[tuple(n.split(".", 1)) for n in outputs + inputs], variant=variant,
+                          workdir=workdir)
             ex.advance()
             ours = ex.result()
-            step, stop = ex.h, ex.stop
-    theirs_ssp = ssp if variant is None else variant_ssp(ssp, variant, workdir / f"{variant}.ssp")
-    theirs = ecos_run(theirs_ssp, step, stop, [tuple(n.split(".", 1)) for n in outputs + inputs])
+    theirs = theirs()
     assert all(len(v) == len(ours) for _s, v in theirs.values()), "ecos's row count differs from ours"
     return compare(ours, theirs, rtol, shift={n: 1 for n in inputs}), ours
 
 
+def _ecos_job(ssp, step, stop, variables, variant=None, workdir=None):
+    if variant is not None:
+        ssp = variant_ssp(Path(ssp), variant, Path(workdir) / f"{variant}.ssp")
+    return ecos_run(Path(ssp), step, stop, [tuple(v) for v in variables])
+
+
 def compare_with_export(ssp: Path, workdir: Path, stop_time: float | None = None, rtol: float = 1e-9,
-                        variant: str | None = None):
+                        variant: str | None = None, importers=None):
     """Export the loop as one container FMU, check it validates, run it in fmpy and compare every
     container output with our Jacobi run of the loop; returns the worst differences.
 
-    Known differences of fmpy's container, handled here: fmpy and the container count time as
-    a float (``k*h`` for the outer steps, a float sum inside), compared with our ``clock="float"``
-    run; a slow component steps by its ``decimation`` parameter and publishes right after it
-    steps (``slow_outputs="start"``).  Linear transformations run through the LinearTransform
-    FMU without delay (``aicosim/exporting.py``), so the Jacobi semantics are the loop's.
+    Known differences of fmpy's container, handled here: it steps its components at
+    ``t = k*h`` with a step size of exactly ``h`` (measured with TestCounter: every t_last is
+    k*h, every h_last is h), compared with our ``clock="container"`` run (with ``clock="float"``,
+    fmpy's own step sizes ``(k+1)*h - k*h``, honn_scalar's Newton-Raphson decisions part at step
+    4167 of 20,000: measured); a slow component steps by its ``decimation`` parameter and
+    publishes right after it steps (``slow_outputs="start"``).  Linear transformations and unit
+    conversions run through the LinearTransform FMU without delay (``aicosim/exporting.py``), so
+    the Jacobi semantics are the loop's.
     """
-    from fmpy import simulate_fmu
-    from fmpy.validation import validate_fmu
-
-    from aicosim.exporting import export_container
     from aicosim.loading import load_system
     from aicosim.stepping import Execution
 
     with load_system(ssp, variant=variant) as system:
         stop = compared_stop(system) if stop_time is None else stop_time
         multirate = any(c.step_hint for c in system.components)
-        out = workdir / f"{system.name}{'_' + variant if variant else ''}.fmu"
-        export_container(system, out, stop_time=stop)
-        problems = validate_fmu(str(out))
-        assert problems == [], problems
-        with Execution(system, algorithm="jacobi", stop_time=stop, clock="float",
+        theirs = _run("fmu", importers, ssp=ssp, variant=variant, stop=stop, workdir=workdir)
+        with Execution(system, algorithm="jacobi", stop_time=stop, clock="container",
                        slow_outputs="start" if multirate else "end") as ex:
             ex.advance()
             ours = ex.result()
-            step = ex.h
-    theirs = simulate_fmu(str(out), stop_time=stop, output_interval=step)
+    problems, theirs = theirs()
+    assert problems == [], problems
     assert len(theirs) == len(ours), f"the exported FMU gave {len(theirs)} rows, our run {len(ours)}"
     names = theirs.dtype.names[1:]
     assert names and set(names) <= set(ours.dtype.names), names
     steps = np.arange(len(ours))
     return compare(ours, {n: (steps, theirs[n]) for n in names}, rtol)
+
+
+def _fmu_job(ssp, variant, stop, workdir):
+    """Export (with the variant's values), validate, run in fmpy: (validation messages, result)."""
+    from fmpy import simulate_fmu
+    from fmpy.validation import validate_fmu
+
+    from aicosim.exporting import export_container
+    from aicosim.loading import load_system
+
+    with load_system(Path(ssp), variant=variant) as system:
+        out = Path(workdir) / f"{system.name}{'_' + variant if variant else ''}.fmu"
+        export_container(system, out, stop_time=stop)
+        step = system.step_size
+    return validate_fmu(str(out)), simulate_fmu(str(out), stop_time=stop, output_interval=step)
+
+
+# --------------------------------------------------------- a second process
+_JOBS = {"libcosim": _libcosim_job, "ecos": _ecos_job, "fmu": _fmu_job}
+
+
+def _run(kind: str, importers, **kw):
+    """Start an importer job (in ``importers``' process if given); returns a function giving its result.
+
+    Without a second process the job runs when its result is asked for, after our run.
+    """
+    if importers is None:
+        return lambda: _JOBS[kind](**kw)
+    return importers.submit(kind, **kw)
+
+
+class Importers:
+    """A second Python process that runs importer jobs while this process runs our master.
+
+    Each comparison is two independent, single-threaded runs of the same FMUs
+    (every FMI call holds the GIL, so the two cannot share a process): in two
+    processes on two cores a comparison takes the longer of the two runs
+    instead of their sum.  Requests go as JSON lines to the worker's stdin,
+    results come back as pickles in the job's ``workdir`` (announced on a
+    private pipe, so whatever an importer prints cannot disturb it); the worker
+    leaves with ``os._exit`` (pythonfmu's exit-time defect).  Jobs run in the
+    order submitted, one at a time.
+    """
+
+    def __init__(self):
+        import os
+        import subprocess
+        import sys
+
+        self._r, w = os.pipe()
+        env = dict(os.environ)
+        here = str(Path(__file__).resolve().parent)
+        env["PYTHONPATH"] = os.pathsep.join([here, str(Path(here).parent)] + [env["PYTHONPATH"]] * bool(
+            env.get("PYTHONPATH")))
+        self._proc = subprocess.Popen(
+            [sys.executable, "-c", f"import cosim_harness; cosim_harness._worker({w})"],
+            stdin=subprocess.PIPE, stdout=2, pass_fds=(w,), env=env, text=True)
+        os.close(w)
+        self._replies = os.fdopen(self._r, "r")
+        self._n = 0
+        self._done: dict[int, dict] = {}
+
+    def submit(self, kind: str, **kw):
+        import json
+
+        self._n += 1
+        ticket = self._n
+        kw = {k: (str(v) if isinstance(v, Path) else v) for k, v in kw.items()}
+        self._proc.stdin.write(json.dumps({"id": ticket, "kind": kind, "kw": kw}) + "\n")
+        self._proc.stdin.flush()
+        return lambda: self._result(ticket)
+
+    def _result(self, ticket: int):
+        import json
+        import os
+        import pickle
+
+        while ticket not in self._done:
+            line = self._replies.readline()
+            if not line:
+                raise RuntimeError(f"the importer process ended (exit status {self._proc.wait()})")
+            msg = json.loads(line)
+            self._done[msg["id"]] = msg
+        msg = self._done.pop(ticket)
+        if "error" in msg:
+            raise RuntimeError("importer job failed in the second process:\n" + msg["error"])
+        with open(msg["file"], "rb") as f:
+            data = pickle.load(f)
+        os.remove(msg["file"])
+        return data
+
+    def close(self) -> None:
+        import subprocess
+
+        try:
+            self._proc.stdin.close()
+            self._proc.wait(timeout=60)
+        except (OSError, subprocess.TimeoutExpired):
+            self._proc.kill()
+            self._proc.wait()
+        self._replies.close()
+
+
+def _worker(fd: int) -> None:
+    """The second process of :class:`Importers`."""
+    import json
+    import os
+    import pickle
+    import sys
+    import tempfile
+    import traceback
+
+    from aicosim.fmi import exit_process
+
+    replies = os.fdopen(fd, "w")
+    for line in sys.stdin:
+        req = json.loads(line)
+        try:
+            data = _JOBS[req["kind"]](**req["kw"])
+            fdp, name = tempfile.mkstemp(suffix=".pkl", dir=req["kw"].get("workdir"))
+            with os.fdopen(fdp, "wb") as f:
+                pickle.dump(data, f, protocol=pickle.HIGHEST_PROTOCOL)
+            reply = {"id": req["id"], "file": name}
+        except Exception:  # noqa: BLE001 - the text goes back to the test
+            reply = {"id": req["id"], "error": traceback.format_exc()}
+        replies.write(json.dumps(reply) + "\n")
+        replies.flush()
+    exit_process(0)

@@ -15,8 +15,8 @@ whichever is shorter (``cosim_harness.compared_stop``), in
 * fmpy, as one container FMU made by ``aicosim export`` (multi-rate loops by
   the components' ``decimation`` parameters, linear transformations through
   the LinearTransform FMU): it validates with no messages and every container
-  output equals our Jacobi run (fmpy's float clock) to 1e-9 relative, with
-  equal row counts.
+  output equals our Jacobi run (the container's clock: t = k*h, steps of exactly
+  h) to 1e-9 relative, with equal row counts.
 
 Variants reach libcosim and ecos, which cannot choose a parameter set, as a
 copy of the SSP whose parameter sets hold the variant's values
@@ -63,6 +63,22 @@ def built(test_build, project_build):
                                                                     for k, v in project_build.ssps.items()}
 
 
+@pytest.fixture(scope="module")
+def importers():
+    """A second process for the importers' runs, so that a comparison uses both cores (see
+    ``cosim_harness.Importers``); ``AICOSIM_EXCHANGE_SERIAL=1`` runs them in this process."""
+    import os
+
+    from cosim_harness import Importers
+
+    if os.environ.get("AICOSIM_EXCHANGE_SERIAL") == "1":
+        yield None
+        return
+    pool = Importers()
+    yield pool
+    pool.close()
+
+
 def test_every_loop_names_its_parameter_sets_default():
     """ecos applies parameter sets by name only; all our sets share the name 'default'."""
     files = [p for d in LOOP_DIRS + [ROOT / "tests" / "ssp"] for p in d.rglob("*.ss[dv]")]
@@ -74,18 +90,20 @@ def test_every_loop_names_its_parameter_sets_default():
 
 
 @pytest.mark.parametrize("where, loop, variant", CASES, ids=CASE_IDS)
-def test_libcosim_equals_our_jacobi(built, where, loop, variant, tmp_path):
+def test_libcosim_equals_our_jacobi(built, importers, where, loop, variant, tmp_path):
     from cosim_harness import compare_with_libcosim
 
-    worst = compare_with_libcosim(built[(where, loop)], rtol=RTOL, variant=variant, workdir=tmp_path)
+    worst = compare_with_libcosim(built[(where, loop)], rtol=RTOL, variant=variant, workdir=tmp_path,
+                                  importers=importers)
     assert worst
 
 
 @pytest.mark.parametrize("where, loop, variant", CASES, ids=CASE_IDS)
-def test_ecos_equals_our_jacobi(built, where, loop, variant, tmp_path):
+def test_ecos_equals_our_jacobi(built, importers, where, loop, variant, tmp_path):
     from cosim_harness import compare_with_ecos
 
-    worst, _ours = compare_with_ecos(built[(where, loop)], rtol=RTOL, variant=variant, workdir=tmp_path)
+    worst, _ours = compare_with_ecos(built[(where, loop)], rtol=RTOL, variant=variant, workdir=tmp_path,
+                                     importers=importers)
     assert worst
 
 
@@ -113,10 +131,10 @@ def test_ecos_command_line_equals_our_jacobi(built, where, loop, tmp_path):
 
 
 @pytest.mark.parametrize("where, loop, variant", CASES, ids=CASE_IDS)
-def test_exported_container_fmu_equals_our_jacobi(built, where, loop, variant, tmp_path):
+def test_exported_container_fmu_equals_our_jacobi(built, importers, where, loop, variant, tmp_path):
     from cosim_harness import compare_with_export
 
-    worst = compare_with_export(built[(where, loop)], tmp_path, rtol=RTOL, variant=variant)
+    worst = compare_with_export(built[(where, loop)], tmp_path, rtol=RTOL, variant=variant, importers=importers)
     assert worst
 
 
