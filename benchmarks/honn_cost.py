@@ -75,7 +75,7 @@ def replay(fmu_path: Path, params: dict, r: np.ndarray, y: np.ndarray, h: float)
 def core_pieces(iterations: float, repeat: int):
     import timeit
 
-    from controllers.honn_umodel import HONN, newton_umodel
+    from aicosim.controllers.honn_umodel import HONN, newton_umodel
 
     h = HONN(3, 3, seed=1)
     x = np.array([0.2, 0.1, -0.1])

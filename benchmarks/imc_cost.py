@@ -37,7 +37,7 @@ def best(fn, repeat):
 
 
 def bench_core(steps, p):
-    from controllers.imc import AdaptiveIMC
+    from aicosim.controllers.imc import AdaptiveIMC
 
     rng = np.random.default_rng(0)
     c = AdaptiveIMC(2, 1, 1, p, p // 2, alpha0=rng.uniform(-0.1, 0.1, 4), w0=rng.uniform(-0.1, 0.1, p + 1))
@@ -50,7 +50,7 @@ def bench_core(steps, p):
 
 
 def bench_diag(steps, p):
-    from controllers.imc import closed_loop_polynomial, condition7_margin, max_root_modulus
+    from aicosim.controllers.imc import closed_loop_polynomial, condition7_margin, max_root_modulus
 
     A, B = np.array([1.0, 0.5, 0.1]), np.array([1.0, 1.2])
     Ah, Bh, Q = A + 0.01, B - 0.01, np.random.default_rng(1).uniform(-0.3, 0.3, p + 1)

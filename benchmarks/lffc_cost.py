@@ -84,7 +84,7 @@ def bench_fmu(fmu: Path, params: dict, R, Y, F, h: float) -> tuple[float, float,
 
 
 def bench_core(kw: dict, R, Y, F) -> float:
-    from controllers.lffc_umodel import UModelLFFC
+    from aicosim.controllers.lffc_umodel import UModelLFFC
 
     kw = dict(kw)
     p, M = kw.pop("p"), kw.pop("M")

@@ -60,8 +60,8 @@ def bench_fmu(fmu: Path, outputs: list[str], start: dict, samples: int, all_outp
 
 
 def bench_core(name: str, samples: int) -> float:
-    from controllers.lnt import LNT, LinearAdaptiveFilter
-    from controllers.lnt_gdnn import GDNN
+    from aicosim.controllers.lnt import LNT, LinearAdaptiveFilter
+    from aicosim.controllers.lnt_gdnn import GDNN
 
     if name == "LNTController":
         c = LNT(beta_C=0.00016, beta_E=0.75)

@@ -1,13 +1,13 @@
 """FMU facades of Shafiq & Butt 2011 [SB11]: the HONN U-model IMC and the backstepping baseline.
 
-Cores: :mod:`controllers.honn_umodel` (HONN, U-model regrouping, Newton-Raphson, IMC)
-and :mod:`controllers.honn_backstepping`.
+Cores: :mod:`aicosim.controllers.honn_umodel` (HONN, U-model regrouping, Newton-Raphson, IMC)
+and :mod:`aicosim.controllers.honn_backstepping`.
 """
 from math import comb
 
 from aicosim.facade import AicoSlave
-from controllers.honn_backstepping import AdaptiveBackstepping
-from controllers.honn_umodel import HONNUModelIMC
+from aicosim.controllers.honn_backstepping import AdaptiveBackstepping
+from aicosim.controllers.honn_umodel import HONNUModelIMC
 
 #: largest HONN order the FMU supports (the number of alpha outputs is fixed at build time)
 MAX_ORDER = 7
@@ -44,7 +44,7 @@ class HONNUModelController(AicoSlave):
 
     Input limit: ``u`` stays in ``[u_min, u_max]``; a root outside gives the limit
     (saturation, ``limited = 1``, reported once and counted).  See
-    :mod:`controllers.honn_umodel` for the scaling (``u_scale``, ``y_scale``) and for
+    :mod:`aicosim.controllers.honn_umodel` for the scaling (``u_scale``, ``y_scale``) and for
     what happens when no root exists.
     """
 
@@ -137,7 +137,7 @@ class AdaptiveBacksteppingController(AicoSlave):
     ``u = -c (y - y_d) + y_d' - phi(y)^T theta_hat``, ``theta_hat' = Gamma phi(y) (y - y_d)``,
     with the nonlinearity of eq. (38) given: ``phi(y) = [log(|y| + 0.1), y^2]``
     (backstepping needs it, the paper's point).  The printed (36)-(37) are garbled;
-    the reading is in :mod:`controllers.honn_backstepping`.
+    the reading is in :mod:`aicosim.controllers.honn_backstepping`.
 
     Timing: reads ``r = y_d(t_k)``, ``dr = y_d'(t_k)`` and ``y(t_k)``, holds ``u_k`` over
     ``[t_k, t_k + h)``; ``theta_hat`` is integrated by forward Euler, and after the

@@ -1,4 +1,4 @@
-"""FMU facade of the adaptive IMC controller of Shafiq 2005 (see :mod:`controllers.imc`).
+"""FMU facade of the adaptive IMC controller of Shafiq 2005 (see :mod:`aicosim.controllers.imc`).
 
 Interface (for reuse in other loops): inputs ``r`` (reference) and ``y``
 (measured plant output, same unit); output ``u`` (control, held over the
@@ -12,7 +12,7 @@ import math
 import numpy as np
 
 from aicosim.facade import AicoSlave
-from controllers.imc import (AdaptiveIMC, closed_loop_polynomial, condition7_margin,
+from aicosim.controllers.imc import (AdaptiveIMC, closed_loop_polynomial, condition7_margin,
                              max_root_modulus)
 
 N_MAX = 4       # largest order n of A(q)
@@ -23,7 +23,7 @@ P_MAX = 30      # largest order p of the FIR inverse Q(q)
 class AdaptiveIMCController(AicoSlave):
     """Adaptive IMC: RLS ARMA internal model + NLMS FIR approximate inverse ([S05] Fig. 2).
 
-    Parameters (see :mod:`controllers.imc` for the equations and readings):
+    Parameters (see :mod:`aicosim.controllers.imc` for the equations and readings):
 
     * model orders ``n``, ``m``, delay ``d`` ([S05] eq. 1);
     * RLS ([S05] App. A): ``lam`` (forgetting factor), ``mu_rls`` (gain in (0, 2)),

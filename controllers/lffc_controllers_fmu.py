@@ -4,22 +4,22 @@ Every controller here is a discrete-time, multi-channel (``p`` <= 4) block: ``do
 reads ``r[i](t_k)`` and ``y[i](t_k)`` and outputs ``u[i]`` held over ``[t_k, t_k+1)`` (direct
 feedthrough, declared).  Channels above ``p`` are ignored and output 0.
 
-* :class:`UModelLFFC` -- [A10] Fig. 2 (see :mod:`controllers.lffc_umodel`).  It adds the
+* :class:`UModelLFFC` -- [A10] Fig. 2 (see :mod:`aicosim.controllers.lffc_umodel`).  It adds the
   feedback controller's output ``u_fb`` (from a :class:`PIDController`) to its feedforward:
   ``u = clip(u_ff + u_fb)``, and learns from the ``u`` it applies, so the loop is
   ``PID -> LFFC -> plant`` with no algebraic loop.
 * :class:`PIDController` -- the feedback part ``P_C`` and the PID baseline (Figs. 9, 11).
 * :class:`NonlinearPIDController`, :class:`AdaptivePDController` -- two of the Fig. 13
-  comparison schemes (literature forms in :mod:`controllers.lffc_pid`).
+  comparison schemes (literature forms in :mod:`aicosim.controllers.lffc_pid`).
 """
 from __future__ import annotations
 
 import numpy as np
 
 from aicosim.facade import AicoSlave
-from controllers.lffc_pid import ANTI_WINDUP, PID, AdaptivePD, NonlinearPID
-from controllers.lffc_umodel import REMEDIES, parse_numbers
-from controllers.lffc_umodel import UModelLFFC as LFFCCore
+from aicosim.controllers.lffc_pid import ANTI_WINDUP, PID, AdaptivePD, NonlinearPID
+from aicosim.controllers.lffc_umodel import REMEDIES, parse_numbers
+from aicosim.controllers.lffc_umodel import UModelLFFC as LFFCCore
 
 P_MAX = 4
 M_MAX = 5
@@ -53,7 +53,7 @@ class UModelLFFC(AicoSlave):
     the bound of eq. (38); feedforward ``U_ff`` from multivariable Newton-Raphson on
     ``F(U) = R(t)`` (eqs 10-16) with the selected singular-Jacobian remedy; applied input
     ``u = clip(U_ff + u_fb, u_min, u_max)``.  Readings and safeguards are stated in
-    :mod:`controllers.lffc_umodel`; the most important:
+    :mod:`aicosim.controllers.lffc_umodel`; the most important:
 
     * ``ff_from_reference`` (default true): in the inverse, ``A0`` is evaluated on the desired
       output history ``R(t-1), ...`` so that ``U_ff`` is a function of the reference (and the
@@ -206,7 +206,7 @@ class PIDController(AicoSlave):
 
     ``e = G (r - y)``, per channel ``u = u0 + kp e + I + D`` with ``D = kd s/(1 + tf s) e``
     (backward Euler; on ``-G y`` if ``d_on_measurement``), clipped to ``[u_min, u_max]``; the
-    integrator ``I`` has the selected anti-windup (:mod:`controllers.lffc_pid`).  ``G`` is the
+    integrator ``I`` has the selected anti-windup (:mod:`aicosim.controllers.lffc_pid`).  ``G`` is the
     4x4 row-major matrix ``G[1..16]`` (identity: independent channels); only its upper-left
     ``p x p`` block is used.
     """
@@ -258,7 +258,7 @@ class NonlinearPIDController(AicoSlave):
 
     ``u = kp fal(e, a_p, delta) + ki fal(int e, a_i, delta) + kd fal(de/dt, a_d, delta)``
     (Han 1994; Han, IEEE TIE 56(3) 2009); clamping anti-windup, filtered derivative; see
-    :mod:`controllers.lffc_pid`.  One of the Fig. 13 comparison schemes of [A10].
+    :mod:`aicosim.controllers.lffc_pid`.  One of the Fig. 13 comparison schemes of [A10].
     """
 
     description = ("Nonlinear PID (Han's fal form) for the Fig. 13 comparison of Ali et al. 2010: "
@@ -300,7 +300,7 @@ class AdaptivePDController(AicoSlave):
     """Decentralised Slotine-Li adaptive PD on p <= 4 joints (Fig. 13 comparison of [A10]).
 
     ``u = Y a^ - kD s``, ``s = q' + lam (q - q_d)``, ``Y = [q_r'', q_r', q, 1]``,
-    ``a^' = -Gamma Y^T s`` (see :mod:`controllers.lffc_pid`); the velocity from the filtered
+    ``a^' = -Gamma Y^T s`` (see :mod:`aicosim.controllers.lffc_pid`); the velocity from the filtered
     difference of the measured angle; adaptation frozen while the output saturates.
     """
 

@@ -1,6 +1,6 @@
 """FMU facades of the LNT family (Aftab & Shafiq 2015): LNT controller and its baselines.
 
-Cores and the equations are in :mod:`controllers.lnt` (LNT, linear adaptive
+Cores and the equations are in :mod:`aicosim.controllers.lnt` (LNT, linear adaptive
 filter).  Timing of :class:`LNTController` (read the core's docstring for why):
 in ``doStep(t_k, h)`` the FMU reads ``r(k)``, ``y(k)``, forms ``e_C(k) = r(k) -
 y(k)`` and computes sample k+1 of both networks from it (``delta_C(k+1) =
@@ -13,8 +13,8 @@ taken).  In a recorded result, row j therefore holds ``u_C(j)``, ``u_E(j)``,
 ``u_C[j] = sqrt(beta_C) e_C[j] + u_E[j]`` row by row.
 """
 from aicosim.facade import AicoSlave
-from controllers.lnt import LNT, ORDERINGS, LinearAdaptiveFilter
-from controllers.lnt_gdnn import GDNN
+from aicosim.controllers.lnt import LNT, ORDERINGS, LinearAdaptiveFilter
+from aicosim.controllers.lnt_gdnn import GDNN
 
 _ORDER_CHOICES = {0: "estimator_first", 1: "controller_first", 2: "parallel"}
 assert set(_ORDER_CHOICES) == set(ORDERINGS)
@@ -37,7 +37,7 @@ class LNTController(AicoSlave):
     the NNC's output of the previous sample; this ordering also gives eq. (12)
     exactly.  1 controller first (NNC with u_E(k-1); gives eq. 10 exactly),
     2 parallel (both with the other's previous output).  Details, the guards
-    (atanh, vanishing S_j or w2) and the state at k = -1: :mod:`controllers.lnt`.
+    (atanh, vanishing S_j or w2) and the state at k = -1: :mod:`aicosim.controllers.lnt`.
 
     Parameters are those of [LNT] Ex. 1 by default (m = n = 4, x = 0.5,
     beta_C = 2.8, beta_E = 0.985, weights U[-1, 1]); alpha = 1 is an
@@ -156,7 +156,7 @@ class GDNNController(AicoSlave):
     gives only "conventional gradient descent", eta and random initial
     weights).  The input set is a parameter (``inputs``: 0 taps of r and y
     scaled by 1/scale, 1 the constant excitation x), as is the credit delay d.
-    u has direct feedthrough from r and y.  Details: :mod:`controllers.lnt_gdnn`.
+    u has direct feedthrough from r and y.  Details: :mod:`aicosim.controllers.lnt_gdnn`.
     """
 
     description = ("GDNN baseline of LNT Sec. 5: single-hidden-layer tanh network trained online by gradient "

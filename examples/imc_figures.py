@@ -43,7 +43,7 @@ def taps(r, p):
 
 
 def d_roots(r, k, A=(1.0, 0.5, 0.1), B=(1.0, 1.2), p=10):
-    from controllers.imc import closed_loop_polynomial
+    from aicosim.controllers.imc import closed_loop_polynomial
 
     al = estimates(r)[k]
     D = closed_loop_polynomial(np.array(A), np.array(B), 1, np.r_[1.0, al[:2]], al[2:], 1, taps(r, p)[k])

@@ -40,7 +40,7 @@ from aicosim.building import build  # noqa: E402
 from aicosim.errors import SimulationError  # noqa: E402
 from aicosim.ssdwrite import Comp, write_loop  # noqa: E402
 from aicosim.stepping import simulate  # noqa: E402
-from controllers.lnt import LNT  # noqa: E402
+from aicosim.controllers.lnt import LNT  # noqa: E402
 
 FIG = ROOT / "docs" / "figures"
 

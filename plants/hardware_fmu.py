@@ -1,4 +1,4 @@
-"""FMU facades of the lab hardware: DAQ card, servo amplifier, potentiometer (see :mod:`plants.hardware`).
+"""FMU facades of the lab hardware: DAQ card, servo amplifier, potentiometer (see :mod:`aicosim.plants.hardware`).
 
 The DAQ card has both directions, D/A (``ao_in`` -> ``ao_out``) and A/D
 (``ai_in`` -> ``ai_out``), each converted within the card's sample
@@ -10,8 +10,8 @@ controller's sample time.  This is the same card model; the split only fixes
 when each direction is evaluated within a sample.
 """
 from aicosim.facade import AicoSlave
-from plants.hardware import DAQ, potentiometer
-from plants.hardware import ServoAmplifier as AmplifierCore
+from aicosim.plants.hardware import DAQ, potentiometer
+from aicosim.plants.hardware import ServoAmplifier as AmplifierCore
 
 MAX_CHANNELS = 8
 

@@ -1,4 +1,4 @@
-"""Plants of Shafiq & Butt 2011 [SB11] (cores; facades in :mod:`plants.honn_plants_fmu`).
+"""Plants of Shafiq & Butt 2011 [SB11] (cores; facades in :mod:`aicosim.plants.honn_plants_fmu`).
 
 [SB11] M. Shafiq, N.R. Butt, IJCAS 9(3) (2011) 489-496.  Readings of the garbled
 equations are those of ``plant_models.md`` section 5.

@@ -1,4 +1,4 @@
-"""FMU facades of the plants of Shafiq & Butt 2011 [SB11] (cores in :mod:`plants.honn_plants`).
+"""FMU facades of the plants of Shafiq & Butt 2011 [SB11] (cores in :mod:`aicosim.plants.honn_plants`).
 
 Timing: every output is a function of the state (``dependencies=""``).  A discrete
 plant reads ``u_k`` at ``t_k`` and after the step outputs ``y_{k+1}``, so a controller
@@ -13,7 +13,7 @@ Output disturbance (eq. 26, the d(t) of Fig. 3): ``y = y_plant + d_value`` from
 """
 from aicosim.core import ModelError
 from aicosim.facade import AicoSlave
-from plants.honn_plants import (DCMotorSpeed as MotorCore, Hammerstein, OutputStep, ScalarNonlinear,
+from aicosim.plants.honn_plants import (DCMotorSpeed as MotorCore, Hammerstein, OutputStep, ScalarNonlinear,
                                 dc_motor_coefficients, hammerstein_x)
 
 
@@ -66,7 +66,7 @@ class DCMotorSpeed(AicoSlave):
     The coefficient formulas printed under eq. (34) are dimensionally inconsistent
     (powers of Ts and minus signs lost) and, with the motor parameters below, put a
     pole at 1.23 (unstable) for Ts = 10 ms.  This FMU uses the consistent
-    discretisation of ``plant_models.md`` 5.2 (:func:`plants.honn_plants.dc_motor_coefficients`),
+    discretisation of ``plant_models.md`` 5.2 (:func:`aicosim.plants.honn_plants.dc_motor_coefficients`),
     which keeps the exact steady state ``(Ra D + K^2) w = K v_a - Ra xi w^2``; the
     default parameters (the Weerasooriya/Rubaai candidate set, an unverified
     assumption) give K1..K5 = 1.2816, -0.42023, -5.72e-4, 2.41e-4, 0.039045 and poles

@@ -392,7 +392,7 @@ class Setpoints(Core):
 
     Intervals are counted from the start time with a relative tolerance, so a
     time grid in integer nanoseconds and one in float multiples of the step give
-    the same level at every boundary (as :class:`plants.signals.RandomLevels`).
+    the same level at every boundary (as :class:`aicosim.plants.signals.RandomLevels`).
     """
 
     def __init__(self, levels, hold: float, start_time: float = 0.0, repeat: bool = True):

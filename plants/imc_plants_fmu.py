@@ -1,4 +1,4 @@
-"""FMU facades of the Shafiq 2005 plants and set-points (see :mod:`plants.imc_plants`).
+"""FMU facades of the Shafiq 2005 plants and set-points (see :mod:`aicosim.plants.imc_plants`).
 
 Every plant output is a function of the state (``depends=()``): after
 ``do_step(t, h)`` it is the value at ``t + h``.  The lab plants take the
@@ -8,11 +8,11 @@ and give the voltage the DAQ card's A/D reads.
 import numpy as np
 
 from aicosim.facade import AicoSlave
-from plants.imc_plants import ARMAPlant as ARMACore
-from plants.imc_plants import CrouzetDCMotor as MotorCore
-from plants.imc_plants import HeatingProcess as HeatingCore
-from plants.imc_plants import PumpFlow as PumpCore
-from plants.imc_plants import Setpoints
+from aicosim.plants.imc_plants import ARMAPlant as ARMACore
+from aicosim.plants.imc_plants import CrouzetDCMotor as MotorCore
+from aicosim.plants.imc_plants import HeatingProcess as HeatingCore
+from aicosim.plants.imc_plants import PumpFlow as PumpCore
+from aicosim.plants.imc_plants import Setpoints
 
 N_MAX = 4
 M_MAX = 4

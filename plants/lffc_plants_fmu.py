@@ -21,10 +21,10 @@ import numpy as np
 
 from aicosim.core import ModelError
 from aicosim.facade import AicoSlave
-from plants.lffc_arm import ArmParameters, forward_kinematics, inverse_kinematics
-from plants.lffc_arm import TwoLinkArm as ArmCore
-from plants.lffc_heatex import A_COEF, B_COEF, HeatExchanger, nonlinearity
-from plants.signals import RandomLevels
+from aicosim.plants.lffc_arm import ArmParameters, forward_kinematics, inverse_kinematics
+from aicosim.plants.lffc_arm import TwoLinkArm as ArmCore
+from aicosim.plants.lffc_heatex import A_COEF, B_COEF, HeatExchanger, nonlinearity
+from aicosim.plants.signals import RandomLevels
 
 
 class _HeatExchangerBase(AicoSlave):
@@ -67,7 +67,7 @@ class HeatExchangerHammerstein(_HeatExchangerBase):
 
     ``do_step(t_k)`` applies ``u(t_k)`` and advances to ``y(t_k+1) = -a1 y(t_k) - a2 y(t_k-1)
     + B x(u(t_k))``; the outputs are state outputs.  Measurement noise at ``snr_db`` (see
-    :mod:`plants.lffc_heatex`).
+    :mod:`aicosim.plants.lffc_heatex`).
     """
 
     description = ("Heat exchanger, 2x2 Hammerstein (Ali et al. 2010 eqs 39-41, Eskinat et al. 1991): "
@@ -171,7 +171,7 @@ class TwoLinkArm(AicoSlave):
     ``load_on_time <= t < load_off_time`` (negative ``load_on_time``: never; negative
     ``load_off_time``: until the end), evaluated at the start of each step: the varying-load
     experiment of [A10] Sec. 5.3.  Outputs are state outputs.  Model and parameter sources in
-    :mod:`plants.lffc_arm` and ``plant_models.md`` 6.2; RK4 with ``substeps`` per step.
+    :mod:`aicosim.plants.lffc_arm` and ``plant_models.md`` 6.2; RK4 with ``substeps`` per step.
     """
 
     description = ("Two-link horizontal robot (Ali et al. 2010 eqs 42-43) with geared DC motors, elastic-string "
@@ -255,7 +255,7 @@ class Kinematics(AicoSlave):
     """Inverse and forward kinematics of the two-link robot ([A10] eqs 44-48).
 
     ``theta_d`` from the end-effector target ``(x_d, y_d)`` (eqs 44-46, with our reading of
-    eq. 46: ``theta2 = gamma - pi``, see :func:`plants.lffc_arm.inverse_kinematics`); a target
+    eq. 46: ``theta2 = gamma - pi``, see :func:`aicosim.plants.lffc_arm.inverse_kinematics`); a target
     outside the workspace (out of reach, or ``|theta1| > theta1_max``) stops the run with an
     error naming it.  ``x_eff, y_eff`` from the joint angles ``theta`` (eqs 47-48).
     """

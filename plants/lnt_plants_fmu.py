@@ -1,13 +1,13 @@
-"""FMU facades of the LNT simulation plants (cores and equations in :mod:`plants.lnt_plants`).
+"""FMU facades of the LNT simulation plants (cores and equations in :mod:`aicosim.plants.lnt_plants`).
 
 All outputs are functions of the state (``dependencies=""``): after
 ``doStep(t, h)`` they hold the value at ``t + h``; the input is held over
 ``[t, t + h)``.
 """
 from aicosim.facade import AicoSlave
-from plants.lnt_plants import NoisyNonlinearMap as MapCore
-from plants.lnt_plants import SingleLinkArm as ArmCore
-from plants.lnt_plants import TransferFunction as TFCore
+from aicosim.plants.lnt_plants import NoisyNonlinearMap as MapCore
+from aicosim.plants.lnt_plants import SingleLinkArm as ArmCore
+from aicosim.plants.lnt_plants import TransferFunction as TFCore
 
 N_COEF = 8
 

@@ -1,4 +1,4 @@
-"""FMU facade of the TQ MA3000 major axes (see :mod:`plants.ma3000` for the equations and readings).
+"""FMU facade of the TQ MA3000 major axes (see :mod:`aicosim.plants.ma3000` for the equations and readings).
 
 [LNT] Aftab & Shafiq 2015, Sec. 6 and Table 1; numbers of ``plant_models.md`` 4.4.  Per-joint
 parameters are vectors in the order 1 = waist, 2 = shoulder, 3 = elbow; signals are named per
@@ -10,8 +10,8 @@ import math
 
 from aicosim.core import ModelError
 from aicosim.facade import AicoSlave
-from plants.ma3000 import DEFAULTS, JOINTS
-from plants.ma3000 import MA3000Arm as Core
+from aicosim.plants.ma3000 import DEFAULTS, JOINTS
+from aicosim.plants.ma3000 import MA3000Arm as Core
 
 
 class MA3000Arm(AicoSlave):

@@ -1,4 +1,4 @@
-"""FMU facades of the reference generators (see :mod:`plants.signals`).
+"""FMU facades of the reference generators (see :mod:`aicosim.plants.signals`).
 
 Outputs are functions of time only (``dependencies=""``): after ``doStep(t, h)``
 they hold the value at ``t + h``, so in Gauss-Seidel order a controller reading
@@ -7,8 +7,8 @@ them sees ``r(t_k)`` at its step ``t_k``.
 import math
 
 from aicosim.facade import AicoSlave
-from plants.signals import RandomLevels as RandomLevelsCore
-from plants.signals import SineSum
+from aicosim.plants.signals import RandomLevels as RandomLevelsCore
+from aicosim.plants.signals import SineSum
 
 N_TERMS = 4
 

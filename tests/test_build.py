@@ -73,7 +73,7 @@ def _mini_project(tmp_path: Path) -> Path:
     (root / "plants" / "shared.py").write_text("FACTOR = 2.0\n")
     (root / "plants" / "a_fmu.py").write_text(textwrap.dedent('''
         from aicosim.facade import AicoSlave
-        from plants.shared import FACTOR
+        from aicosim.plants.shared import FACTOR
 
         class MiniA(AicoSlave):
             description = "mini A"

@@ -15,9 +15,9 @@ from scipy.integrate import solve_ivp
 from scipy.optimize import brentq
 
 from aicosim.core import ModelError
-from controllers.honn_backstepping import AdaptiveBackstepping, phi_eq38
-from controllers.honn_umodel import HONN, HONNUModelIMC, honn_terms, newton_umodel
-from plants.honn_plants import (DCMotorSpeed, Hammerstein, ScalarNonlinear, dc_motor_coefficients,
+from aicosim.controllers.honn_backstepping import AdaptiveBackstepping, phi_eq38
+from aicosim.controllers.honn_umodel import HONN, HONNUModelIMC, honn_terms, newton_umodel
+from aicosim.plants.honn_plants import (DCMotorSpeed, Hammerstein, ScalarNonlinear, dc_motor_coefficients,
                                 dc_motor_coefficients_as_printed, hammerstein_x, scalar_rhs)
 
 MOTOR = dict(Ra=7.56, La=0.055, J=0.068, D=0.03475, K=3.475, xi=0.0039)   # plant_models.md 5.2 candidate set

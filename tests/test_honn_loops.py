@@ -18,7 +18,7 @@ from scipy.integrate import solve_ivp
 
 from aicosim.errors import SimulationError
 from aicosim.stepping import simulate
-from plants.honn_plants import scalar_rhs
+from aicosim.plants.honn_plants import scalar_rhs
 
 
 def window(r, t0, t1):

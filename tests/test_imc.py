@@ -17,7 +17,7 @@ from scipy.signal import lfilter
 from aicosim.errors import SimulationError, UserError
 from aicosim.ssdwrite import Comp, write_loop
 from aicosim.stepping import simulate
-from controllers.imc import NLMSInverse, RobustRLS
+from aicosim.controllers.imc import NLMSInverse, RobustRLS
 from test_imc_core import ls_tracking_floor
 
 TRUE = np.array([0.5, 0.1, 1.0, 1.2])      # (a1, a2, b0, b1) of eqs. (8)-(9)

@@ -18,9 +18,9 @@ import pytest
 from scipy.integrate import solve_ivp
 from scipy.signal import butter, cont2discrete, lfilter
 
-from controllers.imc import (AdaptiveIMC, DisturbanceFilter, RobustRLS, closed_loop_polynomial,
+from aicosim.controllers.imc import (AdaptiveIMC, DisturbanceFilter, RobustRLS, closed_loop_polynomial,
                              condition7_margin, max_root_modulus)
-from plants.imc_plants import (ARMAPlant, CrouzetDCMotor, DelayedHold, HeatingProcess, PumpFlow, Setpoints,
+from aicosim.plants.imc_plants import (ARMAPlant, CrouzetDCMotor, DelayedHold, HeatingProcess, PumpFlow, Setpoints,
                                pt326_discrete)
 
 A_TRUE = np.array([1.0, 0.5, 0.1])      # [S05] eq. (8)

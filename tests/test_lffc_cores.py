@@ -21,11 +21,11 @@ from scipy.integrate import solve_ivp
 from scipy.signal import lfilter
 
 from aicosim.core import ModelError
-from controllers.lffc_pid import PID, AdaptivePD, NonlinearPID, fal
-from controllers.lffc_umodel import NewtonRaphsonInverse, RBFNetwork, UModel, UModelLFFC
-from plants.lffc_arm import (ArmParameters, TwoLinkArm, WorkspaceError, forward_kinematics,
+from aicosim.controllers.lffc_pid import PID, AdaptivePD, NonlinearPID, fal
+from aicosim.controllers.lffc_umodel import NewtonRaphsonInverse, RBFNetwork, UModel, UModelLFFC
+from aicosim.plants.lffc_arm import (ArmParameters, TwoLinkArm, WorkspaceError, forward_kinematics,
                              inverse_kinematics)
-from plants.lffc_heatex import A_COEF, B_COEF, X_COEF, HeatExchanger, nonlinearity
+from aicosim.plants.lffc_heatex import A_COEF, B_COEF, X_COEF, HeatExchanger, nonlinearity
 
 
 def _model(p, M, A, n_rbf=2):

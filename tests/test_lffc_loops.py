@@ -14,7 +14,7 @@ import pytest
 from aicosim.errors import SimulationError, UserError
 from aicosim.metrics import compute
 from aicosim.stepping import simulate
-from plants.lffc_heatex import A_COEF, B_COEF, nonlinearity
+from aicosim.plants.lffc_heatex import A_COEF, B_COEF, nonlinearity
 
 HX_LOOPS = ["lffc_heatex_pi", "lffc_heatex_const", "lffc_heatex_adaptive", "lffc_heatex_oracle"]
 ROBOT_LOOPS = ["robot_pid_noload", "robot_pid_load", "robot_lffc_noload", "robot_lffc_load",

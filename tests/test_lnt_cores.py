@@ -12,9 +12,9 @@ from scipy.integrate import solve_ivp
 from scipy.signal import lsim, tf2ss
 
 from aicosim.core import Core, ModelError
-from controllers.lnt import ATANH_MAX, LNT, S_MIN, LinearAdaptiveFilter, LyapunovNetwork
-from controllers.lnt_gdnn import GDNN
-from plants.lnt_plants import NoisyNonlinearMap, SingleLinkArm, TransferFunction
+from aicosim.controllers.lnt import ATANH_MAX, LNT, S_MIN, LinearAdaptiveFilter, LyapunovNetwork
+from aicosim.controllers.lnt_gdnn import GDNN
+from aicosim.plants.lnt_plants import NoisyNonlinearMap, SingleLinkArm, TransferFunction
 
 
 def _net(beta=0.5, x=0.5, alpha=1.0, m=4, n=4, seed=3, w_init=1.0):

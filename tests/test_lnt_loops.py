@@ -21,7 +21,7 @@ from aicosim.errors import SimulationError, UserError
 from aicosim.loading import load_system
 from aicosim.ssdwrite import Comp, write_loop
 from aicosim.stepping import Execution, simulate
-from controllers.lnt import LNT
+from aicosim.controllers.lnt import LNT
 
 LOOPS = ["lnt_ex1_arm", "gdnn_ex1_arm", "lnt_ex2_map", "gdnn_ex2_map", "lnt_rem42_linear", "laf_rem42_linear"]
 STOP = 40.0

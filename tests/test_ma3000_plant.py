@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from plants.ma3000 import JOINTS, MA3000Arm
+from aicosim.plants.ma3000 import JOINTS, MA3000Arm
 
 START = (10.0, 170.0, -20.0)
 
