@@ -12,16 +12,108 @@ Known libcosim behaviours handled here, not in the loops:
 * its Python helper for time-series samples trims the result by counting
   zero step numbers, which drops a real sample at step 0 (or the last one);
   we call the C function ourselves and use the count it returns;
-* only the first parameter set of each component is applied, so variants
-  (``--variant``) are not compared;
+* only the first parameter set of each component is applied, and there is
+  no way to choose a variant: a variant (``--variant``) is compared by giving
+  libcosim (and ecos) a copy of the SSP in which the variant's values are the
+  components' own parameter sets (:func:`variant_ssp`), while our master runs
+  the original SSP with ``variant=``;
+* its default time-series observer keeps only the last 10,000 samples
+  (measured: a 20,000-step run returned steps 10,001..20,000); the observer
+  is created with a buffer for the whole run;
 * the real error text of a failed call is in ``get_last_error_message()``.
+
+Neither libcosim nor ecos converts units (measured: a connection from 90 deg to
+an input in rad with a transformation factor 2, offset 0.1 delivers 180.1 in
+both, pi + 0.1 in ours, as SSP 1.0 says).  The loops compared here declare no
+units, so nothing depends on it; ``tests/test_units.py`` checks the conversions
+in our master and in the exported FMU.
+
+What is asserted, per importer (the README states the same):
+
+* libcosim: every recorded connector (inputs and outputs), every sample of
+  libcosim's time grid, equal to our Jacobi run (integer-nanosecond clock,
+  slow outputs published when their interval ends) within ``rtol`` relative to
+  ``max(1, |column|)``; the tests use 1e-9;
+* ecos (ecospy): every connector output at every tick, and every connector
+  input one tick later (see below), equal within ``rtol`` to our Jacobi run
+  with ecos's clock and decimation; the tests use 1e-9;
+* the exported FMU run by fmpy: every container output at every output
+  point, with as many rows as our run, within ``rtol`` (1e-9 in the tests).
+
+Compared runs are whole default runs or their first :data:`LONG_STEPS` base
+steps, whichever is shorter (:func:`compared_stop`).
 """
 from __future__ import annotations
 
+import zipfile
 from ctypes import POINTER, c_double, c_int, c_int64, c_size_t, c_uint32
 from pathlib import Path
 
 import numpy as np
+
+#: compared runs: the whole default run, or this many base steps if that is shorter
+LONG_STEPS = 20_000
+
+
+def compared_stop(system) -> float:
+    """Stop time of a compared run: the default run or LONG_STEPS base steps, whichever is shorter."""
+    n = round((system.stop_time - system.start_time) / system.step_size)
+    return system.start_time + min(n, LONG_STEPS) * system.step_size
+
+
+def _value_element(value) -> tuple[str, str]:
+    if isinstance(value, bool):
+        return "Boolean", "true" if value else "false"
+    if isinstance(value, int):
+        return "Integer", str(value)
+    if isinstance(value, float):
+        return "Real", repr(value)
+    return "String", str(value)
+
+
+def variant_ssp(ssp: Path, variant: str, out: Path) -> Path:
+    """A copy of ``ssp`` whose parameter sets hold the values of ``variant`` (for importers that
+    cannot choose one).
+
+    Every component the variant sets gets one inline parameter set named
+    ``default`` with all its values (the SSD's, its ``.ssv`` files' and the
+    variant's, as our loader resolved them); the other components are unchanged.
+    """
+    from lxml import etree
+
+    from aicosim.loading import NS, load_system
+
+    with load_system(ssp, variant=variant) as system:
+        touched = {}
+        for c in system.components:
+            if any(origin.startswith(f"{system.path}: variants/") for _v, origin in c.values.values()):
+                touched[c.name] = dict(c.values)
+    with zipfile.ZipFile(ssp) as zf:
+        members = {n: zf.read(n) for n in zf.namelist()}
+    root = etree.fromstring(members["SystemStructure.ssd"])
+    ssd, ssv = "{%s}" % NS["ssd"], "{%s}" % NS["ssv"]
+    for comp in root.iter(ssd + "Component"):
+        values = touched.get(comp.get("name"))
+        if values is None:
+            continue
+        for old in comp.findall(ssd + "ParameterBindings"):
+            comp.remove(old)
+        bindings = etree.Element(ssd + "ParameterBindings")
+        # ssd:ParameterBindings comes after ssd:Connectors (and before annotations) in the schema
+        connectors = comp.find(ssd + "Connectors")
+        comp.insert(0 if connectors is None else comp.index(connectors) + 1, bindings)
+        pv = etree.SubElement(etree.SubElement(bindings, ssd + "ParameterBinding"), ssd + "ParameterValues")
+        ps = etree.SubElement(pv, ssv + "ParameterSet", version="1.0", name="default")
+        params = etree.SubElement(ps, ssv + "Parameters")
+        for name, (value, _origin) in values.items():
+            typ, text = _value_element(value)
+            etree.SubElement(etree.SubElement(params, ssv + "Parameter", name=name), ssv + typ, value=text)
+    members["SystemStructure.ssd"] = etree.tostring(root, xml_declaration=True, encoding="UTF-8")
+    out.parent.mkdir(parents=True, exist_ok=True)
+    with zipfile.ZipFile(out, "w") as zf:
+        for name, data in members.items():
+            zf.writestr(name, data)
+    return out
 
 
 def libcosim_run(ssp: Path, step: float, stop: float, variables: list[tuple[str, str]]):
@@ -37,7 +129,9 @@ def libcosim_run(ssp: Path, step: float, stop: float, variables: list[tuple[str,
     ex = CosimExecution.from_ssp_file(str(ssp), step_size=step_ns)
     if ex is None:
         raise RuntimeError(f"libcosim cannot load {ssp}: {get_last_error_message()}")
-    obs = CosimObserver.create_time_series()
+    n_steps = int(round(stop / step))
+    # the default time-series observer keeps only the last 10,000 samples: size it for the whole run
+    obs = CosimObserver.create_time_series(buffer_size=n_steps + 2)
     ex.add_observer(obs)
     refs = {}
     for comp, var in variables:
@@ -45,7 +139,6 @@ def libcosim_run(ssp: Path, step: float, stop: float, variables: list[tuple[str,
         vr = {v.name.decode(): v.reference for v in ex.slave_variables(idx)}[var]
         obs.start_time_series(idx, vr, CosimVariableType.REAL)
         refs[f"{comp}.{var}"] = (idx, vr)
-    n_steps = int(round(stop / step))
     if not ex.simulate_until(n_steps * step_ns):
         raise RuntimeError(f"libcosim failed: {get_last_error_message()}")
     get = wrap_function(lib=libcosimc(), funcname="cosim_observer_slave_get_real_samples", restype=c_int64,
@@ -64,14 +157,20 @@ def libcosim_run(ssp: Path, step: float, stop: float, variables: list[tuple[str,
     return out
 
 
-def compare(ours: np.ndarray, theirs: dict, rtol: float = 1e-12) -> dict[str, float]:
+def compare(ours: np.ndarray, theirs: dict, rtol: float = 1e-12, shift: dict | None = None) -> dict[str, float]:
     """Largest difference per column, relative to the column's magnitude; asserts <= rtol.
 
     ``ours`` is our master's result in Jacobi mode; row i is tick i.
+    ``shift[name] = s`` compares their sample at step k with our row k + s
+    (their samples whose row k + s does not exist are dropped).
     """
     worst = {}
     for name, (steps, values) in theirs.items():
-        assert steps.size > 0, f"libcosim recorded no samples of {name}"
+        s = (shift or {}).get(name, 0)
+        if s:
+            keep = steps + s < len(ours)
+            steps, values = steps[keep] + s, values[keep]
+        assert steps.size > 0, f"the importer recorded no samples of {name}"
         mine = ours[name][steps]
         scale = max(1.0, float(np.max(np.abs(mine))), float(np.max(np.abs(values))))
         diff = float(np.max(np.abs(mine - values))) / scale
@@ -81,19 +180,37 @@ def compare(ours: np.ndarray, theirs: dict, rtol: float = 1e-12) -> dict[str, fl
     return worst
 
 
-def compare_with_libcosim(ssp: Path, rtol: float = 1e-12, stop_time: float | None = None):
-    """Run ``ssp`` in our master (Jacobi) and in libcosim; compare every recorded connector."""
+def compare_with_libcosim(ssp: Path, rtol: float = 1e-12, stop_time: float | None = None,
+                          variant: str | None = None, workdir: Path | None = None, importers=None):
+    """Run ``ssp`` in our master (Jacobi) and in libcosim; compare every recorded connector.
+
+    ``stop_time=None``: the compared run (:func:`compared_stop`).  A
+    ``variant`` needs a ``workdir`` for libcosim's copy of the SSP.
+    ``importers``: an :class:`Importers` process that runs libcosim while this
+    process runs our master.
+    """
     from aicosim.loading import load_system
     from aicosim.stepping import Execution
 
-    with load_system(ssp) as system:
+    with load_system(ssp, variant=variant) as system:
+        stop_time = compared_stop(system) if stop_time is None else stop_time
         with Execution(system, algorithm="jacobi", stop_time=stop_time) as ex:
+            variables = [tuple(n.split(".", 1)) for n in ex.record_names]
+            theirs = _run("libcosim", importers, ssp=ssp, step=ex.h, stop=ex.stop, variables=variables,
+                          variant=variant, workdir=workdir)
             ex.advance()
             ours = ex.result()
-            step, stop = ex.h, ex.stop
-        variables = [tuple(n.split(".", 1)) for n in ours.dtype.names[1:]]
-    theirs = libcosim_run(ssp, step, stop, variables)
+    theirs = theirs()
+    for name, (steps, _v) in theirs.items():    # the whole run: first and last tick sampled
+        assert steps.size and steps[0] == 0 and steps[-1] == len(ours) - 1, \
+            f"{name}: libcosim sampled steps {steps[:1]}..{steps[-1:]}, our run has {len(ours)} rows"
     return compare(ours, theirs, rtol)
+
+
+def _libcosim_job(ssp, step, stop, variables, variant=None, workdir=None):
+    if variant is not None:
+        ssp = variant_ssp(Path(ssp), variant, Path(workdir) / f"{variant}.ssp")
+    return libcosim_run(Path(ssp), step, stop, [tuple(v) for v in variables])
 
 
 # ------------------------------------------------------------------- ecos
@@ -114,7 +231,9 @@ def compare_with_libcosim(ssp: Path, rtol: float = 1e-12, stop_time: float | Non
 #   (heap corruption when the interpreter is finalised while its worker threads
 #   still hold thread states); the command-line run uses ``--noParallel``;
 # * inputs are reported after the transfer that follows a step (the value for
-#   the next step), so only outputs are compared;
+#   the next step), where we (and libcosim) record the value used in the step
+#   just taken: ecos's input at tick k is compared with our row k + 1 (its
+#   last sample has no counterpart);
 # * its command-line tool writes CSV with six decimals (``%f``), so the 1e-9
 #   comparison goes through ecospy's library (the same engine, in process),
 #   and the command-line run - the C/C++ host, with nothing preloaded and no
@@ -129,16 +248,29 @@ def ecos_run(ssp: Path, step: float, stop: float, variables: list[tuple[str, str
     """Run ``ssp`` through ecospy (in process); return {"comp.var": values at ticks 0..N}."""
     from ecospy.EcosSimulation import EcosSimulation
 
+    from ctypes import byref
+
     n_steps = int(round(stop / step))
     sim = EcosSimulation(ssp_path=str(ssp), step_size=step)
     try:
         sim.init(parameter_set="default")
-        names = [f"{c}::{v}" for c, v in variables]
+        names = [f"{c}::{v}".encode() for c, v in variables]
         out = np.empty((n_steps + 1, len(names)))
-        out[0] = [sim.get_real(n) for n in names]
+        # EcosSimulation.get_real's own C call with the identifiers encoded once (it encodes
+        # and allocates per call: most of the comparison's time on loops with many connectors)
+        get, handle, val = sim._get_real, sim.sim, c_double()
+        ref = byref(val)
+
+        def row(k):
+            for j, n in enumerate(names):
+                if not get(handle, n, ref):
+                    raise RuntimeError(f"ecos get_real {n.decode()}: {sim.get_real(n.decode())}")
+                out[k, j] = val.value
+
+        row(0)
         for k in range(1, n_steps + 1):
             sim.step()
-            out[k] = [sim.get_real(n) for n in names]
+            row(k)
         sim.terminate()
     finally:
         sim.free()
@@ -221,18 +353,198 @@ def ecos_cli_run(ssp: Path, step: float, stop: float, workdir: Path) -> np.ndarr
     return out
 
 
-def compare_with_ecos(ssp: Path, stop_time: float | None = None, rtol: float = 1e-9):
-    """Our Jacobi (ecos's decimation) against ecospy, every connector output; returns worst differences."""
+def compare_with_ecos(ssp: Path, stop_time: float | None = None, rtol: float = 1e-9,
+                      variant: str | None = None, workdir: Path | None = None, importers=None):
+    """Our Jacobi (ecos's clock and decimation) against ecospy: every connector output at every tick,
+    every connector input one tick later (see above); returns (worst differences, our result).
+
+    ``stop_time=None``: the compared run (:func:`compared_stop`).  A
+    ``variant`` needs a ``workdir`` for ecos's copy of the SSP.
+    """
     from aicosim.loading import load_system
     from aicosim.stepping import Execution
 
-    with load_system(ssp) as system:
+    with load_system(ssp, variant=variant) as system:
+        stop_time = compared_stop(system) if stop_time is None else stop_time
         outputs = [f"{c.name}.{n}" for c in system.components for n, k in c.connectors.items()
                    if k == "output" and c.variables[n].type == "Real"]
-        with Execution(system, algorithm="jacobi", stop_time=stop_time, record=outputs,
+        inputs = [f"{c.name}.{n}" for c in system.components for n, k in c.connectors.items()
+                  if k == "input" and c.variables[n].type == "Real"]
+        with Execution(system, algorithm="jacobi", stop_time=stop_time, record=outputs + inputs,
                        slow_outputs="start", clock="accumulate") as ex:
+            theirs = _run("ecos", importers, ssp=ssp, step=ex.h, stop=ex.stop,
+                          variables=[tuple(n.split(".", 1)) for n in outputs + inputs], variant=variant,
+                          workdir=workdir)
             ex.advance()
             ours = ex.result()
-            step, stop = ex.h, ex.stop
-    theirs = ecos_run(ssp, step, stop, [tuple(n.split(".", 1)) for n in outputs])
-    return compare(ours, theirs, rtol), ours
+    theirs = theirs()
+    assert all(len(v) == len(ours) for _s, v in theirs.values()), "ecos's row count differs from ours"
+    return compare(ours, theirs, rtol, shift={n: 1 for n in inputs}), ours
+
+
+def _ecos_job(ssp, step, stop, variables, variant=None, workdir=None):
+    if variant is not None:
+        ssp = variant_ssp(Path(ssp), variant, Path(workdir) / f"{variant}.ssp")
+    return ecos_run(Path(ssp), step, stop, [tuple(v) for v in variables])
+
+
+def compare_with_export(ssp: Path, workdir: Path, stop_time: float | None = None, rtol: float = 1e-9,
+                        variant: str | None = None, importers=None):
+    """Export the loop as one container FMU, check it validates, run it in fmpy and compare every
+    container output with our Jacobi run of the loop; returns the worst differences.
+
+    Known differences of fmpy's container, handled here: it steps its components at
+    ``t = k*h`` with a step size of exactly ``h`` (measured with TestCounter: every t_last is
+    k*h, every h_last is h), compared with our ``clock="container"`` run (with ``clock="float"``,
+    fmpy's own step sizes ``(k+1)*h - k*h``, honn_scalar's Newton-Raphson decisions part at step
+    4167 of 20,000: measured); a slow component steps by its ``decimation`` parameter and
+    publishes right after it steps (``slow_outputs="start"``).  Linear transformations and unit
+    conversions run through the LinearTransform FMU without delay (``aicosim/exporting.py``), so
+    the Jacobi semantics are the loop's.
+    """
+    from aicosim.loading import load_system
+    from aicosim.stepping import Execution
+
+    with load_system(ssp, variant=variant) as system:
+        stop = compared_stop(system) if stop_time is None else stop_time
+        multirate = any(c.step_hint for c in system.components)
+        theirs = _run("fmu", importers, ssp=ssp, variant=variant, stop=stop, workdir=workdir)
+        with Execution(system, algorithm="jacobi", stop_time=stop, clock="container",
+                       slow_outputs="start" if multirate else "end") as ex:
+            ex.advance()
+            ours = ex.result()
+    problems, theirs = theirs()
+    assert problems == [], problems
+    assert len(theirs) == len(ours), f"the exported FMU gave {len(theirs)} rows, our run {len(ours)}"
+    names = theirs.dtype.names[1:]
+    assert names and set(names) <= set(ours.dtype.names), names
+    steps = np.arange(len(ours))
+    return compare(ours, {n: (steps, theirs[n]) for n in names}, rtol)
+
+
+def _fmu_job(ssp, variant, stop, workdir):
+    """Export (with the variant's values), validate, run in fmpy: (validation messages, result)."""
+    from fmpy import simulate_fmu
+    from fmpy.validation import validate_fmu
+
+    from aicosim.exporting import export_container
+    from aicosim.loading import load_system
+
+    with load_system(Path(ssp), variant=variant) as system:
+        out = Path(workdir) / f"{system.name}{'_' + variant if variant else ''}.fmu"
+        export_container(system, out, stop_time=stop)
+        step = system.step_size
+    return validate_fmu(str(out)), simulate_fmu(str(out), stop_time=stop, output_interval=step)
+
+
+# --------------------------------------------------------- a second process
+_JOBS = {"libcosim": _libcosim_job, "ecos": _ecos_job, "fmu": _fmu_job}
+
+
+def _run(kind: str, importers, **kw):
+    """Start an importer job (in ``importers``' process if given); returns a function giving its result.
+
+    Without a second process the job runs when its result is asked for, after our run.
+    """
+    if importers is None:
+        return lambda: _JOBS[kind](**kw)
+    return importers.submit(kind, **kw)
+
+
+class Importers:
+    """A second Python process that runs importer jobs while this process runs our master.
+
+    Each comparison is two independent, single-threaded runs of the same FMUs
+    (every FMI call holds the GIL, so the two cannot share a process): in two
+    processes on two cores a comparison takes the longer of the two runs
+    instead of their sum.  Requests go as JSON lines to the worker's stdin,
+    results come back as pickles in the job's ``workdir`` (announced on a
+    private pipe, so whatever an importer prints cannot disturb it); the worker
+    leaves with ``os._exit`` (pythonfmu's exit-time defect).  Jobs run in the
+    order submitted, one at a time.
+    """
+
+    def __init__(self):
+        import os
+        import subprocess
+        import sys
+
+        self._r, w = os.pipe()
+        env = dict(os.environ)
+        here = str(Path(__file__).resolve().parent)
+        env["PYTHONPATH"] = os.pathsep.join([here, str(Path(here).parent)] + [env["PYTHONPATH"]] * bool(
+            env.get("PYTHONPATH")))
+        self._proc = subprocess.Popen(
+            [sys.executable, "-c", f"import cosim_harness; cosim_harness._worker({w})"],
+            stdin=subprocess.PIPE, stdout=2, pass_fds=(w,), env=env, text=True)
+        os.close(w)
+        self._replies = os.fdopen(self._r, "r")
+        self._n = 0
+        self._done: dict[int, dict] = {}
+
+    def submit(self, kind: str, **kw):
+        import json
+
+        self._n += 1
+        ticket = self._n
+        kw = {k: (str(v) if isinstance(v, Path) else v) for k, v in kw.items()}
+        self._proc.stdin.write(json.dumps({"id": ticket, "kind": kind, "kw": kw}) + "\n")
+        self._proc.stdin.flush()
+        return lambda: self._result(ticket)
+
+    def _result(self, ticket: int):
+        import json
+        import os
+        import pickle
+
+        while ticket not in self._done:
+            line = self._replies.readline()
+            if not line:
+                raise RuntimeError(f"the importer process ended (exit status {self._proc.wait()})")
+            msg = json.loads(line)
+            self._done[msg["id"]] = msg
+        msg = self._done.pop(ticket)
+        if "error" in msg:
+            raise RuntimeError("importer job failed in the second process:\n" + msg["error"])
+        with open(msg["file"], "rb") as f:
+            data = pickle.load(f)
+        os.remove(msg["file"])
+        return data
+
+    def close(self) -> None:
+        import subprocess
+
+        try:
+            self._proc.stdin.close()
+            self._proc.wait(timeout=60)
+        except (OSError, subprocess.TimeoutExpired):
+            self._proc.kill()
+            self._proc.wait()
+        self._replies.close()
+
+
+def _worker(fd: int) -> None:
+    """The second process of :class:`Importers`."""
+    import json
+    import os
+    import pickle
+    import sys
+    import tempfile
+    import traceback
+
+    from aicosim.fmi import exit_process
+
+    replies = os.fdopen(fd, "w")
+    for line in sys.stdin:
+        req = json.loads(line)
+        try:
+            data = _JOBS[req["kind"]](**req["kw"])
+            fdp, name = tempfile.mkstemp(suffix=".pkl", dir=req["kw"].get("workdir"))
+            with os.fdopen(fdp, "wb") as f:
+                pickle.dump(data, f, protocol=pickle.HIGHEST_PROTOCOL)
+            reply = {"id": req["id"], "file": name}
+        except Exception:  # noqa: BLE001 - the text goes back to the test
+            reply = {"id": req["id"], "error": traceback.format_exc()}
+        replies.write(json.dumps(reply) + "\n")
+        replies.flush()
+    exit_process(0)
