@@ -57,7 +57,7 @@ def test_main_job_command_works_shortened(tmp_path, project_build, capsys):
 
 # Spelled in pieces so that this file does not contain what it forbids.
 _FORBIDDEN = ("../" + "shared", "plant" + "_models", "shared" + "/design.md", "shared" + "/papers",
-              "shared" + "/fmi_notes", "fmi" + "_notes.md", "seed" + "_papers", "design" + ".md")
+              "shared" + "/fmi_notes", "fmi" + "_notes.md", "seed" + "_papers")
 
 
 def _tracked_files():

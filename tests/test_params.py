@@ -32,7 +32,7 @@ NOT_YET_DECLARED = {
 
 #: Facades without a core: a static map from inputs to outputs, whose parameters the facade declares
 #: itself (there is no second place for them).
-NO_CORE = {"OutputFeedback", "Potentiometer", "Kinematics"}
+NO_CORE = {"OutputFeedback", "Potentiometer", "Kinematics", "LinearTransform"}
 
 
 def _slave(cls):
