@@ -463,9 +463,12 @@ def test_huge_model_description_is_refused_before_it_is_read(tmp_path, work, tes
             f.write(("-->" + "<ModelVariables>" + tail).encode())
     assert fmu.stat().st_size < 2 * MiB
     env = dict(os.environ, PYTHONPATH=str(ROOT), AICOSIM_MAX_RATIO="1000000")
-    probe = ("import resource,sys,os\nfrom aicosim.cli import main\n"
+    # the peak of this process's own memory (VmHWM): ru_maxrss would also count the forked copy of
+    # the pytest process that exec replaced (Linux keeps the larger of the two)
+    probe = ("import sys,os\nfrom aicosim.cli import main\n"
              f"c = main(['run', {str(folder)!r}, '-o', {str(tmp_path / 'o.csv')!r}])\n"
-             "print(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss); sys.stdout.flush(); os._exit(c)")
+             "hwm = [l for l in open('/proc/self/status') if l.startswith('VmHWM:')][0].split()[1]\n"
+             "print(hwm); sys.stdout.flush(); os._exit(c)")
     code, err, peak_kib = _peak_of(probe, env)
     assert code == 2, err
     assert "modelDescription.xml is 200 MiB, over the limit of 64 MiB" in err and "AICOSIM_MAX_XML" in err
