@@ -89,9 +89,9 @@ def check_outputs(system, outputs: list[tuple[str, str | None]]) -> None:
 
 def cmd_run(args) -> int:
     from aicosim.loading import load_system
-    from aicosim.observing import OutputError, check_writable
+    from aicosim.observing import check_writable
     from aicosim.plotting import check_plot_path, plot_result, read_plot_spec
-    from aicosim.stepping import Execution
+    from aicosim.stepping import run
 
     path, fmu_dirs = resolve_loop(args.loop, quiet=args.quiet)
     out = Path(args.output) if args.output else Path(f"{Path(args.loop).stem or 'result'}.csv")
@@ -109,41 +109,26 @@ def cmd_run(args) -> int:
         check_outputs(system, [("--output", str(out)), ("--plot", args.plot)])
         if args.plot:
             check_plot_path(Path(args.plot))
-        ex = Execution(system, algorithm=args.algorithm, start_time=args.start_time,
-                       stop_time=args.stop_time, step_size=args.step_size, record=args.record, output=out,
-                       record_every=args.record_every)
         spec = read_plot_spec(system.ssd_file)
-        failure: AicoError | None = None
-        with ex:
-            bar = _progress_bar(ex.n_steps, args.quiet)
-            try:
-                ex.advance(progress=bar.update if bar else None, real_time=real_time,
-                           interrupted=stop.requested)
-                ex.result()                     # the last chunk is checked for NaN/Inf too
-            except (SimulationError, OutputError) as e:
-                failure = e
-            except KeyboardInterrupt:
-                try:
-                    ex.result()
-                except SimulationError as e:
-                    failure = e
-            finally:
-                if bar:
-                    bar.close()
-            ex.finish_output()                  # the rows so far, renamed into place
-            result = ex.result()                # all rows, or a decimated copy of a long run
-            rows, span = ex.rows, ex.span()
+        bar = _Bar(args.quiet)
+        try:
+            outcome = run(system, output=out, progress=bar, interrupted=stop.requested, real_time=real_time,
+                          algorithm=args.algorithm, start_time=args.start_time, stop_time=args.stop_time,
+                          step_size=args.step_size, record=args.record, record_every=args.record_every)
+        finally:
+            bar.close()
+        failure, rows, span = outcome.failure, outcome.rows, outcome.span
         interrupted = stop.signum
         # after SIGTERM or SIGHUP the process is expected to end promptly: no plot
-        if args.plot and len(result) > 1 and interrupted in (None, signal.SIGINT):
+        if args.plot and len(outcome.result) > 1 and interrupted in (None, signal.SIGINT):
             note = None
             if failure is not None:
                 note = f"run stopped at t = {getattr(failure, 'time', None) or span[1]:g} s: see the console"
             elif interrupted is not None:
                 note = "run interrupted"
-            plot_result(result, Path(args.plot), spec, title=system.name, note=note)
-        if ex.real_time is not None:
-            print(ex.real_time)
+            plot_result(outcome.result, Path(args.plot), spec, title=system.name, note=note)
+        if outcome.real_time is not None:
+            print(outcome.real_time)
         span_text = f"t = {span[0]:g} .. {span[1]:g} s" if span else "no rows"
         if failure is not None:
             what = "simulation failed" if isinstance(failure, SimulationError) else "error"
@@ -239,14 +224,26 @@ class Interrupted(KeyboardInterrupt):
         self.signum = signum
 
 
-def _progress_bar(total: int, quiet: bool):
-    if quiet:
-        return None
-    from tqdm import tqdm
+class _Bar:
+    """The progress bar of a run (``progress`` of :func:`aicosim.stepping.run`): made when the run
+    knows its number of steps, shown only if it lasts longer than 1.5 s and only on a terminal."""
 
-    # shown only if the run lasts longer than 1.5 s, and only on a terminal
-    return tqdm(total=total, unit="step", unit_scale=True, delay=1.5, disable=None,
-                file=sys.stderr, leave=False, dynamic_ncols=True)
+    def __init__(self, quiet: bool):
+        self.quiet, self.bar = quiet, None
+
+    def __call__(self, total: int):
+        if self.quiet:
+            return None
+        from tqdm import tqdm
+
+        self.bar = tqdm(total=total, unit="step", unit_scale=True, delay=1.5, disable=None,
+                        file=sys.stderr, leave=False, dynamic_ncols=True)
+        return self.bar.update
+
+    def close(self) -> None:
+        if self.bar is not None:
+            self.bar.close()
+            self.bar = None
 
 
 # --------------------------------------------------------------------- info
@@ -428,25 +425,17 @@ def cmd_docs(args) -> int:
 
 # -------------------------------------------------------------------- sweep
 def cmd_sweep(args) -> int:
-    from aicosim.loading import apply_override, load_system
-    from aicosim.plotting import read_plot_spec
-    from aicosim.sweeping import (SweepSpec, format_summary, make_runs, parse_vary, plot_sweep, seed_parameters,
-                                  summarise, sweep)
-    from aicosim.metrics import parse as parse_metric
+    from aicosim.loading import load_system
+    from aicosim.observing import check_writable
+    from aicosim.sweeping import format_summary, plot_sweep, prepare_sweep, summarise, sweep
 
     path, fmu_dirs = resolve_loop(args.loop, quiet=args.quiet)
     if not str(path).endswith(".ssp"):
         raise UserError(f"{args.loop}: a sweep runs a built .ssp archive (a loop name in ssp/ or an .ssp file)")
-    axes = [parse_vary(v) for v in args.vary]
     for opt, v in (("--seeds", args.seeds), ("--workers", args.workers)):
         if v is not None and v < 1:
             raise UserError(f"{opt} {v}: must be at least 1")
-    metrics = args.metric or ["rms:last-half"]
-    for m in metrics:
-        parse_metric(m)
     out = Path(args.output) if args.output else Path(f"{Path(args.loop).stem}_sweep.csv")
-    from aicosim.observing import check_writable
-
     check_writable(out)
     if args.plot:
         from aicosim.plotting import check_plot_path
@@ -456,33 +445,14 @@ def cmd_sweep(args) -> int:
         check_outputs(system, [("--output", str(out)), ("--plot", args.plot)])
         if args.plot:
             check_plot_path(Path(args.plot))
-        if args.reference or args.output_signal:
-            if not (args.reference and args.output_signal):
-                raise UserError("give both --reference and --output-signal")
-            pairs = [(args.reference, args.output_signal)]
-        else:
-            spec_plot = read_plot_spec(system.ssd_file)
-            pairs = [(t.reference, t.output) for t in (spec_plot.tracking if spec_plot else [])]
-            if not pairs:
-                raise UserError(f"{args.loop}: the SSD names no tracking pair; give --reference and --output-signal")
-        seeds = args.seed_param or (seed_parameters(system) if args.seeds else [])
-        if args.seeds and not seeds:
-            raise UserError(f"{args.loop}: --seeds given but the loop has no Integer parameter named 'seed'")
-        spec = SweepSpec(ssp=Path(path), axes=axes, metrics=metrics, pairs=pairs, seed_targets=seeds,
-                         n_seeds=args.seeds, seed_base=args.seed_base, fixed=list(args.set),
-                         options={k: v for k, v in (("stop_time", args.stop_time), ("step_size", args.step_size),
-                                                    ("algorithm", args.algorithm), ("variant", args.variant),
-                                                    ("record_every", args.record_every))
-                                  if v is not None})
-        runs = make_runs(axes, seeds, args.seeds, args.seed_base)
-        # fail early on a bad target or value: every value of every axis, and the seeds
-        for o in [f"{a.target}={v}" for a in axes for v in a.values] + runs[0].overrides + runs[-1].overrides:
-            apply_override(system, o)
-        for col in {c for p in pairs for c in p}:
-            comp, _, var = col.partition(".")
-            if var not in system.component(comp).variables:
-                raise UserError(f"metric signal {col!r}: component {comp!r} has no variable {var!r}")
-        _check_sweep_memory(system, args, len({c for p in pairs for c in p}))
+        options = {k: v for k, v in (("stop_time", args.stop_time), ("step_size", args.step_size),
+                                     ("algorithm", args.algorithm), ("variant", args.variant),
+                                     ("record_every", args.record_every)) if v is not None}
+        spec, runs = prepare_sweep(system, Path(path), name=args.loop, vary=args.vary, metrics=args.metric,
+                                   reference=args.reference, output_signal=args.output_signal,
+                                   n_seeds=args.seeds, seed_params=args.seed_param, seed_base=args.seed_base,
+                                   fixed=args.set, options=options,
+                                   workers=None if args.scheduler else (args.workers or os.cpu_count() or 1))
     say = (lambda *a, **k: None) if args.quiet else print     # -q: nothing on stdout
     say(f"sweep of {system.name}: {len(runs)} runs ({len(runs) // max(1, args.seeds or 1)} grid points"
         f"{f' x {args.seeds} seeds' if args.seeds else ''}) -> {out}")
@@ -503,25 +473,6 @@ def cmd_sweep(args) -> int:
         plot_sweep(spec, table, Path(args.plot), title=f"{system.name}: sweep", raw=raw)
         say(f"plot {args.plot}")
     return 0
-
-
-def _check_sweep_memory(system, args, n_signals: int) -> None:
-    """Each local worker keeps its run's metric signals in memory: refuse, before starting, what cannot fit."""
-    from aicosim.loading import check_timing
-    from aicosim.stepping import available_memory
-
-    stop = system.stop_time if args.stop_time is None else args.stop_time
-    step = system.step_size if args.step_size is None else args.step_size
-    if stop is None or step is None or args.scheduler:
-        return                                  # the run reports it; an external cluster has its own memory
-    steps, _ = check_timing(system, system.start_time, stop, step)
-    workers = args.workers or os.cpu_count() or 1
-    need = 2 * 8 * (steps + 1) * (n_signals + 1) * workers
-    avail = available_memory()
-    if avail is not None and need > avail:
-        raise UserError(f"sweep of {system.name}: each run keeps {steps + 1} rows x {n_signals + 1} columns in "
-                        f"memory; {workers} workers need about {need / 2**30:.3g} GiB, more than the "
-                        f"{avail / 2**30:.3g} GiB available; use fewer --workers or shorter runs")
 
 
 # --------------------------------------------------------------------- main

@@ -31,7 +31,6 @@ names are ``component.variable``; they are applied on request (``--variant``).
 """
 from __future__ import annotations
 
-import fnmatch
 import math
 import os
 import re
@@ -675,49 +674,3 @@ def check_inputs(system: SystemSpec) -> None:
                     raise UserError(f"{system.ssd} line {comp.line}: input {comp.name}.{v.name} is not "
                                     "connected and has no start value; connect it or set it "
                                     f"(--set {comp.name}.{v.name}=VALUE)")
-
-
-def check_timing(system: SystemSpec, start: float, stop: float, step: float) -> tuple[int, dict[str, int]]:
-    """Number of base steps and the step multiple of each component; UserError if inconsistent."""
-    for what, v in (("start time", start), ("stop time", stop), ("step size", step)):
-        if not math.isfinite(v):
-            raise UserError(f"{what} {v} is not a finite number")
-    if step <= 0:
-        raise UserError(f"step size must be > 0 (got {step:g})")
-    if stop <= start:
-        raise UserError(f"stop time {stop:g} must be after start time {start:g}")
-    n = (stop - start) / step
-    steps = round(n)
-    if steps < 1 or abs(n - steps) > 1e-9 * max(1.0, n):
-        raise UserError(f"step size {step:g} does not divide the interval [{start:g}, {stop:g}] "
-                        f"({n:.6g} steps)")
-    multiples = {}
-    for c in system.components:
-        m = 1
-        if c.step_hint is not None:
-            r = c.step_hint / step
-            m = round(r)
-            if m < 1 or abs(r - m) > 1e-9 * max(1.0, r):
-                raise UserError(f"{system.ssd} line {c.line}: component {c.name!r}: step size hint "
-                                f"{c.step_hint:g} s is not a whole multiple of the base step {step:g} s")
-        multiples[c.name] = m
-    return steps, multiples
-
-
-def match_variables(system: SystemSpec, patterns: list[str]) -> list[tuple[str, str]]:
-    """(component, variable) pairs of Real inputs/outputs matching glob patterns on ``comp.var``.
-
-    ``*`` and ``?`` are wildcards; brackets are literal, so ``arm.q[*]`` matches
-    ``arm.q[1]``, ``arm.q[2]``, ...
-    """
-    found: list[tuple[str, str]] = []
-    for raw in patterns:
-        pat = raw.replace("[", "[[]")
-        hits = [(c.name, v.name) for c in system.components for v in c.md.modelVariables
-                if v.type == "Real" and v.causality in ("input", "output")
-                and fnmatch.fnmatchcase(f"{c.name}.{v.name}", pat)]
-        if not hits:
-            raise UserError(f"--record {raw!r} matches no Real input or output "
-                            "(variables are named component.variable)")
-        found += [h for h in hits if h not in found]
-    return found

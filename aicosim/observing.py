@@ -24,6 +24,7 @@ interrupted included (the rows so far); :meth:`CsvStream.abort` removes it.
 """
 from __future__ import annotations
 
+import fnmatch
 import os
 from pathlib import Path
 
@@ -34,6 +35,25 @@ from aicosim.errors import UserError
 
 class OutputError(UserError):
     """The output file could not be written while a run streamed to it (disk full, quota)."""
+
+
+def match_variables(system, patterns: list[str]) -> list[tuple[str, str]]:
+    """(component, variable) pairs of Real inputs/outputs matching glob patterns on ``comp.var``.
+
+    ``*`` and ``?`` are wildcards; brackets are literal, so ``arm.q[*]`` matches
+    ``arm.q[1]``, ``arm.q[2]``, ...
+    """
+    found: list[tuple[str, str]] = []
+    for raw in patterns:
+        pat = raw.replace("[", "[[]")
+        hits = [(c.name, v.name) for c in system.components for v in c.md.modelVariables
+                if v.type == "Real" and v.causality in ("input", "output")
+                and fnmatch.fnmatchcase(f"{c.name}.{v.name}", pat)]
+        if not hits:
+            raise UserError(f"--record {raw!r} matches no Real input or output "
+                            "(variables are named component.variable)")
+        found += [h for h in hits if h not in found]
+    return found
 
 
 CHUNK = 512
@@ -67,6 +87,8 @@ class Recorder:
         self.width = bus_np.size   # the chunk keeps the whole bus: non-finite checks see every value
         self.chunk = np.empty((CHUNK, self.width))
         self.ticks = np.empty(CHUNK, dtype=np.int64)
+        self._rows = list(self.chunk)          # a view of each row: sample() copies the bus into one
+        self._ticks = [0] * CHUNK               # the ticks sampled, moved into ``ticks`` by flush()
         self.fill = 0
         self.stream = stream
         self.stride = 1
@@ -78,13 +100,12 @@ class Recorder:
         self.data_ticks = np.empty(cap, dtype=np.int64)
         self.rows = 0
 
-    def sample(self, tick: int) -> bool:
-        """Copy the bus into the chunk; returns True when the chunk is full."""
+    def sample(self, tick: int) -> None:
+        """Copy the bus into the chunk (after every macro step; :meth:`flush` at most every CHUNK)."""
         i = self.fill
-        self.chunk[i] = self.bus
-        self.ticks[i] = tick
+        self._rows[i][...] = self.bus
+        self._ticks[i] = tick
         self.fill = i + 1
-        return self.fill == CHUNK
 
     def flush(self) -> tuple[int, int] | None:
         """Move the chunk into the results.
@@ -96,6 +117,7 @@ class Recorder:
         if n == 0:
             return None
         block = self.chunk[:n]
+        self.ticks[:n] = self._ticks[:n]
         bad = None
         finite = np.isfinite(block)
         if not finite.all():
@@ -133,7 +155,7 @@ class Recorder:
         """Rows the chunk adds when flushed."""
         if self.every == 1:
             return self.fill
-        return int(np.count_nonzero(self.ticks[:self.fill] % self.every == 0))
+        return sum(1 for t in self._ticks[:self.fill] if t % self.every == 0)
 
     def _stream(self, block: np.ndarray, ticks: np.ndarray) -> None:
         values = block if self.all_columns else block[:, self.columns]

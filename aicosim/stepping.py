@@ -1,37 +1,24 @@
-"""Stepping: the execution of a loaded system (owns instances, time and the value bus).
+"""Stepping: the execution of a loaded system (owns the instances, the value bus and the run).
 
-Semantics (design principle 5):
+The master has four parts (libcosim separates the same ones):
 
-* **Fixed communication step, integer time.**  Time is a function of an
-  integer ``tick``, no drift from adding floats: ``(start_ns + tick * h_ns) / 1e9``
-  when start and step are whole nanoseconds (libcosim's representation), else
-  ``start + tick * h``.  The step size passed to ``fmi2DoStep`` is
-  ``time(tick + m) - time(tick)``, so that every step ends exactly on the grid.
-  Other importers count time differently in the last bits (fmpy: ``k*h``, ecos:
-  a float sum); ``clock="float"`` and ``clock="accumulate"`` reproduce them, so
-  that a loop that amplifies such differences can still be compared exactly.  A component with
-  step-size hint ``m * h`` (OSP ``StepSizeHint``) steps at ticks that are
-  multiples of ``m`` with step size ``m * h``.
-* **Gauss-Seidel** (default): components step in the order of
-  :mod:`aicosim.ordering`.  Every connection from a state output is copied at
-  the start of the macro step, so all its readers see the value at ``t``
-  whatever the order; every connection from a feedthrough output is copied
-  just before its reader steps, after its source has stepped, so the reader
-  sees the value computed from the inputs at ``t``.  A discrete controller and
-  a plant give the usual digital loop: ``u_k = f(r_k, y_k)`` held over
-  ``[t_k, t_k+1)``.  A slow component's outputs are visible to the others as
-  soon as it has stepped.
-* **Jacobi** (``algorithm="jacobi"``): every stepping component is given the
-  inputs transferred at the end of the previous macro step, all step, then
-  outputs are transferred.  This is libcosim's fixed-step algorithm,
-  decimation included: the outputs of a component with multiple ``m`` are
-  read when its interval ends (ticks that are multiples of ``m``), and a
-  connection between components with multiples ``a`` and ``b`` transfers at
-  ticks that are multiples of ``lcm(a, b)``.  Every connection carries one
-  (base or slow) sample of delay.  ``slow_outputs="start"`` gives ecos's
-  variant instead: a slow component's outputs are read right after it steps
-  and every connection transfers every tick (the two agree when all
-  components run at the base step).
+* the **execution** (:class:`Execution`, here): instantiates the FMUs, lays out the value bus,
+  initialises, runs the algorithm chunk by chunk between which it checks the recorded values,
+  paces to the wall clock and polls for a stop request, saves and restores (rollback), and
+  reports failures by component, variable and time;
+* the **clock** (:class:`aicosim.clock.Clock`): time as a function of an integer tick, the step
+  multiples of the components and the grid arithmetic (three ways of counting time:
+  ``nanoseconds``, ``float``, ``accumulate``);
+* the **algorithm** (:mod:`aicosim.algorithms`: :class:`~aicosim.algorithms.GaussSeidel`,
+  :class:`~aicosim.algorithms.Jacobi`): who steps when and when values move along connections;
+* the **observers** (:mod:`aicosim.observing`): the :class:`~aicosim.observing.Recorder` samples
+  the bus after every macro step and finds NaN/Inf, a :class:`~aicosim.observing.CsvStream`
+  writes the rows as they come.
+
+:func:`run` is the one entry point that runs a loaded system to its end (streaming, progress,
+stop polling and real-time pacing as parameters); :func:`simulate` (load, run, close, raise on
+failure) and ``aicosim run`` both use it.
+
 * **Initialisation** (both algorithms): parameters and start values are set
   before ``fmi2EnterInitializationMode``; then, as libcosim does, N rounds
   (N = number of components) of "set connected inputs, get outputs" in
@@ -44,12 +31,9 @@ Semantics (design principle 5):
   value held over the step just taken), inputs as the values used in that
   step.  This is also what libcosim's time-series observer records.
 
-The hot loop keeps per-component value-reference arrays and pointers into
-one ctypes ``double`` array (the bus: each component's connected inputs and
-its connected or recorded outputs, contiguous), so each stepping component
-costs exactly one ``fmi2SetReal`` (if it has connected inputs), one
-``fmi2DoStep`` and one ``fmi2GetReal``, plus one element copy per incoming
-connection; every returned status is checked.
+The bus is one ctypes ``double`` array: each component's connected inputs and its connected or
+recorded outputs, contiguous, so that one ``fmi2SetReal`` and one ``fmi2GetReal`` per component
+move them (the plans hold the value references and pointers into the bus).
 """
 from __future__ import annotations
 
@@ -64,14 +48,16 @@ from pathlib import Path
 
 import numpy as np
 
-from aicosim.errors import SimulationError, UserError
+from aicosim.algorithms import ALGORITHMS, StepFailed, make_algorithm
+from aicosim.clock import CLOCKS, Clock
+from aicosim.errors import AicoError, SimulationError, UserError
 from aicosim.fmi import FMUCallFailed, Instance, LogSink, vr_array
-from aicosim.loading import SystemSpec, check_timing, match_variables
-from aicosim.observing import CsvStream, Recorder
-from aicosim.ordering import feedthrough_outputs, gauss_seidel_order, is_state_connection
+from aicosim.loading import SystemSpec
+from aicosim.observing import CHUNK, CsvStream, OutputError, Recorder, match_variables
 from aicosim.safety import private_dir
 
-ALGORITHMS = ("gauss-seidel", "jacobi")
+__all__ = ["ALGORITHMS", "CLOCKS", "Execution", "Outcome", "RealTimeReport", "Snapshot", "StopRequested",
+           "run", "simulate"]
 #: a deliberately low estimate of the CSV text per value ("%.17g" prints 18 to 24 characters for
 #: most doubles), so that only runs that surely cannot fit on the disk are refused up front
 MIN_CSV_BYTES_PER_VALUE = 8
@@ -90,27 +76,29 @@ def available_memory() -> int | None:
         return os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
     except (ValueError, OSError, AttributeError):
         return None
-#: how time is counted (see Execution): integer ns like libcosim, float k*h like fmpy, float sum like ecos
-CLOCKS = ("nanoseconds", "float", "accumulate")
+
+
+class StopRequested(KeyboardInterrupt):
+    """``advance(interrupted=...)`` was asked to stop; raised at a step boundary."""
 
 
 @dataclass
 class _Plan:
-    """What the hot loop needs for one component."""
+    """One component as the algorithms see it: its instance, multiple and bus positions."""
 
     name: str
     inst: Instance
     m: int
-    copies: tuple            # ((dst, src), ...) bus indices, from feedthrough outputs
-    tcopies: tuple           # ((dst, src, factor, offset), ...), from feedthrough outputs
+    incoming: tuple          # ((dst, src, factor, offset), ...) bus indices, one per connection into it
+    connections: tuple       # the ConnectionSpec of each, in the same order
+    copies: tuple            # the plain ones of incoming: ((dst, src), ...)
+    tcopies: tuple           # the linear transformations: ((dst, src, factor, offset), ...)
     n_in: int
     in_vr: object
     in_ptr: object
     n_out: int
     out_vr: object
     out_ptr: object
-    lcopies: tuple = ()      # the same, from state outputs: latched at the start of a Gauss-Seidel step
-    ltcopies: tuple = ()
 
 
 @dataclass
@@ -159,15 +147,13 @@ class Execution:
         if clock not in CLOCKS:
             raise UserError(f"clock must be one of {', '.join(CLOCKS)} (got {clock!r})")
         self.slow_outputs = slow_outputs
-        self.clock = clock
         if isinstance(record_every, bool) or not isinstance(record_every, (int, np.integer)) or record_every < 1:
             raise UserError(f"the recording interval must be a whole number of steps >= 1 (got {record_every!r})")
         self.record_every = int(record_every)
         if algorithm not in ALGORITHMS:
             raise UserError(f"unknown algorithm {algorithm!r} (choose {' or '.join(ALGORITHMS)})")
         self.system = system
-        self.algorithm = algorithm
-        self.start = system.start_time if start_time is None else float(start_time)
+        start = system.start_time if start_time is None else float(start_time)
         stop = system.stop_time if stop_time is None else stop_time
         step = system.step_size if step_size is None else step_size
         if stop is None:
@@ -175,25 +161,9 @@ class Execution:
         if step is None:
             raise UserError(f"{system.ssd}: no base step size (OSP FixedStepAlgorithm annotation); "
                             "give --step-size")
-        self.stop, self.h = float(stop), float(step)
-        self.n_steps, self.multiples = check_timing(system, self.start, self.stop, self.h)
-        # Time of tick k is (t0 + k*hn) / den.  clock="nanoseconds" (default): when start and step
-        # are whole nanoseconds, libcosim's representation (integer ns converted by division), so an
-        # FMU sees bit-identical times and step sizes in both masters; otherwise, and with
-        # clock="float", start + k*h (fmpy's and its container FMU's).
-        h_ns, t0_ns = round(self.h * 1e9), round(self.start * 1e9)
-        # ... and while every tick's time in ns fits the int64 arithmetic of the recorded times
-        last_ns = abs(t0_ns) + (self.n_steps + max(self.multiples.values(), default=1)) * h_ns
-        if (clock == "nanoseconds" and h_ns > 0 and h_ns / 1e9 == self.h and t0_ns / 1e9 == self.start
-                and last_ns < 2**63):
-            self._t0, self._hn, self._den = t0_ns, h_ns, 1e9
-        else:
-            self._t0, self._hn, self._den = self.start, self.h, 1.0
-        # clock="accumulate" reproduces masters that add the step to a float time (ecos):
-        # t_k+1 = t_k + h, and a component with multiple m steps with m*h.
-        self._tacc = self.start
-        self.order = (gauss_seidel_order(system) if algorithm == "gauss-seidel"
-                      else [c.name for c in system.components])
+        self.clock = Clock(system, start, float(stop), float(step), clock)
+        self.start, self.stop, self.h = self.clock.start, self.clock.stop, self.clock.h
+        self.n_steps, self.multiples = self.clock.n_steps, self.clock.multiples
         self.tick = 0
         self.instances: dict[str, Instance] = {}
         self._tmpdir = private_dir("run")      # removed by close(); a killed run's by the next run
@@ -212,8 +182,9 @@ class Execution:
                 except Exception as e:  # noqa: BLE001 - fmpy raises plain exceptions
                     raise UserError(f"{system.ssd} line {c.line}: component {c.name!r}: cannot "
                                     f"instantiate FMU {c.source}: {e}") from e
-            self._ft = feedthrough_outputs(system)
             self._plans = {c.name: self._plan(c) for c in system.components}
+            self.algorithm = make_algorithm(algorithm, system, self._plans, self.bus, slow_outputs=slow_outputs)
+            self.order = self.algorithm.order
         except BaseException:
             self.close()
             raise
@@ -253,7 +224,7 @@ class Execution:
         self.record_names = [f"{c}.{v}" for c, v in rec_pairs]
         self._check_capacity(output)
         if output is not None:
-            self.stream = CsvStream(output, self.record_names, self._t0, self._hn, self._den)
+            self.stream = CsvStream(output, self.record_names, *self.clock.grid)
         self.recorder = Recorder(self.record_names, [index[p] for p in rec_pairs], self.bus_np,
                                  self.n_steps + 1, stream=self.stream, every=self.record_every)
         self._names_of_column = {i: f"{c}.{v}" for (c, v), i in index.items()}
@@ -286,27 +257,19 @@ class Execution:
 
     def _plan(self, c) -> _Plan:
         ins, outs = self._segments[c.name]
-        inst = self.instances[c.name]
-        fresh, latched = ([], []), ([], [])
-        for conn in self.system.connections:
-            if conn.dst[0] == c.name:
-                d, s = self.index[conn.dst], self.index[conn.src]
-                copies, tcopies = latched if is_state_connection(self.system, conn, self._ft) else fresh
-                if conn.factor == 1.0 and conn.offset == 0.0:
-                    copies.append((d, s))
-                else:
-                    tcopies.append((d, s, conn.factor, conn.offset))
-        m = self.multiples[c.name]
+        into = [conn for conn in self.system.connections if conn.dst[0] == c.name]
+        incoming = tuple((self.index[conn.dst], self.index[conn.src], conn.factor, conn.offset) for conn in into)
         in0 = self.index[(c.name, ins[0])] if ins else 0
         out0 = self.index[(c.name, outs[0])] if outs else 0
-        return _Plan(c.name, inst, m, tuple(fresh[0]), tuple(fresh[1]),
+        return _Plan(c.name, self.instances[c.name], self.multiples[c.name], incoming, tuple(into),
+                     tuple((d, s) for d, s, f, o in incoming if f == 1.0 and o == 0.0),
+                     tuple(x for x in incoming if not (x[2] == 1.0 and x[3] == 0.0)),
                      len(ins), vr_array([c.variables[n].valueReference for n in ins]), self._ptr(in0),
-                     len(outs), vr_array([c.variables[n].valueReference for n in outs]), self._ptr(out0),
-                     tuple(latched[0]), tuple(latched[1]))
+                     len(outs), vr_array([c.variables[n].valueReference for n in outs]), self._ptr(out0))
 
     def time_of(self, tick: int) -> float:
-        """Simulation time of a tick (see the clock in ``__init__``)."""
-        return (self._t0 + tick * self._hn) / self._den
+        """Simulation time of a tick (see :class:`aicosim.clock.Clock`)."""
+        return self.clock.time_of(tick)
 
     # ---------------------------------------------------------- failures
     def _fail(self, message: str, *, time: float, component: str | None = None, variable: str | None = None):
@@ -315,7 +278,7 @@ class Execution:
         if bad is not None:
             raise self._nonfinite(bad, later=f"then: {message}")
         raise SimulationError(message, time=time, component=component, variable=variable,
-                              result=self.recorder.result(self._t0, self._hn, self._den))
+                              result=self.recorder.result(*self.clock.grid))
 
     def _nonfinite(self, bad, later: str | None = None) -> SimulationError:
         row_tick, column, value = bad
@@ -327,7 +290,7 @@ class Execution:
         if later:
             msg += f" ({later})"
         return SimulationError(msg, time=t, component=comp, variable=var,
-                               result=self.recorder.result(self._t0, self._hn, self._den))
+                               result=self.recorder.result(*self.clock.grid))
 
     def _call_failed(self, e: FMUCallFailed, t: float):
         return f"component {e.instance.name!r} ({e.instance.spec.model_name}) at t = {t:.9g} s: {e}"
@@ -377,9 +340,9 @@ class Execution:
 
     def _transfer(self, p: _Plan) -> None:
         bus = self.bus
-        for d, s in p.copies + p.lcopies:
+        for d, s in p.copies:
             bus[d] = bus[s]
-        for d, s, f, o in p.tcopies + p.ltcopies:
+        for d, s, f, o in p.tcopies:
             bus[d] = f * bus[s] + o
 
     def _set_inputs(self, p: _Plan) -> None:
@@ -405,7 +368,7 @@ class Execution:
         """Step ``ticks`` macro steps (default: to the stop time).
 
         ``progress(n)`` is called with the number of steps done since the
-        last call (about every 512 steps).  ``real_time`` paces the run to
+        last call (every chunk of :data:`~aicosim.observing.CHUNK` steps).  ``real_time`` paces the run to
         the wall clock at that factor (1.0 = real time) and records overruns
         in :attr:`real_time`.  ``interrupted()`` is polled at the same points;
         when it returns True the run stops with KeyboardInterrupt at a step
@@ -413,157 +376,48 @@ class Execution:
         lands inside an FMU's Python code, where pythonfmu would make it fatal).
         """
         if interrupted is not None and interrupted():
-            raise KeyboardInterrupt
+            raise StopRequested
         if not self._initialized:
             self.initialize()
         end = self.n_steps if ticks is None else min(self.n_steps, self.tick + int(ticks))
+        pace = None
         if real_time is not None:
             if not (real_time > 0 and math.isfinite(real_time)):
                 raise UserError(f"--real-time factor must be a positive number (got {real_time})")
             self.real_time = self.real_time or RealTimeReport(real_time)
-        jacobi = self.algorithm == "jacobi"
+            pace = self._pacer(real_time)
+        step, chunk, rec, multiples = self.algorithm.step, self.clock.chunk, self.recorder, self._step_multiples
         while self.tick < end:
-            stop = min(end, self.tick + 512)
-            if real_time is not None:
-                self._run_paced(stop, jacobi, real_time)
-            elif jacobi:
-                self._run_jacobi(stop)
-            else:
-                self._run_gauss_seidel(stop)
+            stop = min(end, self.tick + CHUNK)   # the recorder checks and keeps a chunk at a time
+            ts, hcs = chunk(self.tick, stop, multiples)
+            try:
+                step(self.tick, stop, ts, hcs, rec.sample, pace)
+            except StepFailed as e:
+                self.tick = e.tick
+                self._fail_call(e.plan, e.function, e.time, e.status)
+            self.tick = stop
+            if pace is not None:
+                self.real_time.wall = _time.perf_counter() - self._rt_origin
             if progress is not None:
                 progress(self.recorder.fill)
             bad = self.recorder.flush()
             if bad is not None:
                 raise self._nonfinite(bad)
             if interrupted is not None and interrupted():
-                raise KeyboardInterrupt
+                raise StopRequested
 
-    def _run_gauss_seidel(self, stop: int, pace=None) -> None:
-        plans = [self._plans[n] for n in self.order]
-        t0, hn, den = self._t0, self._hn, self._den
-        multirate = any(p.m > 1 for p in plans)
-        rows = [(p.m, p.copies, p.tcopies, p.inst.raw_set_real, p.inst.raw_do_step, p.inst.raw_get_real,
-                 p.inst.component, p.n_in, p.in_vr, p.in_ptr, p.m * hn, p.n_out, p.out_vr, p.out_ptr, p)
-                for p in plans]
-        # state outputs are read as their values at t by every component of the step: copy them first
-        by_m: dict[int, tuple[list, list]] = {}
-        for p in plans:
-            c, tc = by_m.setdefault(p.m, ([], []))
-            c.extend(p.lcopies)
-            tc.extend(p.ltcopies)
-        latches = [(m, tuple(c), tuple(tc)) for m, (c, tc) in sorted(by_m.items()) if c or tc]
-        bus = self.bus
-        rec = self.recorder
-        acc, h, tacc = self.clock == "accumulate", self.h, self._tacc
-        k = self.tick
-        while k < stop:
-            tk = t0 + k * hn
-            if acc:
-                t, tacc = tacc, tacc + h
-            else:
-                t = tk / den
-            for m, copies, tcopies in latches:
-                if k % m == 0:
-                    for d, s in copies:
-                        bus[d] = bus[s]
-                    for d, s, f, o in tcopies:
-                        bus[d] = f * bus[s] + o
-            for (m, copies, tcopies, set_real, do_step, get_real, comp, n_in, in_vr, in_ptr,
-                 mhn, n_out, out_vr, out_ptr, p) in rows:
-                if multirate and k % m:
-                    continue
-                # the step ends exactly on the grid: t + hc == time(k + m) (libcosim does the same)
-                hc = m * h if acc else (tk + mhn) / den - t
-                for d, s in copies:
-                    bus[d] = bus[s]
-                if tcopies:
-                    for d, s, f, o in tcopies:
-                        bus[d] = f * bus[s] + o
-                if n_in and (st := set_real(comp, in_vr, n_in, in_ptr)) > 1:
-                    self.tick = k
-                    self._fail_call(p, "fmi2SetReal", t, st)
-                if (st := do_step(comp, t, hc, 1)) > 1:
-                    self.tick = k
-                    self._fail_call(p, "fmi2DoStep", t, st)
-                if n_out and (st := get_real(comp, out_vr, n_out, out_ptr)) > 1:
-                    self.tick = k
-                    self._fail_call(p, "fmi2GetReal", t, st)
-            k += 1
-            rec.sample(k)
-            if pace is not None:
-                pace(k)
-        self.tick = k
-        self._tacc = tacc
+    @property
+    def _step_multiples(self) -> tuple[int, ...]:
+        return tuple(sorted(set(self.multiples.values()) | {1}))
 
-    def _run_jacobi(self, stop: int, pace=None) -> None:
-        plans = [self._plans[n] for n in self.order]
-        groups = self._jacobi_groups(plans)
-        # slow_outputs="end" (libcosim): a component with multiple m publishes its outputs when
-        # its interval ends; "start" (ecos): right after it steps, every connection every tick.
-        at_start = self.slow_outputs == "start"
-        bus = self.bus
-        rec = self.recorder
-        t0, hn, den = self._t0, self._hn, self._den
-        acc, h, tacc = self.clock == "accumulate", self.h, self._tacc
-        k = self.tick
-        while k < stop:
-            tk = t0 + k * hn
-            if acc:
-                t, tacc = tacc, tacc + h
-            else:
-                t = tk / den
-            for p in plans:
-                if k % p.m == 0:
-                    inst = p.inst
-                    if p.n_in and (st := inst.raw_set_real(inst.component, p.in_vr, p.n_in, p.in_ptr)) > 1:
-                        self.tick = k
-                        self._fail_call(p, "fmi2SetReal", t, st)
-                    hc = p.m * h if acc else (tk + p.m * hn) / den - t
-                    if (st := inst.raw_do_step(inst.component, t, hc, 1)) > 1:
-                        self.tick = k
-                        self._fail_call(p, "fmi2DoStep", t, st)
-            k1 = k + 1
-            for p in plans:
-                if ((k if at_start else k1) % p.m == 0) and p.n_out:
-                    inst = p.inst
-                    if (st := inst.raw_get_real(inst.component, p.out_vr, p.n_out, p.out_ptr)) > 1:
-                        self.tick = k
-                        self._fail_call(p, "fmi2GetReal", t, st)
-            # record before transferring: a recorded input is the value used in the step just taken
-            rec.sample(k1)
-            for L, copies, tcopies in groups:
-                if k1 % L == 0:
-                    for d, s in copies:
-                        bus[d] = bus[s]
-                    for d, s, f, o in tcopies:
-                        bus[d] = f * bus[s] + o
-            k = k1
-            if pace is not None:
-                pace(k)
-        self.tick = k
-        self._tacc = tacc
-
-    def _jacobi_groups(self, plans):
-        by_l: dict[int, tuple[list, list]] = {}
-        mult = self.multiples
-        for conn in self.system.connections:
-            L = 1 if self.slow_outputs == "start" else math.lcm(mult[conn.src[0]], mult[conn.dst[0]])
-            c, tc = by_l.setdefault(L, ([], []))
-            d, s = self.index[conn.dst], self.index[conn.src]
-            if conn.factor == 1.0 and conn.offset == 0.0:
-                c.append((d, s))
-            else:
-                tc.append((d, s, conn.factor, conn.offset))
-        return [(L, tuple(c), tuple(tc)) for L, (c, tc) in sorted(by_l.items())]
-
-    def _run_paced(self, stop: int, jacobi: bool, factor: float) -> None:
+    def _pacer(self, factor: float):
+        """``pace(k1)``: after the step that ends at tick k1, wait for its deadline or count an overrun."""
         rt = self.real_time
         if rt.steps == 0:
             self._rt_origin = _time.perf_counter() - (self.tick * self.h) / factor
         origin, h, clock, sleep = self._rt_origin, self.h, _time.perf_counter, _time.sleep
 
         def pace(k1: int) -> None:
-            """After the step that ends at tick k1: wait for its deadline, or count an overrun."""
             late = clock() - (origin + (k1 * h) / factor)
             rt.steps += 1
             if late > 0:
@@ -573,8 +427,7 @@ class Execution:
             else:
                 sleep(-late)
 
-        (self._run_jacobi if jacobi else self._run_gauss_seidel)(stop, pace)
-        rt.wall = _time.perf_counter() - self._rt_origin
+        return pace
 
     def _fail_call(self, p: _Plan, function: str, t: float, status: int):
         if status >= 4:
@@ -628,7 +481,7 @@ class Execution:
         bad = self.recorder.flush()
         if bad is not None:
             raise self._nonfinite(bad)
-        return self.recorder.result(self._t0, self._hn, self._den)
+        return self.recorder.result(*self.clock.grid)
 
     @property
     def rows(self) -> int:
@@ -637,7 +490,7 @@ class Execution:
 
     def span(self) -> tuple[float, float] | None:
         """Times of the first and the last recorded row, or None."""
-        res = self.recorder.result(self._t0, self._hn, self._den)
+        res = self.recorder.result(*self.clock.grid)
         return (float(res["time"][0]), float(res["time"][-1])) if len(res) else None
 
     def finish_output(self) -> Path | None:
@@ -670,16 +523,68 @@ class Execution:
         self.close()
 
 
+@dataclass
+class Outcome:
+    """What :func:`run` gives back: the rows, and how the run ended.
+
+    ``failure`` is the :class:`~aicosim.errors.SimulationError` (an FMU error, a NaN or Inf) or
+    :class:`~aicosim.observing.OutputError` (the output could not be written) that stopped the
+    run, ``stopped`` is True when ``interrupted()`` asked it to stop; in both cases the rows so far
+    are kept (``result``, and the output file).  ``result`` holds every row, or with ``output`` a
+    decimated copy of a long run (every row is in the file); ``rows`` counts them all.
+    """
+
+    result: np.ndarray
+    rows: int
+    span: tuple[float, float] | None
+    output: Path | None
+    failure: AicoError | None = None
+    stopped: bool = False
+    real_time: RealTimeReport | None = None
+
+
+def run(system: SystemSpec, *, output: str | os.PathLike | None = None, progress=None, interrupted=None,
+        real_time: float | None = None, **options) -> Outcome:
+    """Run a loaded system from its start to its stop time; the one entry point of a whole run.
+
+    ``options`` are those of :class:`Execution` (algorithm, times, record, clock, ...).
+    ``output``: stream the rows to this CSV as they come (renamed into place at the end, also
+    after a failure or a stop: the rows so far).  ``progress(total)`` is called once with the
+    number of steps and returns a callable that receives the steps done since its last call (or
+    None).  ``interrupted()`` is polled between chunks of steps; when it returns True the run
+    stops at a step boundary (``Outcome.stopped``).  ``real_time`` paces the run (see
+    :meth:`Execution.advance`).  A bad input raises :class:`~aicosim.errors.UserError` before the
+    run starts; a failure during the run is returned in ``Outcome.failure``.
+    """
+    with Execution(system, output=output, **options) as ex:
+        failure, stopped = None, False
+        update = progress(ex.n_steps) if progress is not None else None
+        try:
+            ex.advance(progress=update, real_time=real_time, interrupted=interrupted)
+            ex.result()                         # the last chunk is checked for NaN/Inf too
+        except (SimulationError, OutputError) as e:
+            failure = e
+        except StopRequested:
+            stopped = True
+            try:
+                ex.result()
+            except SimulationError as e:
+                failure = e
+        path = ex.finish_output()               # the rows so far, renamed into place
+        return Outcome(ex.result(), ex.rows, ex.span(), path, failure, stopped, ex.real_time)
+
+
 def simulate(path, *, algorithm: str = "gauss-seidel", stop_time: float | None = None,
              step_size: float | None = None, start_time: float | None = None,
              overrides: list[str] | None = None, variant: str | None = None,
              record: list[str] | None = None, fmu_dirs: list[Path] | None = None,
              progress=None, real_time: float | None = None, slow_outputs: str = "end",
-             record_every: int = 1, data: bytes | None = None) -> np.ndarray:
-    """Load, run and close a loop; return the structured result array.
+             record_every: int = 1, data: bytes | None = None, clock: str = "nanoseconds") -> np.ndarray:
+    """Load, run (:func:`run`) and close a loop; return the structured result array.
 
     ``record_every = n`` keeps every n-th row of the full recording (rows 0, n, 2n, ...).
-    ``data``: the bytes of an ``.ssp`` archive (``path`` then only names it).
+    ``data``: the bytes of an ``.ssp`` archive (``path`` then only names it).  ``progress``: as
+    for :func:`run`.
 
     Raises :class:`~aicosim.errors.SimulationError` (with ``.result``) if the
     run fails and :class:`~aicosim.errors.UserError` for bad input.
@@ -687,8 +592,9 @@ def simulate(path, *, algorithm: str = "gauss-seidel", stop_time: float | None =
     from aicosim.loading import load_system
 
     with load_system(path, fmu_dirs=fmu_dirs, variant=variant, overrides=overrides, data=data) as system:
-        with Execution(system, algorithm=algorithm, start_time=start_time, stop_time=stop_time,
-                       step_size=step_size, record=record, slow_outputs=slow_outputs,
-                       record_every=record_every) as ex:
-            ex.advance(progress=progress, real_time=real_time)
-            return ex.result()
+        outcome = run(system, progress=progress, real_time=real_time, algorithm=algorithm,
+                      start_time=start_time, stop_time=stop_time, step_size=step_size, record=record,
+                      slow_outputs=slow_outputs, record_every=record_every, clock=clock)
+    if outcome.failure is not None:
+        raise outcome.failure
+    return outcome.result

@@ -251,6 +251,74 @@ def row_of(spec: SweepSpec, run: Run, out: dict) -> list:
     return row
 
 
+def prepare_sweep(system, ssp: Path, *, name: str, vary: list[str], metrics: list[str] | None = None,
+                  reference: str | None = None, output_signal: str | None = None, n_seeds: int | None = None,
+                  seed_params: list[str] | None = None, seed_base: int = 0, fixed: list[str] = (),
+                  options: dict | None = None, workers: int | None = None) -> tuple[SweepSpec, list[Run]]:
+    """Check a sweep of ``system`` (loaded from ``ssp``, named ``name`` in messages) before it starts.
+
+    ``vary``: the ``--vary`` texts; ``metrics`` (default ``rms:last-half``) on the tracking pair
+    ``reference``/``output_signal`` or, without them, on the SSD's tracking pairs; ``n_seeds``
+    runs per grid point over the seed parameters ``seed_params`` (default: every Integer parameter
+    named ``seed``).  Every value of every axis, the seeds, the metrics and their signals are
+    checked on the loaded system (UserError naming the bad one); with ``workers`` (local
+    processes) a sweep whose runs cannot fit in memory is refused.  Returns the spec and its runs.
+    """
+    from aicosim.loading import apply_override
+    from aicosim.metrics import parse as parse_metric
+    from aicosim.plotting import read_plot_spec
+
+    axes = [parse_vary(v) for v in vary]
+    metrics = list(metrics or ["rms:last-half"])
+    for m in metrics:
+        parse_metric(m)
+    if reference or output_signal:
+        if not (reference and output_signal):
+            raise UserError("give both --reference and --output-signal")
+        pairs = [(reference, output_signal)]
+    else:
+        spec_plot = read_plot_spec(system.ssd_file)
+        pairs = [(t.reference, t.output) for t in (spec_plot.tracking if spec_plot else [])]
+        if not pairs:
+            raise UserError(f"{name}: the SSD names no tracking pair; give --reference and --output-signal")
+    seeds = seed_params or (seed_parameters(system) if n_seeds else [])
+    if n_seeds and not seeds:
+        raise UserError(f"{name}: --seeds given but the loop has no Integer parameter named 'seed'")
+    options = dict(options or {})
+    spec = SweepSpec(ssp=Path(ssp), axes=axes, metrics=metrics, pairs=pairs, seed_targets=seeds,
+                     n_seeds=n_seeds, seed_base=seed_base, fixed=list(fixed), options=options)
+    runs = make_runs(axes, seeds, n_seeds, seed_base)
+    # fail early on a bad target or value: every value of every axis, and the seeds
+    for o in [f"{a.target}={v}" for a in axes for v in a.values] + runs[0].overrides + runs[-1].overrides:
+        apply_override(system, o)
+    signals = {c for p in pairs for c in p}
+    for col in signals:
+        comp, _, var = col.partition(".")
+        if var not in system.component(comp).variables:
+            raise UserError(f"metric signal {col!r}: component {comp!r} has no variable {var!r}")
+    if workers is not None:
+        check_memory(system, options, len(signals), workers)
+    return spec, runs
+
+
+def check_memory(system, options: dict, n_signals: int, workers: int) -> None:
+    """Each local worker keeps its run's metric signals in memory: refuse, before starting, what cannot fit."""
+    from aicosim.clock import check_timing
+    from aicosim.stepping import available_memory
+
+    stop = options.get("stop_time", system.stop_time)
+    step = options.get("step_size", system.step_size)
+    if stop is None or step is None:
+        return                                  # the run reports it
+    steps, _ = check_timing(system, system.start_time, stop, step)
+    need = 2 * 8 * (steps + 1) * (n_signals + 1) * workers
+    avail = available_memory()
+    if avail is not None and need > avail:
+        raise UserError(f"sweep of {system.name}: each run keeps {steps + 1} rows x {n_signals + 1} columns in "
+                        f"memory; {workers} workers need about {need / 2**30:.3g} GiB, more than the "
+                        f"{avail / 2**30:.3g} GiB available; use fewer --workers or shorter runs")
+
+
 def sweep(spec: SweepSpec, output: Path, *, workers: int | None = None, scheduler: str | None = None,
           progress: bool = True, warn=None) -> tuple[list[Run], dict[int, list], dict[int, dict]]:
     """Run the sweep on Dask; write rows to ``output`` as they finish; return (runs, rows, raw outputs).
