@@ -120,6 +120,29 @@ def test_fmu_state_round_trip_reproduces_the_later_trajectory_exactly(test_build
     assert np.std(np.diff(first["walk.x[1]"])) > 0.1
 
 
+@pytest.mark.parametrize("clock", ["nanoseconds", "float", "accumulate"])
+@pytest.mark.parametrize("algorithm", ["gauss-seidel", "jacobi"])
+def test_rollback_returns_to_the_same_time_with_every_clock(test_build, clock, algorithm):
+    """After restore the FMUs see the times of the first pass again (the ramp's y is slope * t);
+    with clock="accumulate" the summed time used to continue from where the run had got to."""
+    with load_system(test_build.ssps["walk"]) as system, \
+            Execution(system, algorithm=algorithm, clock=clock) as ex:
+        ex.advance(50)
+        snap = ex.save()
+        ex.advance(30)
+        first = ex.result()[51:]
+        ex.restore(snap)
+        ex.advance(30)
+        second = ex.result()[51:]
+        ex.free(snap)
+    with load_system(test_build.ssps["walk"]) as system, \
+            Execution(system, algorithm=algorithm, clock=clock) as ex:
+        ex.advance(80)
+        straight = ex.result()[51:]
+    assert len(first) == 30
+    assert first.tobytes() == second.tobytes() == straight.tobytes()
+
+
 def test_record_patterns_select_columns(test_build):
     r = simulate(test_build.ssps["walk"], record=["walk.x[*]"])
     assert r.dtype.names == ("time", "walk.x[1]", "walk.x[2]", "walk.x[3]")
