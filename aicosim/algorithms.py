@@ -56,8 +56,66 @@ def _split(copies):
     return plain, linear
 
 
+class _Program:
+    """The Python source of one algorithm's step function, specialised to one system, and its objects.
+
+    The hot loop is written out per component (bus indices as literals, no branch for what a
+    component does not have, the step multiple tested only where it is not 1), then compiled
+    once; the objects it calls (each instance's raw FMI functions, value references, pointers into
+    the bus) are bound as closure variables.  ``source`` is kept for reading (``print(ex.algorithm.source)``).
+    """
+
+    def __init__(self):
+        self.lines: list[str] = []
+        self.objects: dict[str, object] = {}
+
+    def ref(self, obj, name: str) -> str:
+        self.objects[name] = obj
+        return name
+
+    def emit(self, depth: int, text: str) -> None:
+        self.lines.append("    " * depth + text)
+
+    def copies(self, depth: int, plain, linear, tag: str) -> None:
+        for d, s in plain:
+            self.emit(depth, f"bus[{d}] = bus[{s}]")
+        for j, (d, s, f, o) in enumerate(linear):
+            self.emit(depth, f"bus[{d}] = {self.ref(f, f'f_{tag}_{j}')} * bus[{s}] + {self.ref(o, f'o_{tag}_{j}')}")
+
+    def call(self, depth: int, j: int, p, function: str, args: str, tick: str = "k") -> None:
+        fn = {"fmi2SetReal": "raw_set_real", "fmi2DoStep": "raw_do_step", "fmi2GetReal": "raw_get_real"}[function]
+        f = self.ref(getattr(p.inst, fn), f"{fn[4:]}_{j}")
+        self.emit(depth, f"if (st := {f}(comp_{j}, {args})) > 1:")
+        self.emit(depth + 1, f"raise StepFailed({tick}, plan_{j}, {function!r}, t, st)")
+
+    def component(self, j: int, p) -> None:
+        self.ref(p.inst.component, f"comp_{j}")
+        self.ref(p, f"plan_{j}")
+        self.ref(p.in_vr, f"in_vr_{j}")
+        self.ref(p.in_ptr, f"in_ptr_{j}")
+        self.ref(p.out_vr, f"out_vr_{j}")
+        self.ref(p.out_ptr, f"out_ptr_{j}")
+
+    def compile(self, multiples, name: str):
+        objects = dict(self.objects, StepFailed=StepFailed)
+        head = [f"def _make(bus, {', '.join(n for n in objects if n != 'bus')}):",
+                "    def step(k, stop, ts, hcs, sample, pace=None):",
+                *[f"        h_{m} = hcs[{m}]" for m in sorted(multiples)],
+                "        i = 0",
+                "        while k < stop:",
+                "            t = ts[i]"]
+        self.source = "\n".join(head + ["    " * 3 + line for line in self.lines]
+                                 + ["    return step", ""])
+        namespace: dict = {}
+        exec(compile(self.source, f"<aicosim {name} step>", "exec"), namespace)  # noqa: S102 - our own source
+        return namespace["_make"](**objects)
+
+
 class Algorithm:
-    """The interface: ``name``, ``order`` and :meth:`step` (see the module docstring)."""
+    """The interface: ``name``, ``order`` and :meth:`step` (see the module docstring).
+
+    ``step`` is compiled for the system by :class:`_Program` (``source`` shows it).
+    """
 
     name = ""
 
@@ -68,6 +126,11 @@ class Algorithm:
     def step(self, k: int, stop: int, ts: list, hcs: dict, sample, pace=None) -> None:
         raise NotImplementedError
 
+    def _compile(self, program: _Program) -> None:
+        program.objects["bus"] = self.bus
+        self.step = program.compile({p.m for p in self.plans.values()} | {1}, self.name)
+        self.source = program.source
+
 
 class GaussSeidel(Algorithm):
     name = "gauss-seidel"
@@ -76,54 +139,40 @@ class GaussSeidel(Algorithm):
         super().__init__(system, plans, bus, slow_outputs=slow_outputs)
         self.order = gauss_seidel_order(system)
         ft = feedthrough_outputs(system)
-        self._fresh, by_m = {}, {}
+        fresh, by_m = {}, {}
         for name in self.order:
             p = plans[name]
-            fresh = [x for x, conn in zip(p.incoming, p.connections) if not is_state_connection(system, conn, ft)]
-            latched = [x for x, conn in zip(p.incoming, p.connections) if is_state_connection(system, conn, ft)]
-            self._fresh[name] = _split(fresh)
-            by_m.setdefault(p.m, []).extend(latched)
+            fresh[name] = _split([x for x, conn in zip(p.incoming, p.connections)
+                                  if not is_state_connection(system, conn, ft)])
+            by_m.setdefault(p.m, []).extend(x for x, conn in zip(p.incoming, p.connections)
+                                            if is_state_connection(system, conn, ft))
+        prog = _Program()
         # state outputs are read as their values at t by every component of the step: copied first
-        self._latches = tuple((m, *_split(c)) for m, c in sorted(by_m.items()) if c)
-        self._multirate = any(p.m > 1 for p in plans.values())
-
-    def step(self, k: int, stop: int, ts: list, hcs: dict, sample, pace=None) -> None:
-        rows = []
-        for name in self.order:
-            p = self.plans[name]
-            inst = p.inst
-            rows.append((p.m, *self._fresh[name], inst.raw_set_real, inst.raw_do_step, inst.raw_get_real,
-                         inst.component, p.n_in, p.in_vr, p.in_ptr, hcs[p.m], p.n_out, p.out_vr, p.out_ptr, p))
-        latches, multirate, bus = self._latches, self._multirate, self.bus
-        i = 0
-        while k < stop:
-            t = ts[i]
-            for m, copies, tcopies in latches:
-                if k % m == 0:
-                    for d, s in copies:
-                        bus[d] = bus[s]
-                    for d, s, f, o in tcopies:
-                        bus[d] = f * bus[s] + o
-            for (m, copies, tcopies, set_real, do_step, get_real, comp, n_in, in_vr, in_ptr,
-                 hcl, n_out, out_vr, out_ptr, p) in rows:
-                if multirate and k % m:
-                    continue
-                for d, s in copies:
-                    bus[d] = bus[s]
-                if tcopies:
-                    for d, s, f, o in tcopies:
-                        bus[d] = f * bus[s] + o
-                if n_in and (st := set_real(comp, in_vr, n_in, in_ptr)) > 1:
-                    raise StepFailed(k, p, "fmi2SetReal", t, st)
-                if (st := do_step(comp, t, hcl[i], 1)) > 1:
-                    raise StepFailed(k, p, "fmi2DoStep", t, st)
-                if n_out and (st := get_real(comp, out_vr, n_out, out_ptr)) > 1:
-                    raise StepFailed(k, p, "fmi2GetReal", t, st)
-            k += 1
-            i += 1
-            sample(k)
-            if pace is not None:
-                pace(k)
+        for m, latched in sorted(by_m.items()):
+            depth = 0
+            if m > 1 and latched:
+                prog.emit(0, f"if k % {m} == 0:")
+                depth = 1
+            prog.copies(depth, *_split(latched), f"latch{m}")
+        # then each component in order: its fresh inputs (from feedthrough outputs, already
+        # computed this step), set, step, get
+        for j, name in enumerate(self.order):
+            p = plans[name]
+            prog.component(j, p)
+            prog.emit(0, f"# {name}")
+            depth = 0
+            if p.m > 1:
+                prog.emit(0, f"if k % {p.m} == 0:")
+                depth = 1
+            prog.copies(depth, *fresh[name], str(j))
+            if p.n_in:
+                prog.call(depth, j, p, "fmi2SetReal", f"in_vr_{j}, {p.n_in}, in_ptr_{j}")
+            prog.call(depth, j, p, "fmi2DoStep", f"t, h_{p.m}[i], 1")
+            if p.n_out:
+                prog.call(depth, j, p, "fmi2GetReal", f"out_vr_{j}, {p.n_out}, out_ptr_{j}")
+        for line in ("k += 1", "i += 1", "sample(k)", "if pace is not None:", "    pace(k)"):
+            prog.emit(0, line)
+        self._compile(prog)
 
 
 class Jacobi(Algorithm):
@@ -137,44 +186,42 @@ class Jacobi(Algorithm):
             for x, conn in zip(p.incoming, p.connections):
                 L = 1 if slow_outputs == "start" else math.lcm(plans[conn.src[0]].m, p.m)
                 by_l.setdefault(L, []).append(x)
-        self._groups = tuple((L, *_split(c)) for L, c in sorted(by_l.items()))
-
-    def step(self, k: int, stop: int, ts: list, hcs: dict, sample, pace=None) -> None:
-        plans = [self.plans[n] for n in self.order]
-        steppers = [(p.m, p.inst.raw_set_real, p.inst.raw_do_step, p.inst.component, p.n_in, p.in_vr, p.in_ptr,
-                     hcs[p.m], p) for p in plans]
+        prog = _Program()
+        # every component steps with the inputs transferred at the end of the previous step
+        for j, name in enumerate(self.order):
+            p = plans[name]
+            prog.component(j, p)
+            prog.emit(0, f"# {name}")
+            depth = 0
+            if p.m > 1:
+                prog.emit(0, f"if k % {p.m} == 0:")
+                depth = 1
+            if p.n_in:
+                prog.call(depth, j, p, "fmi2SetReal", f"in_vr_{j}, {p.n_in}, in_ptr_{j}")
+            prog.call(depth, j, p, "fmi2DoStep", f"t, h_{p.m}[i], 1")
+        prog.emit(0, "k1 = k + 1")
         # slow_outputs="end" (libcosim): a component with multiple m publishes its outputs when
         # its interval ends; "start" (ecos): right after it steps, every connection every tick.
-        lag = 0 if self.slow_outputs == "start" else 1
-        readers = [(p.m, p.inst.raw_get_real, p.inst.component, p.n_out, p.out_vr, p.out_ptr, p)
-                   for p in plans if p.n_out]
-        groups, bus = self._groups, self.bus
-        i = 0
-        while k < stop:
-            t = ts[i]
-            for m, set_real, do_step, comp, n_in, in_vr, in_ptr, hcl, p in steppers:
-                if k % m == 0:
-                    if n_in and (st := set_real(comp, in_vr, n_in, in_ptr)) > 1:
-                        raise StepFailed(k, p, "fmi2SetReal", t, st)
-                    if (st := do_step(comp, t, hcl[i], 1)) > 1:
-                        raise StepFailed(k, p, "fmi2DoStep", t, st)
-            k1 = k + 1
-            kr = k + lag
-            for m, get_real, comp, n_out, out_vr, out_ptr, p in readers:
-                if kr % m == 0 and (st := get_real(comp, out_vr, n_out, out_ptr)) > 1:
-                    raise StepFailed(k, p, "fmi2GetReal", t, st)
-            # record before transferring: a recorded input is the value used in the step just taken
-            sample(k1)
-            for L, copies, tcopies in groups:
-                if k1 % L == 0:
-                    for d, s in copies:
-                        bus[d] = bus[s]
-                    for d, s, f, o in tcopies:
-                        bus[d] = f * bus[s] + o
-            k = k1
-            i += 1
-            if pace is not None:
-                pace(k)
+        read_at = "k" if slow_outputs == "start" else "k1"
+        for j, name in enumerate(self.order):
+            p = plans[name]
+            if p.n_out:
+                depth = 0
+                if p.m > 1:
+                    prog.emit(0, f"if {read_at} % {p.m} == 0:")
+                    depth = 1
+                prog.call(depth, j, p, "fmi2GetReal", f"out_vr_{j}, {p.n_out}, out_ptr_{j}")
+        # record before transferring: a recorded input is the value used in the step just taken
+        prog.emit(0, "sample(k1)")
+        for L, copies in sorted(by_l.items()):
+            depth = 0
+            if L > 1:
+                prog.emit(0, f"if k1 % {L} == 0:")
+                depth = 1
+            prog.copies(depth, *_split(copies), f"L{L}")
+        for line in ("k = k1", "i += 1", "if pace is not None:", "    pace(k)"):
+            prog.emit(0, line)
+        self._compile(prog)
 
 
 def make_algorithm(name: str, system, plans: dict, bus, *, slow_outputs: str = "end") -> Algorithm:
