@@ -28,9 +28,12 @@ error message.  ``order`` is the order in which components step (and are initial
   gives ecos's variant: a slow component's outputs are read right after it steps and every
   connection transfers every tick.
 
-The loops bind everything they touch to locals once per chunk, so each stepping component costs
-one ``fmi2SetReal`` (if it has connected inputs), one ``fmi2DoStep`` and one ``fmi2GetReal``, plus
-one element copy per incoming connection; every returned status is checked.
+Each algorithm writes its step function out for the system it runs and compiles it once
+(:class:`_Program`; ``algorithm.source`` shows it): per component, in order, the element copies of
+its incoming connections with literal bus indices, one ``fmi2SetReal`` (if it has connected
+inputs), one ``fmi2DoStep`` and one ``fmi2GetReal``, every returned status checked, a test of the
+tick only for a component whose multiple is not 1.  This keeps the master's own cost per macro step
+near the cost of the FMI calls (``benchmarks/master_overhead.py``).
 """
 from __future__ import annotations
 

@@ -144,8 +144,6 @@ class Execution:
                  record_every: int = 1):
         if slow_outputs not in ("end", "start"):
             raise UserError(f"slow_outputs must be 'end' or 'start' (got {slow_outputs!r})")
-        if clock not in CLOCKS:
-            raise UserError(f"clock must be one of {', '.join(CLOCKS)} (got {clock!r})")
         self.slow_outputs = slow_outputs
         if isinstance(record_every, bool) or not isinstance(record_every, (int, np.integer)) or record_every < 1:
             raise UserError(f"the recording interval must be a whole number of steps >= 1 (got {record_every!r})")

@@ -18,6 +18,9 @@ microseconds per macro step for
 
 Ratios are computed from figures measured in the same run.  Each figure is
 the best of ``--repeat`` runs (timing noise on a shared machine is one-sided).
+``--cpu`` times with the process's CPU time instead of the wall clock: on a
+machine shared with other work it is not inflated by the time the process
+waits for a core (libcosim's figure then counts its worker threads too).
 """
 from __future__ import annotations
 
@@ -47,6 +50,9 @@ def make_loop(folder: Path, n: int) -> Path:
     return write_loop(folder / f"chain{n}", f"chain{n}", comps, conns, stop=1000.0, step=0.001)
 
 
+CLOCK = time.perf_counter
+
+
 def bench_master(ssp: Path, algorithm: str, steps: int) -> float:
     from aicosim.loading import load_system
     from aicosim.stepping import Execution
@@ -54,9 +60,9 @@ def bench_master(ssp: Path, algorithm: str, steps: int) -> float:
     with load_system(ssp) as system, Execution(system, algorithm=algorithm) as ex:
         ex.initialize()
         ex.advance(200)
-        t = time.perf_counter()
+        t = CLOCK()
         ex.advance(steps)
-        return (time.perf_counter() - t) / steps * 1e6
+        return (CLOCK() - t) / steps * 1e6
 
 
 def bench_floor(ssp: Path, steps: int) -> float:
@@ -74,11 +80,11 @@ def bench_floor(ssp: Path, steps: int) -> float:
             calls.append((p.inst.raw_do_step, (comp, 1.0, ex.h, 1)))
             if p.n_out:
                 calls.append((p.inst.raw_get_real, (comp, p.out_vr, p.n_out, p.out_ptr)))
-        t = time.perf_counter()
+        t = CLOCK()
         for _ in range(steps):
             for f, a in calls:
                 f(*a)
-        return (time.perf_counter() - t) / steps * 1e6
+        return (CLOCK() - t) / steps * 1e6
 
 
 def bench_python(n: int, steps: int) -> float:
@@ -91,7 +97,7 @@ def bench_python(n: int, steps: int) -> float:
     for s in slaves:
         s.exit_initialization_mode()
     # value references: gain u=1, y=2; integrator u=1, x=2
-    t0 = time.perf_counter()
+    t0 = CLOCK()
     x = integ.get_real([2])
     for _ in range(steps):
         v = x
@@ -102,7 +108,7 @@ def bench_python(n: int, steps: int) -> float:
         integ.set_real([1], v)
         integ.do_step(1.0, 0.001)
         x = integ.get_real([2])
-    return (time.perf_counter() - t0) / steps * 1e6
+    return (CLOCK() - t0) / steps * 1e6
 
 
 def bench_libcosim(ssp: Path, steps: int) -> float:
@@ -112,9 +118,9 @@ def bench_libcosim(ssp: Path, steps: int) -> float:
     log_output_level(CosimLogLevel.WARNING)
     ex = CosimExecution.from_ssp_file(str(ssp), step_size=1_000_000)
     ex.step(100)
-    t = time.perf_counter()
+    t = CLOCK()
     ex.step(steps)
-    return (time.perf_counter() - t) / steps * 1e6
+    return (CLOCK() - t) / steps * 1e6
 
 
 def main() -> None:
@@ -122,7 +128,10 @@ def main() -> None:
     ap.add_argument("--steps", type=int, default=20000)
     ap.add_argument("--repeat", type=int, default=3)
     ap.add_argument("--sizes", default="2,4,8")
+    ap.add_argument("--cpu", action="store_true", help="time with process CPU time (a shared machine)")
     args = ap.parse_args()
+    global CLOCK
+    CLOCK = time.process_time if args.cpu else time.perf_counter
     from aicosim.building import build
 
     with tempfile.TemporaryDirectory() as tmp:
@@ -143,7 +152,8 @@ def main() -> None:
             py = best(lambda: bench_python(n, args.steps))
             lc = best(lambda: bench_libcosim(ssp, max(2000, args.steps // 5)))
             rows.append((n, gs, jac, floor, py, lc))
-    print(f"master overhead, us per macro step ({args.steps} steps, best of {args.repeat})")
+    print(f"master overhead, us per macro step ({args.steps} steps, best of {args.repeat}, "
+          f"{'CPU' if args.cpu else 'wall'} time)")
     print(f"{'FMUs':>4} {'GS':>8} {'Jacobi':>8} {'floor':>8} {'python':>8} {'libcosim':>9}"
           f" {'GS/floor':>9} {'J/floor':>8} {'lc/GS':>7} {'lc/J':>7}")
     for n, gs, jac, floor, py, lc in rows:
