@@ -99,6 +99,28 @@ class _Program:
         self.ref(p.out_vr, f"out_vr_{j}")
         self.ref(p.out_ptr, f"out_ptr_{j}")
 
+    def when(self, tick: str, m: int) -> int:
+        """Emit a test that ``tick`` is a multiple of ``m`` (none for 1); returns the depth of the body."""
+        if m == 1:
+            return 0
+        self.emit(0, f"if {tick} % {m} == 0:")
+        return 1
+
+    def set_and_step(self, j: int, p, fresh=((), ())) -> int:
+        """Component ``j``: at its ticks, the copies ``fresh`` into it, set its inputs, step it."""
+        self.component(j, p)
+        self.emit(0, f"# {p.name}")
+        depth = self.when("k", p.m)
+        self.copies(depth, *fresh, str(j))
+        if p.n_in:
+            self.call(depth, j, p, "fmi2SetReal", f"in_vr_{j}, {p.n_in}, in_ptr_{j}")
+        self.call(depth, j, p, "fmi2DoStep", f"t, h_{p.m}[i], 1")
+        return depth
+
+    def get(self, depth: int, j: int, p) -> None:
+        if p.n_out:
+            self.call(depth, j, p, "fmi2GetReal", f"out_vr_{j}, {p.n_out}, out_ptr_{j}")
+
     def compile(self, multiples, name: str):
         objects = dict(self.objects, StepFailed=StepFailed)
         head = [f"def _make(bus, {', '.join(n for n in objects if n != 'bus')}):",
@@ -152,27 +174,12 @@ class GaussSeidel(Algorithm):
         prog = _Program()
         # state outputs are read as their values at t by every component of the step: copied first
         for m, latched in sorted(by_m.items()):
-            depth = 0
-            if m > 1 and latched:
-                prog.emit(0, f"if k % {m} == 0:")
-                depth = 1
-            prog.copies(depth, *_split(latched), f"latch{m}")
+            if latched:
+                prog.copies(prog.when("k", m), *_split(latched), f"latch{m}")
         # then each component in order: its fresh inputs (from feedthrough outputs, already
         # computed this step), set, step, get
         for j, name in enumerate(self.order):
-            p = plans[name]
-            prog.component(j, p)
-            prog.emit(0, f"# {name}")
-            depth = 0
-            if p.m > 1:
-                prog.emit(0, f"if k % {p.m} == 0:")
-                depth = 1
-            prog.copies(depth, *fresh[name], str(j))
-            if p.n_in:
-                prog.call(depth, j, p, "fmi2SetReal", f"in_vr_{j}, {p.n_in}, in_ptr_{j}")
-            prog.call(depth, j, p, "fmi2DoStep", f"t, h_{p.m}[i], 1")
-            if p.n_out:
-                prog.call(depth, j, p, "fmi2GetReal", f"out_vr_{j}, {p.n_out}, out_ptr_{j}")
+            prog.get(prog.set_and_step(j, plans[name], fresh[name]), j, plans[name])
         for line in ("k += 1", "i += 1", "sample(k)", "if pace is not None:", "    pace(k)"):
             prog.emit(0, line)
         self._compile(prog)
@@ -192,16 +199,7 @@ class Jacobi(Algorithm):
         prog = _Program()
         # every component steps with the inputs transferred at the end of the previous step
         for j, name in enumerate(self.order):
-            p = plans[name]
-            prog.component(j, p)
-            prog.emit(0, f"# {name}")
-            depth = 0
-            if p.m > 1:
-                prog.emit(0, f"if k % {p.m} == 0:")
-                depth = 1
-            if p.n_in:
-                prog.call(depth, j, p, "fmi2SetReal", f"in_vr_{j}, {p.n_in}, in_ptr_{j}")
-            prog.call(depth, j, p, "fmi2DoStep", f"t, h_{p.m}[i], 1")
+            prog.set_and_step(j, plans[name])
         prog.emit(0, "k1 = k + 1")
         # slow_outputs="end" (libcosim): a component with multiple m publishes its outputs when
         # its interval ends; "start" (ecos): right after it steps, every connection every tick.
@@ -209,19 +207,11 @@ class Jacobi(Algorithm):
         for j, name in enumerate(self.order):
             p = plans[name]
             if p.n_out:
-                depth = 0
-                if p.m > 1:
-                    prog.emit(0, f"if {read_at} % {p.m} == 0:")
-                    depth = 1
-                prog.call(depth, j, p, "fmi2GetReal", f"out_vr_{j}, {p.n_out}, out_ptr_{j}")
+                prog.get(prog.when(read_at, p.m), j, p)
         # record before transferring: a recorded input is the value used in the step just taken
         prog.emit(0, "sample(k1)")
         for L, copies in sorted(by_l.items()):
-            depth = 0
-            if L > 1:
-                prog.emit(0, f"if k1 % {L} == 0:")
-                depth = 1
-            prog.copies(depth, *_split(copies), f"L{L}")
+            prog.copies(prog.when("k1", L), *_split(copies), f"L{L}")
         for line in ("k = k1", "i += 1", "if pace is not None:", "    pace(k)"):
             prog.emit(0, line)
         self._compile(prog)
