@@ -6,12 +6,13 @@ owns the instances, the value bus, the clock and the run) and from the observers
 built from the per-component plans of the execution (bus positions of each component's inputs and
 outputs, the connections into it) and has one method the execution calls per chunk of ticks::
 
-    algorithm.step(k, stop, ts, hcs, sample, pace)
+    algorithm.step(k, stop, ts, hcs, rows, pace)
 
 which steps ticks ``k .. stop-1``: ``ts[i]`` is the time of tick ``k + i`` and ``hcs[m][i]`` the
 step size there of a component with step multiple ``m`` (both from :class:`aicosim.clock.Clock`);
-``sample(k1)`` is called after every macro step (the recorder), ``pace(k1)`` too when not None
-(real-time pacing).  A failed FMI call raises :class:`StepFailed`; the execution turns it into the
+``rows[i]`` receives a copy of the bus after the macro step that ends at tick ``k + i + 1`` (the
+recorder's chunk, :meth:`aicosim.observing.Recorder.rows_for`); ``pace(k1)`` is called after
+every macro step when not None (real-time pacing).  A failed FMI call raises :class:`StepFailed`; the execution turns it into the
 error message.  ``order`` is the order in which components step (and are initialised).
 
 * :class:`GaussSeidel` (default): components step in the order of :mod:`aicosim.ordering`.  Every
@@ -38,6 +39,8 @@ near the cost of the FMI calls (``benchmarks/master_overhead.py``).
 from __future__ import annotations
 
 import math
+
+import numpy as np
 
 from aicosim.ordering import feedthrough_outputs, gauss_seidel_order, is_state_connection
 
@@ -124,7 +127,7 @@ class _Program:
     def compile(self, multiples, name: str):
         objects = dict(self.objects, StepFailed=StepFailed)
         head = [f"def _make(bus, {', '.join(n for n in objects if n != 'bus')}):",
-                "    def step(k, stop, ts, hcs, sample, pace=None):",
+                "    def step(k, stop, ts, hcs, rows, pace=None):",
                 *[f"        h_{m} = hcs[{m}]" for m in sorted(multiples)],
                 "        i = 0",
                 "        while k < stop:",
@@ -146,13 +149,15 @@ class Algorithm:
 
     def __init__(self, system, plans: dict, bus, *, slow_outputs: str = "end"):
         self.system, self.plans, self.bus, self.slow_outputs = system, plans, bus, slow_outputs
+        self.values = np.frombuffer(bus, dtype=np.float64)     # the bus as the recorder copies it
         self.order = [c.name for c in system.components]
 
-    def step(self, k: int, stop: int, ts: list, hcs: dict, sample, pace=None) -> None:
+    def step(self, k: int, stop: int, ts: list, hcs: dict, rows, pace=None) -> None:
         raise NotImplementedError
 
     def _compile(self, program: _Program) -> None:
         program.objects["bus"] = self.bus
+        program.objects["values"] = self.values
         self.step = program.compile({p.m for p in self.plans.values()} | {1}, self.name)
         self.source = program.source
 
@@ -180,7 +185,7 @@ class GaussSeidel(Algorithm):
         # computed this step), set, step, get
         for j, name in enumerate(self.order):
             prog.get(prog.set_and_step(j, plans[name], fresh[name]), j, plans[name])
-        for line in ("k += 1", "i += 1", "sample(k)", "if pace is not None:", "    pace(k)"):
+        for line in ("rows[i][...] = values", "k += 1", "i += 1", "if pace is not None:", "    pace(k)"):
             prog.emit(0, line)
         self._compile(prog)
 
@@ -209,7 +214,7 @@ class Jacobi(Algorithm):
             if p.n_out:
                 prog.get(prog.when(read_at, p.m), j, p)
         # record before transferring: a recorded input is the value used in the step just taken
-        prog.emit(0, "sample(k1)")
+        prog.emit(0, "rows[i][...] = values")
         for L, copies in sorted(by_l.items()):
             prog.copies(prog.when("k1", L), *_split(copies), f"L{L}")
         for line in ("k = k1", "i += 1", "if pace is not None:", "    pace(k)"):

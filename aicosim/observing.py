@@ -107,6 +107,17 @@ class Recorder:
         self._ticks[i] = tick
         self.fill = i + 1
 
+    def rows_for(self, n: int) -> list:
+        """Views of the next ``n`` rows of the chunk, for an algorithm to copy the bus into after
+        each of its next ``n`` steps; :meth:`taken` then counts the rows it filled."""
+        return self._rows[self.fill:self.fill + n]
+
+    def taken(self, first_tick: int, n: int) -> None:
+        """The first ``n`` rows given by :meth:`rows_for` hold the bus at ticks ``first_tick, ...``."""
+        i = self.fill
+        self._ticks[i:i + n] = range(first_tick, first_tick + n)
+        self.fill = i + n
+
     def flush(self) -> tuple[int, int] | None:
         """Move the chunk into the results.
 

@@ -388,11 +388,14 @@ class Execution:
         while self.tick < end:
             stop = min(end, self.tick + CHUNK)   # the recorder checks and keeps a chunk at a time
             ts, hcs = chunk(self.tick, stop, multiples)
+            k = self.tick
             try:
-                step(self.tick, stop, ts, hcs, rec.sample, pace)
+                step(k, stop, ts, hcs, rec.rows_for(stop - k), pace)
             except StepFailed as e:
+                rec.taken(k + 1, e.tick - k)          # the steps before the failed one are recorded
                 self.tick = e.tick
                 self._fail_call(e.plan, e.function, e.time, e.status)
+            rec.taken(k + 1, stop - k)
             self.tick = stop
             if pace is not None:
                 self.real_time.wall = _time.perf_counter() - self._rt_origin
