@@ -11,8 +11,8 @@ The master has four parts (libcosim separates the same ones):
   ``nanoseconds``, ``float``, ``accumulate``);
 * the **algorithm** (:mod:`aicosim.algorithms`: :class:`~aicosim.algorithms.GaussSeidel`,
   :class:`~aicosim.algorithms.Jacobi`): who steps when and when values move along connections;
-* the **observers** (:mod:`aicosim.observing`): the :class:`~aicosim.observing.Recorder` samples
-  the bus after every macro step and finds NaN/Inf, a :class:`~aicosim.observing.CsvStream`
+* the **observers** (:mod:`aicosim.observing`): the :class:`~aicosim.observing.Recorder` keeps
+  the bus as it is after every macro step and finds NaN/Inf, a :class:`~aicosim.observing.CsvStream`
   writes the rows as they come.
 
 :func:`run` is the one entry point that runs a loaded system to its end (streaming, progress,
