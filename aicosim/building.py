@@ -23,8 +23,11 @@ What the build guarantees:
   and any extra facade packages, such as the tests').
 * **Self-contained.**  Each FMU's ``resources/`` holds exactly the project
   modules its facade imports, found by following the import statements
-  (``ast``) through the project packages, plus pythonfmu's runtime; the host
-  needs Python with numpy (and scipy where a module uses it).  The entry
+  (``ast``) through the project packages, plus pythonfmu's runtime; what the
+  host's Python needs (numpy, scipy where the facade's code reaches it) is found
+  from those files and stated in the FMU and checked first by its entry module
+  (:mod:`aicosim.requirements`).  Its Linux binary is a small C shim that finds
+  Python by itself in front of pythonfmu's library (:mod:`aicosim.native`).  The entry
   script appends the FMU's own package folders to the ``__path__`` of any
   project package already imported in the process, so FMUs that bundle
   different subsets of the same packages can share one interpreter.
@@ -282,6 +285,12 @@ def entry_script(facade: Facade, packages: list[str]) -> str:
     )
 
 
+def _after_docstring(script: str, code: str) -> str:
+    """Insert ``code`` right after the entry script's module docstring."""
+    end = script.index('"""\n', 3) + 4
+    return script[:end] + code + script[end:]
+
+
 def _hash(parts: list[bytes]) -> str:
     h = hashlib.sha256()
     for p in parts:
@@ -315,21 +324,29 @@ def _build_lock(out: Path):
 
 
 def build_fmu(facade: Facade, packages: dict[str, Path], out: Path, force: bool = False,
-              announce=None) -> tuple[Path, bool]:
+              announce=None, shim: "native.Shim | None" = None) -> tuple[Path, bool]:
     """Build one FMU; returns (path, rebuilt).  ``announce(path)`` is called before a (re)build."""
     import pythonfmu
     from pythonfmu import FmuBuilder
+
+    from aicosim import native, requirements
 
     files = import_closure(facade.file, packages)
     names = {f: _module_name(f, packages) for f in files}
     # every package the FMU bundles (its entry script extends their __path__ in a shared process)
     used_pkgs = sorted({n if f.name == "__init__.py" else n.rpartition(".")[0] for f, n in names.items()} - {""})
-    script = entry_script(facade, used_pkgs)
+    # what the FMU needs from its host's Python, stated in the FMU and checked first at instantiation
+    needs = requirements.needs_for(requirements.third_party_imports(
+        facade.module, facade.name, {names[f]: (f, f.name == "__init__.py") for f in files},
+        set(packages)))
+    script = _after_docstring(entry_script(facade, used_pkgs), needs.check_code(facade.name))
+    shim = native.compile_shim(out) if shim is None else shim
     # inside the FMU every module sits at the path of its dotted name (aicosim/plants/signals.py)
     rels = [str(Path(*names[f].split("."), "__init__.py") if f.name == "__init__.py"
                 else Path(*names[f].split(".")).with_suffix(".py")) for f in files]
     tops = sorted({n.split(".")[0] for n in names.values()})
-    digest = _hash([BUILD_FORMAT.encode(), pythonfmu.__version__.encode(), script.encode()]
+    digest = _hash([BUILD_FORMAT.encode(), pythonfmu.__version__.encode(), script.encode(),
+                    shim.key.encode(), native.python_record().encode(), needs.record().encode()]
                    + [r.encode() + b"\0" + f.read_bytes() for r, f in zip(rels, files)])
     target = out / f"{facade.name}.fmu"
     if not force and target.is_file() and fmu_build_hash(target) == digest:
@@ -352,6 +369,10 @@ def build_fmu(facade: Facade, packages: dict[str, Path], out: Path, force: bool 
         with zipfile.ZipFile(built, "a") as zf:
             zf.writestr(MANIFEST, json.dumps({"hash": digest, "facade": f"{facade.module}.{facade.name}",
                                               "sources": rels}, indent=1))
+            zf.writestr("documentation/_main.html",
+                        needs.main_html(facade.name, getattr(facade.cls, "description", "") or ""))
+            zf.writestr("documentation/requirements.txt", needs.requirements_txt(facade.name))
+        native.install_shim(built, facade.name, shim, needs.record())
         tmp_target = target.with_name(f".{target.name}.{os.getpid()}.tmp")
         os.replace(built, tmp_target)
         os.replace(tmp_target, target)
@@ -433,6 +454,7 @@ class BuildReport:
     fmus: dict[str, Path] = field(default_factory=dict)
     ssps: dict[str, Path] = field(default_factory=dict)
     rebuilt: list[str] = field(default_factory=list)
+    notes: list[str] = field(default_factory=list)     # what the user should know (e.g. no C compiler)
 
 
 def build(root: Path | None = None, out: Path | None = None, *, extra_packages: dict[str, Path] | None = None,
@@ -460,6 +482,10 @@ def build(root: Path | None = None, out: Path | None = None, *, extra_packages: 
         facades = discover_facades(packages, facade_pkgs)
         loops = [d for r in ssp_roots for d in loop_dirs(r)]
         names = [f.name for f in facades]
+        from aicosim.native import compile_shim
+        shim = compile_shim(out)
+        if shim.note:
+            report.notes.append(shim.note)
         for d in loops:
             if d.name in names:
                 raise BuildError(f"loop {d} has the same name as an FMU; rename one")
@@ -468,7 +494,7 @@ def build(root: Path | None = None, out: Path | None = None, *, extra_packages: 
                     f"resources/{f.name}.fmu" in ssd_sources(d / "SystemStructure.ssd")
                     for d in loops if d.name in only):
                 continue
-            path, rebuilt = build_fmu(f, packages, out, force, announce)
+            path, rebuilt = build_fmu(f, packages, out, force, announce, shim=shim)
             report.fmus[f.name] = path
             if rebuilt:
                 report.rebuilt.append(path.name)

@@ -1,4 +1,4 @@
-"""The ``aicosim`` command line: build, run, sweep, export, info, validate, list, docs.
+"""The ``aicosim`` command line: build, run, sweep, export, info, validate, list, docs, reproduce.
 
 Exit codes: 0 success; 2 user error (bad option, file, SSD, parameter; also a run
 that cannot fit, refused before it starts); 1 the simulation failed (an FMU error,
@@ -46,6 +46,8 @@ def cmd_build(args) -> int:
     n = len(report.fmus) + len(report.ssps)
     print(f"{len(report.rebuilt)} of {n} artefacts rebuilt "
           f"({len(report.fmus)} FMUs, {len(report.ssps)} SSPs) in {out or build_dir(root)}")
+    for note in report.notes:
+        print(f"note: {note}", file=sys.stderr)
     return 0
 
 
@@ -266,6 +268,8 @@ def _info_fmu(p: Path) -> int:
     print(f"{md.modelName}  (FMI {md.fmiVersion} co-simulation, {md.generationTool})")
     if md.description:
         print(f"  {md.description}")
+    from aicosim.requirements import read_needs
+    print(f"  host needs: {read_needs(p) or 'not stated (not built by this aicosim)'}")
     de = md.defaultExperiment
     if de is not None:
         print(f"  default experiment: start {de.startTime}, stop {de.stopTime}, step {de.stepSize}")
@@ -423,6 +427,25 @@ def cmd_docs(args) -> int:
     return 0
 
 
+# --------------------------------------------------------------- crosscheck
+def cmd_crosscheck(args) -> int:
+    from aicosim.building import build
+    from aicosim.crosscheck import IMPORTERS, crosscheck
+
+    report = build(_root())
+    names = args.names or sorted(report.fmus)
+    unknown = [n for n in names if n not in report.fmus]
+    if unknown:
+        raise UserError(f"no FMU named {', '.join(unknown)}; the FMUs are: {', '.join(sorted(report.fmus))}")
+    importers = args.importers.split(",") if args.importers else list(IMPORTERS)
+    verdicts = crosscheck(Path(args.output), {n: report.fmus[n] for n in names}, report.fmus["SineSource"],
+                          importers=importers)
+    failed = sorted(f"{m} ({i})" for (i, m), ok in verdicts.items() if not ok)
+    print(f"{len(verdicts) - len(failed)} of {len(verdicts)} importer results passed; tree in {args.output}"
+          + (f"; failed: {', '.join(failed)}" if failed else ""))
+    return 1 if failed else 0
+
+
 # -------------------------------------------------------------------- sweep
 def cmd_sweep(args) -> int:
     from aicosim.loading import load_system
@@ -472,6 +495,35 @@ def cmd_sweep(args) -> int:
     if args.plot:
         plot_sweep(spec, table, Path(args.plot), title=f"{system.name}: sweep", raw=raw)
         say(f"plot {args.plot}")
+    return 0
+
+
+# ---------------------------------------------------------------- reproduce
+def cmd_reproduce(args) -> int:
+    """Regenerate (or with --check compare) the marked numbers of docs/reproduction.md."""
+    from aicosim.reproducing import reproduce
+
+    root = _root()
+    doc = Path(args.doc) if args.doc else root / "docs" / "reproduction.md"
+    if not doc.is_file():
+        raise UserError(f"reproduce: {doc} does not exist")
+    out = reproduce(doc, args.names, check=args.check, fast=args.fast, workers=args.workers,
+                    figures=root / "docs" / "figures", progress=not args.quiet)
+    for p in out.problems:
+        print(f"aicosim: {p}", file=sys.stderr)
+    for f in out.failures:
+        print(f"aicosim: {f}", file=sys.stderr)
+    for c in out.changes:
+        print(f"updated {c}")
+    for paper, w in sorted(out.walls.items()):
+        print(f"{paper}: {w:.1f} s of experiment wall time")
+    if args.check and not args.quiet and out.unconverted:
+        print(f"{len(out.unconverted)} table rows are not converted yet (numbers without markers):")
+        for r in out.unconverted:
+            print(f"  line {r.line}: {r.section}, {r.label}")
+    if out.problems or out.failures:
+        return 1
+    print("check passed" if args.check else f"{doc}: {len(out.changes)} values changed")
     return 0
 
 
@@ -582,6 +634,24 @@ def _parser() -> argparse.ArgumentParser:
     dc = sub.add_parser("docs", help="regenerate the FMU list in docs/using-the-fmus.md from the FMUs")
     dc.add_argument("--check", action="store_true", help="only check that the document is up to date")
     dc.set_defaults(func=cmd_docs)
+
+    rp = sub.add_parser("reproduce", help="rerun the experiments behind docs/reproduction.md and fill in its numbers")
+    rp.add_argument("names", nargs="*", metavar="PAPER", help="papers (lnt, ...) or experiments (lnt.open_loop); "
+                    "default: all")
+    rp.add_argument("--check", action="store_true", help="rewrite nothing; fail naming the row when a committed "
+                    "number differs from the regenerated one beyond its printed precision")
+    rp.add_argument("--fast", action="store_true", help="only the fast experiments (the CI subset)")
+    rp.add_argument("--workers", type=int, help="parallel worker processes (default: one per core; 1: in-process)")
+    rp.add_argument("--doc", help="the document (default: docs/reproduction.md of the project)")
+    rp.add_argument("-q", "--quiet", action="store_true")
+    rp.set_defaults(func=cmd_reproduce)
+
+    xc = sub.add_parser("crosscheck", help="write an FMI cross-check vendor tree: every FMU, its reference, "
+                                           "and fmpy's, libcosim's and ecos's results")
+    xc.add_argument("-o", "--output", required=True, help="folder of the vendor tree")
+    xc.add_argument("names", nargs="*", help="FMU names (default: every FMU)")
+    xc.add_argument("--importers", help="comma-separated subset of fmpy,libcosim,ecos (default: all)")
+    xc.set_defaults(func=cmd_crosscheck)
 
     lst = sub.add_parser("list", help="the loops that come with aicosim (ssp/), one line each")
     lst.set_defaults(func=cmd_list)
