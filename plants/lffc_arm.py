@@ -37,42 +37,57 @@ import math
 
 import numpy as np
 
-from aicosim.core import Core, ModelError
+from aicosim.core import Core, ModelError, Param
 
 __all__ = ["ArmParameters", "TwoLinkArm", "inverse_kinematics", "forward_kinematics", "WorkspaceError"]
 
 
-class ArmParameters:
-    """Mechanical and motor data (defaults: ``docs/models.md#two-link-arm``)."""
+class ArmParameters(Core):
+    """Mechanical and motor data (defaults: ``docs/models.md#two-link-arm``), by keyword.
 
-    def __init__(self, L1=0.30, L2=0.19, m1=0.131, Lc1=0.15, I1=9.8e-4, m_e=0.05, m2=0.023, Lc2=0.095,
-                 I2=6.8e-5, Jm=(5e-4, 1e-4), F=(0.02, 0.01), Ke=(0.57, 1.9), R=(15.0, 85.0),
-                 k=(0.11, 0.044), k3=(0.022, 0.0088), theta_max=(math.radians(60.0), math.pi)):
-        self.L1, self.L2, self.m1, self.Lc1, self.I1 = float(L1), float(L2), float(m1), float(Lc1), float(I1)
-        self.m_e, self.m2, self.Lc2, self.I2 = float(m_e), float(m2), float(Lc2), float(I2)
-        self.Jm = tuple(float(v) for v in Jm)
-        self.F = tuple(float(v) for v in F)
-        self.Ke = tuple(float(v) for v in Ke)
-        self.R = tuple(float(v) for v in R)
-        self.k = tuple(float(v) for v in k)
-        self.k3 = tuple(float(v) for v in k3)
-        self.theta_max = tuple(float(v) for v in theta_max)
+    Vectors are per joint (link) i = 1, 2 and are kept as tuples of floats; the joint stops
+    are declared in degrees (``theta_max``) and kept in radians as ``theta_stop``.
+    """
+
+    L1 = Param(0.30, "m", "length of the primary link (paper: 0.30)", low=0.0, low_open=True)
+    L2 = Param(0.19, "m", "length of the secondary link (paper: 0.19)", low=0.0, low_open=True)
+    m1 = Param(0.131, "kg", "mass of link 1", low=0.0)
+    Lc1 = Param(0.15, "m", "joint 1 to centre of mass of link 1", low=0.0)
+    I1 = Param(9.8e-4, "kg.m2", "inertia of link 1 about its centre of mass", low=0.0)
+    m_e = Param(0.05, "kg", "elbow motor + potentiometer, point mass at L1", low=0.0)
+    m2 = Param(0.023, "kg", "mass of link 2", low=0.0)
+    Lc2 = Param(0.095, "m", "joint 2 to centre of mass of link 2", low=0.0)
+    I2 = Param(6.8e-5, "kg.m2", "inertia of link 2 about its centre of mass", low=0.0)
+    Jm = Param((5e-4, 1e-4), "kg.m2", "reflected rotor inertia of motor i (output side)", low=0.0)
+    F = Param((0.02, 0.01), "N.m.s/rad", "viscous friction of joint i", low=0.0)
+    Ke = Param((0.57, 1.9), "V.s/rad", "motor constant of motor i, output side (Kt = Ke)", low=0.0, low_open=True)
+    R = Param((15.0, 85.0), "Ohm", "armature resistance of motor i", low=0.0, low_open=True)
+    k = Param((0.11, 0.044), "N.m/rad", "linear stiffness of the strings on joint i", low=0.0)
+    k3 = Param((0.022, 0.0088), "N.m/rad", "cubic stiffness of the strings on joint i (N m/rad^3)", low=0.0)
+    theta_max = Param((60.0, 180.0), "deg", "joint stop at +-theta_max", low=0.0, low_open=True)
+
+    def __init__(self, **values):
+        super().__init__(**values)
+        for name in ("Jm", "F", "Ke", "R", "k", "k3", "theta_max"):
+            setattr(self, name, tuple(float(v) for v in getattr(self, name)))
+        self.theta_stop = tuple(float(v) for v in np.radians(self.theta_max))
 
 
 class TwoLinkArm(Core):
     """State ``[th1, th2, w1, w2]``; ``step(v, h, load)`` integrates over ``h`` with ``v`` held."""
 
-    def __init__(self, par: ArmParameters, substeps: int = 10, x0=(0.0, 0.0, 0.0, 0.0)):
-        super().__init__()
-        self.p = par
-        self.substeps = int(substeps)
-        self.x = [float(v) for v in x0]
-        pr = par
+    substeps = Param(10, "1", "RK4 substeps per communication step", low=1, high=10000)
+    x0 = Param((0.0, 0.0, 0.0, 0.0), "1", "initial state: joint angles theta_1, theta_2 (rad), velocities (rad/s)")
+
+    def __init__(self, *, par: ArmParameters | None = None, **values):
+        super().__init__(**values)
+        self.p = pr = ArmParameters() if par is None else par
+        self.x = [float(v) for v in self.x0]
         # constant parts of the inertia matrix
         self._a = pr.m1 * pr.Lc1 ** 2 + pr.I1 + pr.m_e * pr.L1 ** 2 + pr.m2 * (pr.L1 ** 2 + pr.Lc2 ** 2) + pr.I2
         self._b = pr.m2 * pr.L1 * pr.Lc2
         self._d = pr.m2 * pr.Lc2 ** 2 + pr.I2
-        self._limits = tuple(t for t in pr.theta_max)
+        self._limits = pr.theta_stop
         self.current = [0.0, 0.0]
 
     def inertia(self, th2: float) -> np.ndarray:
@@ -84,21 +99,27 @@ class TwoLinkArm(Core):
 
     def rhs(self, x, v, load: float):
         """Time derivative of the state ``[th1, th2, w1, w2]`` (plain floats, for speed)."""
-        p = self.p
+        try:
+            a, b, d, Jm0, Jm1, Ke0, Ke1, R0, R1, F0, F1, k0, k1, k30, k31 = self._rhs_constants
+        except AttributeError:              # the parameters as plain floats, gathered once
+            p = self.p
+            self._rhs_constants = (self._a, self._b, self._d, p.Jm[0], p.Jm[1], p.Ke[0], p.Ke[1], p.R[0],
+                                   p.R[1], p.F[0], p.F[1], p.k[0], p.k[1], p.k3[0], p.k3[1])
+            return self.rhs(x, v, load)
         th1, th2, w1, w2 = x
         c, s = math.cos(th2), math.sin(th2)
-        m11 = self._a + 2.0 * self._b * c + p.Jm[0]
-        m12 = self._d + self._b * c
-        m22 = self._d + p.Jm[1]
-        h = self._b * s
+        m11 = a + 2.0 * b * c + Jm0
+        m12 = d + b * c
+        m22 = d + Jm1
+        h = b * s
         # motor torques (output side)
-        t1 = p.Ke[0] * (v[0] - p.Ke[0] * w1) / p.R[0]
-        t2 = p.Ke[1] * (v[1] - p.Ke[1] * w2) / p.R[1]
+        t1 = Ke0 * (v[0] - Ke0 * w1) / R0
+        t2 = Ke1 * (v[1] - Ke1 * w2) / R1
         # Coriolis/centrifugal C th', friction, springs
         c1 = -h * w2 * w1 - h * (w1 + w2) * w2
         c2 = h * w1 * w1
-        b1 = t1 - c1 - p.F[0] * w1 - load * (p.k[0] * th1 + p.k3[0] * th1 ** 3)
-        b2 = t2 - c2 - p.F[1] * w2 - load * (p.k[1] * th2 + p.k3[1] * th2 ** 3)
+        b1 = t1 - c1 - F0 * w1 - load * (k0 * th1 + k30 * th1 ** 3)
+        b2 = t2 - c2 - F1 * w2 - load * (k1 * th2 + k31 * th2 ** 3)
         det = m11 * m22 - m12 * m12
         a1 = (m22 * b1 - m12 * b2) / det
         a2 = (m11 * b2 - m12 * b1) / det
@@ -127,13 +148,17 @@ class TwoLinkArm(Core):
         dt = h / self.substeps
         half = 0.5 * dt
         f = self.rhs
-        for _ in range(self.substeps):
-            k1 = f(x, v, load)
-            k2 = f([x[i] + half * k1[i] for i in range(4)], v, load)
-            k3 = f([x[i] + half * k2[i] for i in range(4)], v, load)
-            k4 = f([x[i] + dt * k3[i] for i in range(4)], v, load)
-            x = [x[i] + (dt / 6.0) * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]) for i in range(4)]
-            x = self._stop(x)
+        sixth = dt / 6.0
+        for _ in range(self.substeps):      # classical RK4, written out per state (plain floats)
+            x0, x1, x2, x3 = x
+            a0, a1, a2, a3 = f(x, v, load)
+            b0, b1, b2, b3 = f([x0 + half * a0, x1 + half * a1, x2 + half * a2, x3 + half * a3], v, load)
+            c0, c1, c2, c3 = f([x0 + half * b0, x1 + half * b1, x2 + half * b2, x3 + half * b3], v, load)
+            d0, d1, d2, d3 = f([x0 + dt * c0, x1 + dt * c1, x2 + dt * c2, x3 + dt * c3], v, load)
+            x = self._stop([x0 + sixth * (a0 + 2.0 * b0 + 2.0 * c0 + d0),
+                            x1 + sixth * (a1 + 2.0 * b1 + 2.0 * c1 + d1),
+                            x2 + sixth * (a2 + 2.0 * b2 + 2.0 * c2 + d2),
+                            x3 + sixth * (a3 + 2.0 * b3 + 2.0 * c3 + d3)])
         if not all(math.isfinite(a) for a in x):
             raise ModelError(f"two-link arm state became non-finite: {x}")
         self.x = x
