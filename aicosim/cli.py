@@ -430,10 +430,10 @@ def cmd_docs(args) -> int:
 # --------------------------------------------------------------- crosscheck
 def cmd_crosscheck(args) -> int:
     from aicosim.building import build
-    from aicosim.crosscheck import IMPORTERS, crosscheck
+    from aicosim.crosscheck import IMPORTERS, NOT_CROSSCHECKED, crosscheck
 
     report = build(_root())
-    names = args.names or sorted(report.fmus)
+    names = args.names or sorted(n for n in report.fmus if n not in NOT_CROSSCHECKED)
     unknown = [n for n in names if n not in report.fmus]
     if unknown:
         raise UserError(f"no FMU named {', '.join(unknown)}; the FMUs are: {', '.join(sorted(report.fmus))}")

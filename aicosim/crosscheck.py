@@ -63,6 +63,15 @@ class Case:
     amplitude: float = AMPLITUDE
 
 
+#: FMUs left out of the default tree, and why
+NOT_CROSSCHECKED = {
+    "LinearTransform": "not a model but the connection transformation of exported loops; its output is "
+                       "evaluated when read, so an importer that reads outputs after setting the next "
+                       "inputs (the ecos command-line tool) sees it one sample early; the export tests "
+                       "check it where it is used",
+}
+
+
 def _version() -> str:
     from aicosim import __version__
 

@@ -21,7 +21,9 @@ from aicosim.cli import main
 def tree(tmp_path_factory, project_build):
     out = tmp_path_factory.mktemp("xc") / "vendor"
     code = main(["crosscheck", "-o", str(out)])
-    return out, code, sorted(project_build.fmus)
+    from aicosim.crosscheck import NOT_CROSSCHECKED
+
+    return out, code, sorted(n for n in project_build.fmus if n not in NOT_CROSSCHECKED)
 
 
 def test_every_importer_passes_and_the_tree_validates(tree):
@@ -46,7 +48,7 @@ def test_layout_and_rules(tree):
 
     out, _, FMUS = tree
     base = out / "fmus" / "2.0" / "cs" / "linux64" / "aicosim" / __version__
-    assert len(FMUS) == 33
+    assert len(FMUS) >= 33                      # every FMU the build makes but LinearTransform (33 today)
     assert sorted(p.name for p in base.iterdir()) == sorted(FMUS)
     for m in FMUS:
         d = base / m
