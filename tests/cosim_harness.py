@@ -472,8 +472,8 @@ class Importers:
         self._r, w = os.pipe()
         env = dict(os.environ)
         here = str(Path(__file__).resolve().parent)
-        env["PYTHONPATH"] = os.pathsep.join([here, str(Path(here).parent)] + [env["PYTHONPATH"]] * bool(
-            env.get("PYTHONPATH")))
+        env["PYTHONPATH"] = os.pathsep.join([here, str(Path(here).parent)]
+                                            + ([env["PYTHONPATH"]] if env.get("PYTHONPATH") else []))
         self._proc = subprocess.Popen(
             [sys.executable, "-c", f"import cosim_harness; cosim_harness._worker({w})"],
             stdin=subprocess.PIPE, stdout=2, pass_fds=(w,), env=env, text=True)
