@@ -18,22 +18,8 @@ from aicosim.errors import SimulationError, UserError
 from aicosim.ssdwrite import Comp, write_loop
 from aicosim.stepping import simulate
 from aicosim.controllers.imc import NLMSInverse, RobustRLS
-from test_imc_core import ls_tracking_floor
-
-TRUE = np.array([0.5, 0.1, 1.0, 1.2])      # (a1, a2, b0, b1) of eqs. (8)-(9)
-A_TRUE, B_TRUE = np.array([1.0, 0.5, 0.1]), np.array([1.0, 1.2])
-
-
-def estimates(r):
-    return np.column_stack([r[f"imc.{k}"] for k in ("a[1]", "a[2]", "b[1]", "b[2]")])
-
-
-def taps(r, p):
-    return np.column_stack([r[f"imc.q[{i}]"] for i in range(1, p + 2)])
-
-
-def rms(x):
-    return float(np.sqrt(np.mean(np.square(x))))
+from aicosim.experiments.imc import (A_TRUE, TRUE, estimates, hold_end_errors, ls_tracking_floor,
+                                     rms, taps)
 
 
 # ------------------------------------------------------------------ open loop: RLS alone, NLMS alone
@@ -187,13 +173,6 @@ LAB = {
 @pytest.fixture(scope="module")
 def lab(project_build):
     return {name: simulate(project_build.ssps[name]) for name in LAB}
-
-
-def hold_end_errors(r, out, hold):
-    """Mean |r - y| over the last quarter of every set-point hold."""
-    t = r["time"]
-    ends = np.arange(hold, t[-1] + 1e-9, hold)
-    return np.array([np.mean(np.abs(r["ref.y"] - r[out])[(t > e - 0.25 * hold) & (t <= e)]) for e in ends])
 
 
 @pytest.mark.parametrize("loop", list(LAB))

@@ -20,6 +20,7 @@ from scipy.signal import butter, cont2discrete, lfilter
 
 from aicosim.controllers.imc import (AdaptiveIMC, DisturbanceFilter, RobustRLS, closed_loop_polynomial,
                              condition7_margin, max_root_modulus, random_initial_estimates)
+from aicosim.experiments.imc import ls_tracking_floor
 from aicosim.plants.imc_plants import (ARMAPlant, CrouzetDCMotor, DelayedHold, HeatingProcess, PumpFlow, Setpoints,
                                pt326_discrete)
 
@@ -138,17 +139,6 @@ def test_condition7_margin_against_a_dense_grid():
 
     dense = np.min(np.abs(ev(A) * ev(Ah)) - np.abs(ev(Q) * (ev(Ah) * ev(B) - ev(A) * ev(Bh))))
     assert condition7_margin(A, B, 1, Ah, Bh, Q) == pytest.approx(dense, abs=2e-4)
-
-
-def ls_tracking_floor(r: np.ndarray, p: int, L: int, A=A_TRUE, B=B_TRUE, d: int = 1, start: int = 200) -> float:
-    """min over FIR Q of order p of rms(r(k-L) - P Q r) / rms(r), P = z^-d B/A (numpy least squares)."""
-    x = lfilter(np.r_[np.zeros(d), B], A, r)
-    N = r.size
-    X = np.column_stack([np.r_[np.zeros(i), x[:N - i]] for i in range(p + 1)])
-    t = np.r_[np.zeros(L), r[:N - L]]
-    q, *_ = np.linalg.lstsq(X[start:], t[start:], rcond=None)
-    e = t[start:] - X[start:] @ q
-    return float(np.sqrt(np.mean(e ** 2)) / np.sqrt(np.mean(r[start:] ** 2)))
 
 
 @pytest.mark.parametrize("L", [1, 4, 8])
