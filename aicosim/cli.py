@@ -507,8 +507,10 @@ def cmd_reproduce(args) -> int:
     doc = Path(args.doc) if args.doc else root / "docs" / "reproduction.md"
     if not doc.is_file():
         raise UserError(f"reproduce: {doc} does not exist")
+    # figures go beside the document (docs/figures for the project's; COPY's folder/figures for --doc COPY)
+    figures = Path(args.figures) if args.figures else doc.parent / "figures"
     out = reproduce(doc, args.names, check=args.check, fast=args.fast, workers=args.workers,
-                    figures=root / "docs" / "figures", progress=not args.quiet)
+                    figures=figures, progress=not args.quiet)
     for p in out.problems:
         print(f"aicosim: {p}", file=sys.stderr)
     for f in out.failures:
@@ -643,6 +645,8 @@ def _parser() -> argparse.ArgumentParser:
     rp.add_argument("--fast", action="store_true", help="only the fast experiments (the CI subset)")
     rp.add_argument("--workers", type=int, help="parallel worker processes (default: one per core; 1: in-process)")
     rp.add_argument("--doc", help="the document (default: docs/reproduction.md of the project)")
+    rp.add_argument("--figures", metavar="DIR", help="where the figures are drawn (default: the folder "
+                    "'figures' beside the document, i.e. docs/figures for the project's)")
     rp.add_argument("-q", "--quiet", action="store_true")
     rp.set_defaults(func=cmd_reproduce)
 

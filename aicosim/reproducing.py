@@ -37,7 +37,6 @@ from __future__ import annotations
 import math
 import os
 import re
-import tempfile
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -160,8 +159,11 @@ def run_experiment(name: str, ssps: dict, fmus: dict, figures: str | None) -> di
     import logging
 
     logging.getLogger().setLevel(logging.ERROR)      # the FMUs' guard reports: the numbers are the output
+    from aicosim.safety import private_dir
+
     t0 = time.perf_counter()
-    with tempfile.TemporaryDirectory(prefix="aicosim_reproduce_") as tmp:
+    # a private folder (aicosim_reproduce.<pid>.*): a killed worker's is removed by the next aicosim process
+    with private_dir("reproduce") as tmp:
         ctx = Context({k: Path(v) for k, v in ssps.items()}, {k: Path(v) for k, v in fmus.items()}, Path(tmp),
                       Path(figures) if figures else None)
         started = time.time()
@@ -484,6 +486,11 @@ def reproduce(doc: Path, names: list[str], *, check: bool, fast: bool = False, w
     chosen = select(names, fast)
     if not chosen:
         raise UserError("reproduce: the selection holds no experiment")
+    if figures is not None and not check:
+        try:
+            figures.mkdir(parents=True, exist_ok=True)
+        except OSError as e:
+            raise UserError(f"reproduce: cannot create the figure folder {figures}: {e.strerror}") from None
     results = run_all(chosen, figures=None if check else figures, workers=workers, progress=progress)
     values: dict[str, object] = {}
     for e in chosen:

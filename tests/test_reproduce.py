@@ -161,3 +161,49 @@ def test_reproduce_fills_a_copy_and_keeps_the_prose(tmp_path, capsys, project_bu
 def test_unknown_paper_is_a_user_error(capsys):
     assert main(["reproduce", "--check", "nosuchpaper"]) == 2
     assert "no paper or experiment 'nosuchpaper'" in capsys.readouterr().err
+
+
+def test_doc_copy_draws_its_figures_beside_the_copy_or_into_figures_dir(tmp_path, monkeypatch):
+    """``--doc COPY`` must not redraw docs/figures: figures go to COPY's folder/figures, or ``--figures DIR``."""
+    doc = tmp_path / "reproduction.md"
+    doc.write_text(DOC.read_text())
+    seen = []
+    monkeypatch.setattr(R, "run_all", lambda chosen, figures, **kw: seen.append(figures) or {
+        e.name: {"error": "not run"} for e in chosen})
+    assert main(["reproduce", "lnt.closed_form", "-q", "--doc", str(doc)]) == 1
+    assert main(["reproduce", "lnt.closed_form", "-q", "--doc", str(doc), "--figures", str(tmp_path / "f")]) == 1
+    assert seen == [tmp_path / "figures", tmp_path / "f"]
+    assert (tmp_path / "figures").is_dir() and (tmp_path / "f").is_dir()
+
+
+def test_an_experiment_works_in_a_private_folder_that_the_next_run_cleans_when_killed(tmp_path, monkeypatch):
+    """Experiments get ``aicosim_reproduce.<pid>.*`` (aicosim.safety); a SIGKILLed worker's folder goes next time."""
+    import os
+    import re
+    import signal
+    import subprocess
+    import sys
+    import tempfile
+
+    from aicosim.safety import clean_stale
+
+    monkeypatch.setattr(tempfile, "tempdir", str(tmp_path))
+    seen = {}
+
+    def probe(ctx):
+        seen["tmp"] = ctx.tmp
+        return {"lnt.probe.x": 1.0 if ctx.tmp.is_dir() else 0.0}
+
+    monkeypatch.setitem(R.REGISTRY, "lnt.probe", R.Experiment("lnt.probe", "lnt", probe, {"lnt.probe.x": ".1f"}))
+    assert R.run_experiment("lnt.probe", {}, {}, None)["values"] == {"lnt.probe.x": 1.0}
+    assert re.fullmatch(rf"aicosim_reproduce\.{os.getpid()}\.\w+", seen["tmp"].name)
+    assert seen["tmp"].parent == tmp_path and not seen["tmp"].exists()
+    # a worker killed inside an experiment leaves its folder; the next aicosim process removes it
+    code = ("import os, sys, tempfile; tempfile.tempdir = sys.argv[1]; from aicosim.safety import private_dir; "
+            "d = private_dir('reproduce'); print(d.path, flush=True); os.kill(os.getpid(), 9)")
+    p = subprocess.run([sys.executable, "-c", code, str(tmp_path)], capture_output=True, text=True,
+                       env={**os.environ, "PYTHONPATH": str(ROOT)})
+    assert p.returncode == -signal.SIGKILL
+    left = Path(p.stdout.strip())
+    assert left.is_dir() and left.parent == tmp_path
+    assert clean_stale(tmp_path, force=True) == [left] and not left.exists()
