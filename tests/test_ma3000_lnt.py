@@ -3,17 +3,17 @@
 Three LNT controllers (Sec. 6.4 parameters) track eq. (23) through the MF624 D/A, AMC 30A8C
 amplifiers, the MA3000Arm, potentiometers and the MF624 A/D, with Delta = u - 10 theta_V per
 joint before the D/A.  Runs are shortened to 50 s (the paper's figure spans 500 s:
-``examples/ma3000_figures.py``).  Numbers the paper does not state (steady-state errors) are
+``aicosim reproduce lnt.ma3000``).  Numbers the paper does not state (steady-state errors) are
 ours, measured, with the measured value next to each bound.
 """
 from __future__ import annotations
 
 import math
-import zipfile
 
 import numpy as np
 import pytest
 
+from aicosim.experiments.ma3000 import degrees_reading
 from aicosim.loading import load_system
 from aicosim.stepping import Execution, simulate
 
@@ -124,26 +124,6 @@ def test_coupling_on_against_off_the_decentralised_scheme_copes(runs):
     # the trajectories themselves differ by less than 0.01 deg (measured 0.0092, 0.0061, 0.0015)
     for j in JOINTS:
         assert np.max(np.abs(c[f"arm.angle_{j}"] - d[f"arm.angle_{j}"])) < 0.015
-
-
-def degrees_reading(ssp, folder):
-    """A copy of the loop whose controllers see degrees (A/D reading x deg/V + zero) and eq. (23) as is."""
-    with zipfile.ZipFile(ssp) as z:
-        z.extractall(folder)
-    ssd = folder / "SystemStructure.ssd"
-    s = ssd.read_text()
-    for j, (_bc, _be, ch, cal, zero) in JOINTS.items():
-        old_r = s[s.index(f'<ssd:Connection startElement="ref_{j}"'):]
-        old_r = old_r[:old_r.index("</ssd:Connection>") + len("</ssd:Connection>")]
-        s = s.replace(old_r, f'<ssd:Connection startElement="ref_{j}" startConnector="y" endElement="lnt_{j}" '
-                             'endConnector="r"/>')
-        old_y = (f'<ssd:Connection startElement="daq_ai" startConnector="ai_out[{ch}]" endElement="lnt_{j}" '
-                 'endConnector="y"/>')
-        assert old_y in s
-        s = s.replace(old_y, old_y[:-2] + f'><ssc:LinearTransformation factor="{cal!r}" offset="{zero!r}"/>'
-                                          '</ssd:Connection>')
-    ssd.write_text(s)
-    return folder
 
 
 def test_controllers_fed_in_degrees_diverge_with_this_arm_model(project_build, tmp_path):

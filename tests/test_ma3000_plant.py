@@ -16,6 +16,8 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
+from aicosim.experiments.ma3000 import plant_coupling, step_figures
+from aicosim.experiments.ma3000 import slew as ma3000_slew
 from aicosim.plants.ma3000 import JOINTS, MA3000Arm
 
 START = (10.0, 170.0, -20.0)
@@ -121,34 +123,15 @@ def test_fused_rhs_equals_the_assembled_equations(coupling):
 def test_coupling_is_real_in_the_plant():
     """Shoulder driven, elbow motor at 0 V: with coupling the elbow feels the shoulder's motion
     (gravity of the forearm at q2 + q3, reaction torque M23 * shoulder acceleration); decoupled it does not."""
-    runs = {}
-    for c in (True, False):
-        arm = MA3000Arm(coupling=c)
-        el = []
-        for k in range(3000):
-            arm.step((0.0, 24.0 if k < 1500 else -24.0, 0.0), 1e-3)
-            el.append(arm.theta[2])
-        runs[c] = np.degrees(np.array(el))
-    diff = np.max(np.abs(runs[True] - runs[False]))
+    diff = plant_coupling()
     # measured 0.079 deg: the elbow droops differently as the shoulder swings through 34 deg; small,
-    # because N = 750 reflects 34 kg.m2 of rotor inertia onto each joint against ~1.3 kg.m2 of links
+    # because N = 750 reflects 34 kg.m2 of rotor inertia onto each joint against ~1.5 kg.m2 of links
     assert 0.04 < diff < 0.2
-
-
-def _slew(**params):
-    """Steady speed (deg/s) at +-24 V after 0.5 s, averaged over both directions (gravity cancels)."""
-    speeds = []
-    for sign in (1.0, -1.0):
-        arm = MA3000Arm(**params)
-        for _ in range(500):
-            arm.step((24.0 * sign,) * 3, 1e-3)
-        speeds.append(sign * np.degrees(arm.omega))
-    return 0.5 * (speeds[0] + speeds[1]), speeds, arm
 
 
 def test_full_command_gives_the_table1_slew_rate():
     """24 V on every motor (10 V command x 2.4): steady speed 22.5 deg/s +- 2 % (Table 1, major axes)."""
-    slew, (up, down), arm = _slew()
+    slew, (up, down), arm = ma3000_slew()
     # measured 22.70, 22.69, 22.69 deg/s (no-load speed 22.69 = V/(K_e N) less friction)
     np.testing.assert_allclose(slew, 22.5, rtol=0.02)
     assert slew[0] == pytest.approx(math.degrees(arm.no_load_speed(24.0, 0)), rel=1e-3)
@@ -156,7 +139,7 @@ def test_full_command_gives_the_table1_slew_rate():
     # at the shoulder, docs/models.md#ma3000-arm "about 6 % of stall"), none on the waist
     assert abs(up[0] - down[0]) < 0.01 and 1.0 < up[1] - down[1] < 4.0
     # alternative Table 1 reading (waist 22.5, shoulder 45, elbow 90 deg/s): gear ratios 750, 375, 190
-    alt, _, _ = _slew(N=(750.0, 375.0, 190.0))
+    alt, _, _ = ma3000_slew(N=(750.0, 375.0, 190.0))
     # measured 22.73, 45.18, 87.76 deg/s (the elbow loses 2.5 % to friction and viscous drag at N = 190)
     np.testing.assert_allclose(alt, [22.5, 45.0, 90.0], rtol=0.03)
 
@@ -279,21 +262,6 @@ def test_with_K10_every_joint_settles_at_the_feedback_dc_gain(stab_runs):
     assert finals["waist"] == pytest.approx(20.0, abs=0.1)
     assert finals["shoulder"] == pytest.approx(11.1, abs=0.2)
     assert finals["elbow"] == pytest.approx(15.5, abs=0.2)
-
-
-def step_figures(r):
-    """t_SYS (10-90 % rise time, s) and y_SYS (deg per V of command) of the 5 V steps at t = 1 s."""
-    t = r["time"]
-    out = {}
-    for j in JOINTS:
-        cal, off, ch = CAL[j]
-        th = np.degrees(r[f"arm.theta_{j}"]) - off
-        y0 = th[np.searchsorted(t, 1.0)]
-        dy = th[-1] - y0
-        t10 = t[np.argmax(th - y0 >= 0.1 * dy)]
-        t90 = t[np.argmax(th - y0 >= 0.9 * dy)]
-        out[j] = (t90 - t10, dy / 5.0)
-    return out
 
 
 def test_step_response_figures_of_remark_4_1(stab_runs):
