@@ -106,7 +106,7 @@ def fast_values(project_build):
 def test_the_fast_subset_reproduces_every_committed_number(fast_values):
     """CI's ``aicosim reproduce --check --fast``: each number of the fast experiments as committed."""
     chosen, values = fast_values
-    assert {e.paper for e in chosen} >= {"lnt", "honn", "lffc"}
+    assert {e.paper for e in chosen} >= {"lnt", "honn", "lffc", "imc"}
     assert len(values) >= 60
     assert [str(p) for p in R.compare(DOC.read_text(), values, R.declared_numbers())] == []
 

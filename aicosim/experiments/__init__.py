@@ -1,8 +1,8 @@
-"""The experiments behind docs/reproduction.md, one module per paper (see :mod:`aicosim.reproducing`).
+"""The experiments behind docs/reproduction.md, one module per paper or study (see :mod:`aicosim.reproducing`).
 
-Importing this package registers every experiment.  Converted so far: the LNT simulation examples
-(every row), the HONN U-model IMC section (every row and the eq. (38) discussion) and the LFFC
-side studies with its robot rows (Figs. 9-13), Newton-Raphson and 'feedback alone' rows; the MA3000 experiment, the LNT sweep table, the other LFFC rows and the adaptive
-IMC section still quote the tests and scripts they name (``aicosim reproduce --check`` lists them).
+Importing this package registers every experiment: ``lnt`` (the LNT simulation examples), ``lnt_sweeps``
+(the LNT studies as Dask sweeps) and ``ma3000`` (the MA3000 experiment; all three numbers of the paper
+``lnt``), ``honn``, ``lffc`` and ``imc``.  Every table row of the document with a number in its "ours"
+column is converted (``aicosim reproduce --check`` lists any that is not).
 """
-from aicosim.experiments import honn, imc, lffc, lnt  # noqa: F401
+from aicosim.experiments import honn, imc, lffc, lnt, lnt_sweeps, ma3000  # noqa: F401
