@@ -17,9 +17,8 @@ from scipy.signal import lfilter
 from aicosim.errors import SimulationError, UserError
 from aicosim.ssdwrite import Comp, write_loop
 from aicosim.stepping import simulate
-from aicosim.controllers.imc import NLMSInverse, RobustRLS
 from aicosim.experiments.imc import (A_TRUE, TRUE, estimates, hold_end_errors, ls_tracking_floor,
-                                     rms, taps)
+                                     nlms_against_least_squares, rls_alone, rms, taps)
 
 
 # ------------------------------------------------------------------ open loop: RLS alone, NLMS alone
@@ -43,25 +42,13 @@ def test_arma_fmu_is_the_difference_equation_of_eqs_8_9(open_loop):
 
 def test_rls_alone_converges_to_the_plant_parameters(open_loop):
     u, y = open_loop
-    rls = RobustRLS(2, 1, 1)                       # Appendix A, lambda = 1, delta = 1000, no filter
-    for j in range(1, 3001):
-        rls.update(y[j], u[j - 1])                 # y(j), u(j-1)
-    err = np.max(np.abs(rls.alpha - TRUE))
-    assert err < 1e-3                              # the bound; measured 3e-6 after 3000 samples
+    err = rls_alone(u, y)                          # Appendix A, lambda = 1, delta = 1000, no filter, 3000 samples
+    assert err < 1e-3                              # the bound; measured 3.8e-5 after 3000 samples
 
 
 def test_nlms_alone_converges_to_the_least_squares_fir_inverse(open_loop):
     u, y = open_loop
-    p, L = 10, 5
-    inv = NLMSInverse(p, mu=0.01, epsilon=1e-6)    # Appendix B
-    N = y.size
-    for k in range(N):
-        inv.update(y[k], u[k - L] if k >= L else 0.0)
-    # independent: least squares min sum (u(k-L) - sum_i q_i y(k-i))^2 over the same data
-    X = np.column_stack([np.r_[np.zeros(i), y[:N - i]] for i in range(p + 1)])
-    target = np.r_[np.zeros(L), u[:N - L]]
-    q_ls, *_ = np.linalg.lstsq(X[p + L:], target[p + L:], rcond=None)
-    rel = np.linalg.norm(inv.W - q_ls) / np.linalg.norm(q_ls)
+    rel = nlms_against_least_squares(u, y)         # Appendix B against numpy least squares on the same data
     assert rel < 0.025                             # measured 0.011 (NLMS misadjustment at mu = 0.01)
 
 
@@ -103,7 +90,7 @@ def test_nmp_control_bounded_and_closed_loop_roots_inside_the_unit_circle(nmp):
     # Fig. 4: bounded control; Fig. 7 / eq. (7): roots of D(z) inside the unit circle after the transient
     assert np.max(np.abs(nmp["imc.u"])) < 1.2                          # measured 1.04
     k = nmp["time"]
-    assert np.max(nmp["imc.rho"][k >= 40]) < 0.7                       # measured 0.651 (0.436 at the end)
+    assert np.max(nmp["imc.rho"][k >= 40]) < 0.7                       # measured 0.651 (0.424 at the end)
     assert np.max(nmp["imc.rho"]) < 0.9                                # measured 0.865 during the transient
     assert np.min(nmp["imc.margin7"]) > 0.3                            # measured 0.360: eq. (7) holds
     # the internal model's poles converge to those of eq. (8): |-0.25 +- 0.1936j| = sqrt(0.1)

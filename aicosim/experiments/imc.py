@@ -65,6 +65,31 @@ def _bias(r):
 
 
 # ------------------------------------------------------------------ open loop: RLS alone, NLMS alone
+def rls_alone(u, y, n: int = 3000) -> float:
+    """App. A (lambda = 1, delta = 1000, no filter) on n samples of (u(k), y(k)): largest parameter error."""
+    from aicosim.controllers.imc import RobustRLS
+
+    rls = RobustRLS(2, 1, 1)
+    for j in range(1, n + 1):
+        rls.update(y[j], u[j - 1])                 # y(j), u(j-1)
+    return float(np.max(np.abs(rls.alpha - TRUE)))
+
+
+def nlms_against_least_squares(u, y, p: int = 10, L: int = 5) -> float:
+    """App. B's NLMS inverse (mu = 0.01) over all samples against the least-squares FIR inverse of the same data,
+    min sum (u(k-L) - sum_i q_i y(k-i))^2 (numpy): relative distance of the taps."""
+    from aicosim.controllers.imc import NLMSInverse
+
+    inv = NLMSInverse(p, mu=0.01, epsilon=1e-6)
+    N = y.size
+    for k in range(N):
+        inv.update(y[k], u[k - L] if k >= L else 0.0)
+    X = np.column_stack([np.r_[np.zeros(i), y[:N - i]] for i in range(p + 1)])
+    target = np.r_[np.zeros(L), u[:N - L]]
+    q_ls, *_ = np.linalg.lstsq(X[p + L:], target[p + L:], rcond=None)
+    return float(np.linalg.norm(inv.W - q_ls) / np.linalg.norm(q_ls))
+
+
 @experiment("imc", "open_loop", fast=True, numbers={
     "imc.ol.rls": ".0e", "imc.ol.nlms": ".1f", "imc.ol.white": ".1f"})
 def open_loop(ctx):
@@ -75,8 +100,6 @@ def open_loop(ctx):
     White reference: the least-squares floor of an order-30 inverse against the closed form
     ``|z0|^-(L-d) sqrt(1 - |z0|^-2)`` of the zero z0 = -1.2, largest relative deviation over L = 1, 4, 8 (%).
     """
-    from aicosim.controllers.imc import NLMSInverse, RobustRLS
-
     folder = write_loop(ctx.tmp / "imc_open", "imc_open",
                         [Comp("src", "RandomLevels", [], ["y"], {"low": -1.0, "high": 1.0, "hold": 1.0, "seed": 3}),
                          Comp("plant", "ARMAPlant", ["u"], ["y"])],
@@ -86,19 +109,7 @@ def open_loop(ctx):
         shutil.copy(ctx.fmus[c], folder / "resources" / f"{c}.fmu")
     r = simulate(folder)
     u, y = r["plant.u"][1:], r["plant.y"][:-1]     # u[k] = u(k), y[k] = y(k)
-    rls = RobustRLS(2, 1, 1)
-    for j in range(1, 3001):
-        rls.update(y[j], u[j - 1])
-    v = {"imc.ol.rls": float(np.max(np.abs(rls.alpha - TRUE)))}
-    p, L = 10, 5
-    inv = NLMSInverse(p, mu=0.01, epsilon=1e-6)
-    N = y.size
-    for k in range(N):
-        inv.update(y[k], u[k - L] if k >= L else 0.0)
-    X = np.column_stack([np.r_[np.zeros(i), y[:N - i]] for i in range(p + 1)])
-    target = np.r_[np.zeros(L), u[:N - L]]
-    q_ls, *_ = np.linalg.lstsq(X[p + L:], target[p + L:], rcond=None)
-    v["imc.ol.nlms"] = 100.0 * float(np.linalg.norm(inv.W - q_ls) / np.linalg.norm(q_ls))
+    v = {"imc.ol.rls": rls_alone(u, y), "imc.ol.nlms": 100.0 * nlms_against_least_squares(u, y)}
     w = np.random.default_rng(7).standard_normal(20000)
     v["imc.ol.white"] = 100.0 * max(abs(ls_tracking_floor(w, 30, L) / (1.2 ** -(L - 1) * math.sqrt(1 - 1.2 ** -2)) - 1)
                                     for L in (1, 4, 8))
