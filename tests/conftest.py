@@ -75,6 +75,11 @@ def pytest_sessionstart(session):
 def pytest_unconfigure(config):
     session = _SESSION.get("session")
     if session is not None and not hasattr(config, "workerinput"):
+        # Python's own exit handlers still run (only the C ones are skipped): among them pytest's
+        # removal of its basetemp lock, without which no old /tmp/pytest-of-* folder is ever
+        # cleaned (measured: 239 kept, 17 GB, after a day of runs)
+        import atexit
+        atexit._run_exitfuncs()
         sys.stdout.flush()
         sys.stderr.flush()
         os._exit(int(session.exitstatus))

@@ -46,6 +46,7 @@ steps, whichever is shorter (:func:`compared_stop`).
 from __future__ import annotations
 
 import zipfile
+from contextlib import contextmanager
 from ctypes import POINTER, c_double, c_int, c_int64, c_size_t, c_uint32
 from pathlib import Path
 
@@ -244,8 +245,44 @@ def _libcosim_job(ssp, step, stop, variables, variant=None, workdir=None):
 #   gdnn_ex2_map, depends on heap layout): it runs with OPENBLAS_NUM_THREADS=1.
 
 
+#: what ecos left in its private TMPDIRs (names), for the test that it honours TMPDIR
+ECOS_UNPACKED: list[str] = []
+
+
+@contextmanager
+def ecos_tmpdir():
+    """A private TMPDIR for ecos, removed afterwards.
+
+    ecos unpacks every SSP it loads into ``$TMPDIR/ecos_ssp_<uuid>`` and never removes it
+    (measured: 1418 such folders, 5.6 MB each, were left in /tmp by one day of test runs);
+    its C++ code reads TMPDIR when it unpacks, so the variable is set around the run.
+    """
+    import os
+    import shutil
+    import tempfile
+
+    d = tempfile.mkdtemp(prefix="ecos_tmp.")
+    old = os.environ.get("TMPDIR")
+    os.environ["TMPDIR"] = d
+    try:
+        yield d
+    finally:
+        ECOS_UNPACKED.extend(os.listdir(d))
+        if old is None:
+            os.environ.pop("TMPDIR", None)
+        else:
+            os.environ["TMPDIR"] = old
+        shutil.rmtree(d, ignore_errors=True)
+
+
 def ecos_run(ssp: Path, step: float, stop: float, variables: list[tuple[str, str]]):
-    """Run ``ssp`` through ecospy (in process); return {"comp.var": values at ticks 0..N}."""
+    """Run ``ssp`` through ecospy (in process, unpacking into a private TMPDIR);
+    return {"comp.var": values at ticks 0..N}."""
+    with ecos_tmpdir():
+        return _ecos_run(ssp, step, stop, variables)
+
+
+def _ecos_run(ssp: Path, step: float, stop: float, variables: list[tuple[str, str]]):
     from ecospy.EcosSimulation import EcosSimulation
 
     from ctypes import byref
@@ -336,7 +373,9 @@ def ecos_cli_run(ssp: Path, step: float, stop: float, workdir: Path) -> np.ndarr
            "--parameterSet", "default", "--logLevel", "info", "--noParallel"]
     import subprocess
 
-    r = subprocess.run(cmd, cwd=workdir, env=env, capture_output=True, text=True, timeout=600)
+    with ecos_tmpdir() as tmp:                  # ecos leaves its unpacked SSP behind
+        env["TMPDIR"] = tmp
+        r = subprocess.run(cmd, cwd=workdir, env=env, capture_output=True, text=True, timeout=600)
     # Without the shim, a crash *after* ecos wrote its CSV is pythonfmu 0.7's exit-time double
     # destruction (the library destructor assigns to a static shared_ptr already destroyed by the
     # exit handlers; see docs/using-the-fmus.md): the run itself is complete, so its CSV is

@@ -113,7 +113,7 @@ def test_ecos_equals_our_jacobi(built, importers, where, loop, variant, tmp_path
 def test_ecos_command_line_equals_our_jacobi(built, where, loop, tmp_path):
     """The command-line tool: a C++ host process, CSV with six decimals, drops the last sample."""
     from aicosim.stepping import Execution
-    from cosim_harness import ecos_cli_run
+    from cosim_harness import ECOS_UNPACKED, ecos_cli_run
 
     ssp = built[(where, loop)]
     with load_system(ssp) as system:
@@ -124,7 +124,10 @@ def test_ecos_command_line_equals_our_jacobi(built, where, loop, tmp_path):
                        clock="accumulate") as ex:
             ex.advance()
             ours = ex.result()
+    ECOS_UNPACKED.clear()
     cli = ecos_cli_run(ssp, ex.h, stop, tmp_path)
+    # ecos unpacked the SSP into the private TMPDIR the harness gave it (and removed), not into /tmp
+    assert any(name.startswith("ecos_ssp_") for name in ECOS_UNPACKED), ECOS_UNPACKED
     n = len(cli["time"])
     assert n >= len(ours) - 1
     for name in ours.dtype.names[1:]:
