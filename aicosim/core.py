@@ -32,7 +32,7 @@ import math
 
 import numpy as np
 
-__all__ = ["ModelError", "Core", "Param", "Limits", "rk4_substeps"]
+__all__ = ["ModelError", "Core", "Param", "Limits", "per_channel", "rk4_substeps"]
 
 
 class ModelError(RuntimeError):
@@ -201,6 +201,21 @@ class Core:
         self.counts[key] = n + 1
         if n == 0:
             self.warnings.append(text + " (reported once; further occurrences are counted)")
+
+
+def per_channel(values, p: int) -> np.ndarray:
+    """The first ``p`` elements of a per-channel parameter vector, as a new float array.
+
+    A core with ``p`` channels declares such a parameter with a default of the largest number of
+    channels it allows (``Param((1.0,) * 4, ...)``: an FMU registers ``name[1]..name[4]`` and
+    ignores the channels above ``p``); a single value stands for every channel.
+    """
+    v = np.asarray(values, dtype=float).reshape(-1)
+    if v.size == 1:
+        return np.full(p, v[0])
+    if v.size < p:
+        raise ValueError(f"{v.size} values for {p} channels")
+    return v[:p].copy()
 
 
 def rk4_substeps(f, x: np.ndarray, u, h: float, n: int) -> np.ndarray:

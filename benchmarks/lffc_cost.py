@@ -86,9 +86,7 @@ def bench_fmu(fmu: Path, params: dict, R, Y, F, h: float) -> tuple[float, float,
 def bench_core(kw: dict, R, Y, F) -> float:
     from aicosim.controllers.lffc_umodel import UModelLFFC
 
-    kw = dict(kw)
-    p, M = kw.pop("p"), kw.pop("M")
-    c = UModelLFFC(p, M=M, **kw)
+    c = UModelLFFC(**kw)
     t0 = time.perf_counter()
     for k in range(len(R)):
         c.step(R[k], Y[k], F[k])

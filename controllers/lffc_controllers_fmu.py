@@ -14,17 +14,10 @@ feedthrough, declared).  Channels above ``p`` are ignored and output 0.
 """
 from __future__ import annotations
 
-import numpy as np
-
 from aicosim.facade import AicoSlave
-from aicosim.controllers.lffc_pid import ANTI_WINDUP, PID, AdaptivePD, NonlinearPID
-from aicosim.controllers.lffc_umodel import REMEDIES, parse_numbers
+from aicosim.controllers.lffc_pid import P_MAX, PID, AdaptivePD, NonlinearPID
 from aicosim.controllers.lffc_umodel import UModelLFFC as LFFCCore
-
-P_MAX = 4
-M_MAX = 5
-N_RBF_MAX = 8
-NY_MAX = 3
+from aicosim.controllers.lffc_umodel import initial_numbers
 
 
 def nominal(h: float) -> float:
@@ -81,44 +74,7 @@ class UModelLFFC(AicoSlave):
     default_stop_time = 60.0
 
     def define(self):
-        self.parameter("p", 2, "1", "number of inputs = outputs in use", low=1, high=P_MAX)
-        self.parameter("M", 3, "1", "degree of the U-model in U(t-1) (eq. 4)", low=1, high=M_MAX)
-        self.parameter("n_rbf", 2, "1", "number of RBF neurons for A0 (eq. 6)", low=1, high=N_RBF_MAX)
-        self.parameter("width", 1.0, "1", "Gaussian width of the RBF neurons", low=0.0, low_open=True)
-        self.parameter_vector("centre_low", [0.0] * P_MAX, "1",
-                              "first RBF centre, per output channel (centres evenly from low to high)")
-        self.parameter_vector("centre_high", [1.0] * P_MAX, "1", "last RBF centre, per output channel")
-        self.parameter("ny", 1, "1", "number of past outputs in the RBF input x = [Y(t-1); ...]",
-                       low=1, high=NY_MAX)
-        self.parameter("a0_linear", False, None, "add L x to A0 (extension, not in the paper)")
-        self.parameter("rate", 0, "1", "learning-rate rule", choices={0: "constant mu", 1: "adaptive, eq. 38"})
-        self.parameter("mu", 0.05, "1", "constant normalised learning rate (paper: 0.05)", low=0.0)
-        self.parameter("fraction", 0.95, "1", "adaptive rate as a fraction of the eq. 38 bound (paper: 0.95)",
-                       low=0.0, high=1.0, low_open=True, high_open=True)
-        self.parameter("mu_max", 1.0, "1", "cap of the adaptive normalised rate (guard for y' -> 0)",
-                       low=0.0, high=2.0, low_open=True, high_open=True)
-        self.parameter("eps", 1e-6, "1", "nLMS regularisation of eta = 1/(eps + |Psi|^2)", low=0.0, low_open=True)
-        self.parameter_vector("u_min", [-10.0] * P_MAX, "1", "lower limit of the applied input")
-        self.parameter_vector("u_max", [10.0] * P_MAX, "1", "upper limit of the applied input")
-        self.parameter("u_scale", 1.0, "1", "the U-model works on U / u_scale", low=0.0, low_open=True)
-        self.parameter("seed", 1, "1", "seed of the random initial weights", low=0)
-        self.parameter("init_scale", 0.1, "1", "initial weights uniform in +-init_scale", low=0.0)
-        self.parameter("A_init", "", None, "initial A_1..A_M (M*p*p numbers, row-major; empty: random)")
-        self.parameter("W_init", "", None, "initial RBF weights W (p*n_rbf numbers, row-major; empty: random)")
-        self.parameter("L_init", "", None, "initial L of a0_linear (p*ny*p numbers, row-major; empty: zero)")
-        self.parameter("ff_from_reference", True, None,
-                       "evaluate A0 on the desired output history in the inverse (true) or on the measured one")
-        self.parameter("nr_tol", 1e-10, "1", "Newton-Raphson tolerance on max|R - F(U)|", low=0.0, low_open=True)
-        self.parameter("nr_max_iter", 30, "1", "Newton-Raphson iterations per sample (all starts)", low=1,
-                       high=100000)
-        self.parameter("remedy", 0, "1", "singular-Jacobian remedy (Remark after eq. 16)",
-                       choices={k: v for k, v in REMEDIES.items()})
-        self.parameter("sing_tol", 1e-10, "1", "Jacobian singular when s_min/s_max <= sing_tol", low=0.0)
-        self.parameter("reg", 1e-3, "1", "regularisation delta added to the Jacobian's diagonal", low=0.0,
-                       low_open=True)
-        self.parameter("line_search", True, None, "halve Newton steps that do not reduce |R - F|^2")
-        self.parameter("restarts", True, None, "restart from the centre and a lattice of the range if needed")
-        self.parameter("grid", 5, "1", "restart lattice points per input axis", low=1, high=9)
+        self.parameters_of(LFFCCore)        # p, M, ..., u_min[1..4], u_max[1..4], ..., A_init, ..., grid
         _channels(self)
         self.input_vector("u_fb", P_MAX, "1", "feedback controller output U_fb(t)")
         deps_all = tuple(f"{n}[{i + 1}]" for n in ("r", "y", "u_fb") for i in range(P_MAX))
@@ -138,38 +94,13 @@ class UModelLFFC(AicoSlave):
         self.output("nr_converged", "1", "1 if Newton-Raphson met nr_tol this sample, else 0", depends=deps_ry)
         self.output("singular_count", "1", "singular Jacobians met so far", depends=deps_ry)
 
-    def _numbers(self):
-        p, M = self.p, self.M
-        A = parse_numbers(self.A_init, M * p * p, "A_init")
-        W = parse_numbers(self.W_init, p * self.n_rbf, "W_init")
-        L = parse_numbers(self.L_init, p * self.ny * p, "L_init")
-        return A, W, L
-
     def validate(self):
-        problems = []
-        p = self.p
-        for i in range(p):
-            if not self.u_max[i] > self.u_min[i]:
-                problems.append(f"invalid parameters: u_max[{i + 1}] = {self.u_max[i]} must be > "
-                                f"u_min[{i + 1}] = {self.u_min[i]}")
+        problems = _check_limits(self)
         try:
-            self._numbers()
+            initial_numbers(self.A_init, self.W_init, self.L_init, self.p, self.M, self.n_rbf, self.ny)
         except ValueError as e:
             problems.append(f"invalid parameter {e}")
         return problems
-
-    def _core(self):
-        p = self.p
-        A, W, L = self._numbers()
-        return LFFCCore(
-            p, M=self.M, n_rbf=self.n_rbf, width=self.width, centre_low=self.centre_low[:p],
-            centre_high=self.centre_high[:p], ny=self.ny, a0_linear=self.a0_linear,
-            rate="constant" if self.rate == 0 else "adaptive", mu=self.mu, fraction=self.fraction,
-            mu_max=self.mu_max, eps=self.eps, u_min=self.u_min[:p], u_max=self.u_max[:p], seed=self.seed,
-            init_scale=self.init_scale, A_init=A, W_init=W, L_init=L, nr_tol=self.nr_tol,
-            nr_max_iter=self.nr_max_iter, remedy=REMEDIES[self.remedy], sing_tol=self.sing_tol, reg=self.reg,
-            line_search=self.line_search, restarts=self.restarts, grid=self.grid, u_scale=self.u_scale,
-            ff_from_reference=self.ff_from_reference)
 
     def _publish(self):
         m, p = self.model, self.p
@@ -183,17 +114,13 @@ class UModelLFFC(AicoSlave):
         self.singular_count = float(m.inverse.singular_events)
 
     def setup(self):
-        self.model = self._core()
+        self.model = self.make_core(LFFCCore)
         self._publish()
 
     def step(self, t, h):
         p = self.p
         self.model.step(self.r[:p], self.y[:p], self.u_fb[:p])
         self._publish()
-
-
-def _vec(slave, name, value, unit, description, **limits):
-    slave.parameter_vector(name, [value] * P_MAX, unit, description, **limits)
 
 
 def _check_limits(slave):
@@ -217,19 +144,7 @@ class PIDController(AicoSlave):
     default_stop_time = 60.0
 
     def define(self):
-        self.parameter("p", 2, "1", "channels in use", low=1, high=P_MAX)
-        _vec(self, "kp", 1.0, "1", "proportional gain")
-        _vec(self, "ki", 0.0, "1/s", "integral gain")
-        _vec(self, "kd", 0.0, "s", "derivative gain")
-        _vec(self, "tf", 0.01, "s", "derivative filter time constant", low=0.0, low_open=True)
-        _vec(self, "u_min", -10.0, "1", "lower output limit")
-        _vec(self, "u_max", 10.0, "1", "upper output limit")
-        _vec(self, "u0", 0.0, "1", "output bias (operating point)")
-        _vec(self, "tt", 0.1, "s", "tracking time constant of back-calculation anti-windup", low=0.0,
-             low_open=True)
-        self.parameter_vector("G", np.eye(P_MAX).ravel(), "1", "decoupling matrix, 4x4 row-major")
-        self.parameter("anti_windup", 2, "1", "anti-windup", choices=dict(ANTI_WINDUP))
-        self.parameter("d_on_measurement", False, None, "derivative of -G y instead of the error")
+        self.parameters_of(PID)     # p, kp, ki, kd, tf, u_min, u_max, u0, tt (each [1..4]), G[1..16], anti_windup, ...
         _channels(self)
         deps = tuple(f"{n}[{i + 1}]" for n in ("r", "y") for i in range(P_MAX))
         self.output_vector("u", P_MAX, "1", "control output", depends=deps)
@@ -239,17 +154,14 @@ class PIDController(AicoSlave):
         return _check_limits(self)
 
     def setup(self):
+        self.model = self.make_core(PID)
         p = self.p
-        G = self.G.reshape(P_MAX, P_MAX)[:p, :p]
-        self.model = PID(p, kp=self.kp[:p], ki=self.ki[:p], kd=self.kd[:p], tf=self.tf[:p],
-                         u_min=self.u_min[:p] - self.u0[:p], u_max=self.u_max[:p] - self.u0[:p], G=G, anti_windup=ANTI_WINDUP[self.anti_windup],
-                         tt=self.tt[:p], d_on_measurement=self.d_on_measurement)
-        self.u[:p] = self.u0[:p] + self.model.u
+        self.u[:p] = self.model.u
         self.e[:p] = self.model.e
 
     def step(self, t, h):
         p = self.p
-        self.u[:p] = self.u0[:p] + self.model.step(self.r[:p], self.y[:p], nominal(h))
+        self.u[:p] = self.model.step(self.r[:p], self.y[:p], nominal(h))
         self.e[:p] = self.model.e
 
 
@@ -267,17 +179,7 @@ class NonlinearPIDController(AicoSlave):
     default_stop_time = 60.0
 
     def define(self):
-        self.parameter("p", 2, "1", "channels in use", low=1, high=P_MAX)
-        _vec(self, "kp", 1.0, "1", "proportional gain")
-        _vec(self, "ki", 0.0, "1/s", "integral gain")
-        _vec(self, "kd", 0.0, "s", "derivative gain")
-        _vec(self, "a_p", 0.5, "1", "fal exponent of the error", low=0.0, low_open=True)
-        _vec(self, "a_i", 0.5, "1", "fal exponent of the error integral", low=0.0, low_open=True)
-        _vec(self, "a_d", 1.5, "1", "fal exponent of the error derivative", low=0.0, low_open=True)
-        _vec(self, "delta", 0.05, "1", "linear zone half-width of fal", low=0.0, low_open=True)
-        _vec(self, "tf", 0.02, "s", "derivative filter time constant", low=0.0, low_open=True)
-        _vec(self, "u_min", -10.0, "1", "lower output limit")
-        _vec(self, "u_max", 10.0, "1", "upper output limit")
+        self.parameters_of(NonlinearPID)    # p, kp, ki, kd, a_p, a_i, a_d, delta, tf, u_min, u_max (each [1..4])
         _channels(self)
         deps = tuple(f"{n}[{i + 1}]" for n in ("r", "y") for i in range(P_MAX))
         self.output_vector("u", P_MAX, "1", "control output", depends=deps)
@@ -286,11 +188,8 @@ class NonlinearPIDController(AicoSlave):
         return _check_limits(self)
 
     def setup(self):
-        p = self.p
-        self.model = NonlinearPID(p, kp=self.kp[:p], ki=self.ki[:p], kd=self.kd[:p], a_p=self.a_p[:p],
-                                  a_i=self.a_i[:p], a_d=self.a_d[:p], delta=self.delta[:p], tf=self.tf[:p],
-                                  u_min=self.u_min[:p], u_max=self.u_max[:p])
-        self.u[:p] = self.model.u
+        self.model = self.make_core(NonlinearPID)
+        self.u[:self.p] = self.model.u
 
     def step(self, t, h):
         p = self.p
@@ -311,16 +210,7 @@ class AdaptivePDController(AicoSlave):
     default_stop_time = 60.0
 
     def define(self):
-        self.parameter("p", 2, "1", "joints in use", low=1, high=P_MAX)
-        _vec(self, "kD", 1.0, "1", "gain on the sliding variable s (V per rad/s)", low=0.0)
-        _vec(self, "lam", 10.0, "1/s", "lambda: s = q' + lambda (q - q_d)", low=0.0, low_open=True)
-        _vec(self, "gamma_J", 0.0, "1", "adaptation gain of the inertia term", low=0.0)
-        _vec(self, "gamma_b", 0.0, "1", "adaptation gain of the damping term", low=0.0)
-        _vec(self, "gamma_k", 0.0, "1", "adaptation gain of the stiffness term", low=0.0)
-        _vec(self, "gamma_d", 0.0, "1", "adaptation gain of the bias term", low=0.0)
-        _vec(self, "tf", 0.02, "s", "velocity filter time constant", low=0.0, low_open=True)
-        _vec(self, "u_min", -10.0, "1", "lower output limit")
-        _vec(self, "u_max", 10.0, "1", "upper output limit")
+        self.parameters_of(AdaptivePD)      # p, kD, lam, gamma_J, gamma_b, gamma_k, gamma_d, tf, u_min, u_max
         _channels(self)
         deps = tuple(f"{n}[{i + 1}]" for n in ("r", "y") for i in range(P_MAX))
         self.output_vector("u", P_MAX, "1", "control output", depends=deps)
@@ -332,10 +222,7 @@ class AdaptivePDController(AicoSlave):
         return _check_limits(self)
 
     def setup(self):
-        p = self.p
-        gamma = np.stack([self.gamma_J[:p], self.gamma_b[:p], self.gamma_k[:p], self.gamma_d[:p]], axis=1)
-        self.model = AdaptivePD(p, kD=self.kD[:p], lam=self.lam[:p], gamma=gamma, tf=self.tf[:p],
-                                u_min=self.u_min[:p], u_max=self.u_max[:p])
+        self.model = self.make_core(AdaptivePD)
         self._publish()
 
     def _publish(self):

@@ -48,11 +48,20 @@ from __future__ import annotations
 
 import numpy as np
 
-from aicosim.core import Core, ModelError
+from aicosim.core import Core, ModelError, Param, per_channel
 
-__all__ = ["PID", "NonlinearPID", "AdaptivePD", "fal", "ANTI_WINDUP"]
+__all__ = ["PID", "NonlinearPID", "AdaptivePD", "fal", "ANTI_WINDUP", "P_MAX"]
 
 ANTI_WINDUP = {0: "none", 1: "clamp", 2: "back"}
+
+#: Largest number of channels ``p`` of the [A10] controllers; per-channel parameters are
+#: ``P_MAX``-vectors of which the first ``p`` elements are used (an FMU registers all of them).
+P_MAX = 4
+
+
+def _channels(default: float, unit: str, description: str, **limits) -> Param:
+    """A per-channel parameter: ``P_MAX`` elements, the first ``p`` used (:func:`aicosim.core.per_channel`)."""
+    return Param((default,) * P_MAX, unit, description, **limits)
 
 
 def fal(x: np.ndarray, a: np.ndarray, d: np.ndarray) -> np.ndarray:
@@ -61,6 +70,14 @@ def fal(x: np.ndarray, a: np.ndarray, d: np.ndarray) -> np.ndarray:
     ax = np.abs(x)
     lin = x / np.power(d, 1.0 - a)
     return np.where(ax > d, np.power(np.maximum(ax, d), a) * np.sign(x), lin)
+
+
+def _finite(r, y, what: str) -> tuple[np.ndarray, np.ndarray]:
+    """``r``, ``y`` as float arrays; :class:`ModelError` naming ``what`` if one is not finite."""
+    r, y = np.asarray(r, float), np.asarray(y, float)
+    if not (np.all(np.isfinite(r)) and np.all(np.isfinite(y))):
+        raise ModelError(f"non-finite input to {what}: r={r}, y={y}")
+    return r, y
 
 
 class _Derivative:
@@ -82,68 +99,89 @@ class _Derivative:
 
 
 class PID(Core):
-    """Discrete PID on ``p`` channels with decoupling matrix, anti-windup and filtered derivative."""
+    """Discrete PID on ``p`` channels with decoupling matrix, anti-windup and filtered derivative.
 
-    def __init__(self, p: int, *, kp, ki, kd, tf, u_min, u_max, G=None, anti_windup: str = "back",
-                 tt=None, d_on_measurement: bool = False):
-        super().__init__()
-        self.p = int(p)
-        vec = lambda v: np.broadcast_to(np.asarray(v, float), (self.p,)).copy()  # noqa: E731
-        self.kp, self.ki, self.kd, self.tf = vec(kp), vec(ki), vec(kd), vec(tf)
-        self.u_min, self.u_max = vec(u_min), vec(u_max)
-        self.G = np.eye(self.p) if G is None else np.asarray(G, float).reshape(self.p, self.p)
-        if anti_windup not in ANTI_WINDUP.values():
-            raise ValueError(f"unknown anti-windup {anti_windup!r}")
-        self.anti_windup = anti_windup
-        if tt is None:
-            tt = np.full(self.p, 1.0)
-        self.tt = vec(tt)
-        self.d_on_measurement = bool(d_on_measurement)
-        self.I = np.zeros(self.p)
-        self.deriv = _Derivative(self.p, self.tf)
-        self.e = np.zeros(self.p)
-        self.v = np.zeros(self.p)
-        self.u = np.clip(np.zeros(self.p), self.u_min, self.u_max)
+    Per-channel parameters are ``P_MAX``-vectors (a single value: every channel); ``G`` is the
+    ``P_MAX x P_MAX`` row-major matrix whose upper-left ``p x p`` block is used (or ``p x p``
+    elements).  The output is ``u0 + clip(v, u_min - u0, u_max - u0)``, ``v`` the PID law.
+    """
+
+    p = Param(2, "1", "channels in use", low=1, high=P_MAX)
+    kp = _channels(1.0, "1", "proportional gain")
+    ki = _channels(0.0, "1/s", "integral gain")
+    kd = _channels(0.0, "s", "derivative gain")
+    tf = _channels(0.01, "s", "derivative filter time constant", low=0.0, low_open=True)
+    u_min = _channels(-10.0, "1", "lower output limit")
+    u_max = _channels(10.0, "1", "upper output limit")
+    u0 = _channels(0.0, "1", "output bias (operating point)")
+    tt = _channels(0.1, "s", "tracking time constant of back-calculation anti-windup", low=0.0, low_open=True)
+    G = Param(tuple(np.eye(P_MAX).ravel()), "1", "decoupling matrix, 4x4 row-major")
+    anti_windup = Param(2, "1", "anti-windup", choices=dict(ANTI_WINDUP))
+    d_on_measurement = Param(False, None, "derivative of -G y instead of the error")
+
+    def __init__(self, **values):
+        super().__init__(**values)
+        p = self.p
+        self.kp, self.ki, self.kd, self.tf, self.tt, self.u0 = (
+            per_channel(v, p) for v in (self.kp, self.ki, self.kd, self.tf, self.tt, self.u0))
+        self.u_min, self.u_max = per_channel(self.u_min, p), per_channel(self.u_max, p)
+        G = self.G
+        self.G = G.reshape(p, p) if G.size == p * p else G.reshape(P_MAX, P_MAX)[:p, :p]
+        self.lo, self.hi = self.u_min - self.u0, self.u_max - self.u0     # limits of the PID law v
+        self.mode = ANTI_WINDUP[self.anti_windup]
+        self.I = np.zeros(p)
+        self.deriv = _Derivative(p, self.tf)
+        self.e = np.zeros(p)
+        self.v = np.zeros(p)
+        self.u = self.u0 + np.clip(np.zeros(p), self.lo, self.hi)
 
     def step(self, r, y, h: float) -> np.ndarray:
-        r, y = np.asarray(r, float), np.asarray(y, float)
-        if not (np.all(np.isfinite(r)) and np.all(np.isfinite(y))):
-            raise ModelError(f"non-finite input to the PID: r={r}, y={y}")
+        r, y = _finite(r, y, "the PID")
         e = self.G @ (r - y)
         dsig = -(self.G @ y) if self.d_on_measurement else e
         D = self.kd * self.deriv.step(dsig, h)
         v = self.kp * e + self.I + D
-        u = np.clip(v, self.u_min, self.u_max)
-        if self.anti_windup == "back":
+        u = np.clip(v, self.lo, self.hi)
+        if self.mode == "back":
             self.I = self.I + self.ki * h * e + (h / self.tt) * (u - v)
-        elif self.anti_windup == "clamp":
-            pushing = ((v > self.u_max) & (e * self.ki > 0)) | ((v < self.u_min) & (e * self.ki < 0))
+        elif self.mode == "clamp":
+            pushing = ((v > self.hi) & (e * self.ki > 0)) | ((v < self.lo) & (e * self.ki < 0))
             self.I = np.where(pushing, self.I, self.I + self.ki * h * e)
         else:
             self.I = self.I + self.ki * h * e
-        self.e, self.v, self.u = e, v, u
-        return u
+        self.e, self.v, self.u = e, v, self.u0 + u
+        return self.u
 
 
 class NonlinearPID(Core):
-    """Han's nonlinear PID (see the module docstring) on ``p`` independent channels."""
+    """Han's nonlinear PID (see the module docstring) on ``p`` independent channels (parameters as :class:`PID`)."""
 
-    def __init__(self, p: int, *, kp, ki, kd, a_p, a_i, a_d, delta, tf, u_min, u_max):
-        super().__init__()
-        self.p = int(p)
-        vec = lambda v: np.broadcast_to(np.asarray(v, float), (self.p,)).copy()  # noqa: E731
-        self.kp, self.ki, self.kd = vec(kp), vec(ki), vec(kd)
-        self.a_p, self.a_i, self.a_d, self.delta = vec(a_p), vec(a_i), vec(a_d), vec(delta)
-        self.u_min, self.u_max = vec(u_min), vec(u_max)
-        self.E = np.zeros(self.p)
-        self.deriv = _Derivative(self.p, vec(tf))
-        self.e = np.zeros(self.p)
-        self.u = np.clip(np.zeros(self.p), self.u_min, self.u_max)
+    p = Param(2, "1", "channels in use", low=1, high=P_MAX)
+    kp = _channels(1.0, "1", "proportional gain")
+    ki = _channels(0.0, "1/s", "integral gain")
+    kd = _channels(0.0, "s", "derivative gain")
+    a_p = _channels(0.5, "1", "fal exponent of the error", low=0.0, low_open=True)
+    a_i = _channels(0.5, "1", "fal exponent of the error integral", low=0.0, low_open=True)
+    a_d = _channels(1.5, "1", "fal exponent of the error derivative", low=0.0, low_open=True)
+    delta = _channels(0.05, "1", "linear zone half-width of fal", low=0.0, low_open=True)
+    tf = _channels(0.02, "s", "derivative filter time constant", low=0.0, low_open=True)
+    u_min = _channels(-10.0, "1", "lower output limit")
+    u_max = _channels(10.0, "1", "upper output limit")
+
+    def __init__(self, **values):
+        super().__init__(**values)
+        p = self.p
+        self.kp, self.ki, self.kd = per_channel(self.kp, p), per_channel(self.ki, p), per_channel(self.kd, p)
+        self.a_p, self.a_i, self.a_d, self.delta, self.tf = (
+            per_channel(v, p) for v in (self.a_p, self.a_i, self.a_d, self.delta, self.tf))
+        self.u_min, self.u_max = per_channel(self.u_min, p), per_channel(self.u_max, p)
+        self.E = np.zeros(p)
+        self.deriv = _Derivative(p, self.tf)
+        self.e = np.zeros(p)
+        self.u = np.clip(np.zeros(p), self.u_min, self.u_max)
 
     def step(self, r, y, h: float) -> np.ndarray:
-        r, y = np.asarray(r, float), np.asarray(y, float)
-        if not (np.all(np.isfinite(r)) and np.all(np.isfinite(y))):
-            raise ModelError(f"non-finite input to the nonlinear PID: r={r}, y={y}")
+        r, y = _finite(r, y, "the nonlinear PID")
         e = r - y
         de = self.deriv.step(e, h)
         v = (self.kp * fal(e, self.a_p, self.delta) + self.ki * fal(self.E, self.a_i, self.delta)
@@ -156,27 +194,40 @@ class NonlinearPID(Core):
 
 
 class AdaptivePD(Core):
-    """Decentralised Slotine-Li adaptive PD (see the module docstring) on ``p`` joints."""
+    """Decentralised Slotine-Li adaptive PD (see the module docstring) on ``p`` joints (parameters as :class:`PID`).
+
+    ``Gamma`` of joint i is ``diag(gamma_J, gamma_b, gamma_k, gamma_d)``; ``a0`` (keyword, p x 4,
+    not an FMU parameter) the initial estimates, zero by default.
+    """
 
     N_REG = 4
 
-    def __init__(self, p: int, *, kD, lam, gamma, tf, u_min, u_max, a0=None):
-        super().__init__()
-        self.p = int(p)
-        vec = lambda v: np.broadcast_to(np.asarray(v, float), (self.p,)).copy()  # noqa: E731
-        self.kD, self.lam, self.tf = vec(kD), vec(lam), vec(tf)
-        self.gamma = np.broadcast_to(np.asarray(gamma, float), (self.p, self.N_REG)).copy()
-        self.u_min, self.u_max = vec(u_min), vec(u_max)
-        self.a = np.zeros((self.p, self.N_REG)) if a0 is None else np.array(a0, float).reshape(self.p, self.N_REG)
-        self.deriv = _Derivative(self.p, self.tf)
-        self.s = np.zeros(self.p)
-        self.e = np.zeros(self.p)
-        self.u = np.clip(np.zeros(self.p), self.u_min, self.u_max)
+    p = Param(2, "1", "joints in use", low=1, high=P_MAX)
+    kD = _channels(1.0, "1", "gain on the sliding variable s (V per rad/s)", low=0.0)
+    lam = _channels(10.0, "1/s", "lambda: s = q' + lambda (q - q_d)", low=0.0, low_open=True)
+    gamma_J = _channels(0.0, "1", "adaptation gain of the inertia term", low=0.0)
+    gamma_b = _channels(0.0, "1", "adaptation gain of the damping term", low=0.0)
+    gamma_k = _channels(0.0, "1", "adaptation gain of the stiffness term", low=0.0)
+    gamma_d = _channels(0.0, "1", "adaptation gain of the bias term", low=0.0)
+    tf = _channels(0.02, "s", "velocity filter time constant", low=0.0, low_open=True)
+    u_min = _channels(-10.0, "1", "lower output limit")
+    u_max = _channels(10.0, "1", "upper output limit")
+
+    def __init__(self, *, a0=None, **values):
+        super().__init__(**values)
+        p = self.p
+        self.kD, self.lam, self.tf = per_channel(self.kD, p), per_channel(self.lam, p), per_channel(self.tf, p)
+        self.gamma = np.stack([per_channel(g, p) for g in (self.gamma_J, self.gamma_b, self.gamma_k, self.gamma_d)],
+                              axis=1)
+        self.u_min, self.u_max = per_channel(self.u_min, p), per_channel(self.u_max, p)
+        self.a = np.zeros((p, self.N_REG)) if a0 is None else np.array(a0, float).reshape(p, self.N_REG)
+        self.deriv = _Derivative(p, self.tf)
+        self.s = np.zeros(p)
+        self.e = np.zeros(p)
+        self.u = np.clip(np.zeros(p), self.u_min, self.u_max)
 
     def step(self, r, y, h: float) -> np.ndarray:
-        r, y = np.asarray(r, float), np.asarray(y, float)
-        if not (np.all(np.isfinite(r)) and np.all(np.isfinite(y))):
-            raise ModelError(f"non-finite input to the adaptive PD: r={r}, y={y}")
+        r, y = _finite(r, y, "the adaptive PD")
         qd = self.deriv.step(y, h)
         qt = y - r
         s = qd + self.lam * qt

@@ -76,9 +76,15 @@ import math
 
 import numpy as np
 
-from aicosim.core import Core, ModelError
+from aicosim.controllers.lffc_pid import P_MAX
+from aicosim.core import Core, ModelError, Param, per_channel
 
-__all__ = ["RBFNetwork", "UModel", "NewtonRaphsonInverse", "UModelLFFC", "REMEDIES", "parse_numbers"]
+__all__ = ["RBFNetwork", "UModel", "NewtonRaphsonInverse", "UModelLFFC", "REMEDIES", "parse_numbers",
+           "initial_numbers", "P_MAX", "M_MAX", "N_RBF_MAX", "NY_MAX"]
+
+M_MAX = 5        # largest degree M of the U-model
+N_RBF_MAX = 8    # largest number of RBF neurons
+NY_MAX = 3       # largest number of past outputs in the RBF input
 
 #: singular-Jacobian remedies ([A10] Remark after eq. 16), by code
 REMEDIES = {0: "pinv", 1: "previous", 2: "regularise", 3: "none"}
@@ -98,6 +104,13 @@ def parse_numbers(text: str, count: int, what: str) -> np.ndarray | None:
     if not all(math.isfinite(v) for v in vals):
         raise ValueError(f"{what}: numbers must be finite")
     return np.array(vals)
+
+
+def initial_numbers(A_init: str, W_init: str, L_init: str, p: int, M: int, n_rbf: int, ny: int):
+    """The initial ``A``, ``W``, ``L`` given as strings (``None`` where empty); ``ValueError`` naming the one
+    whose count (``M*p*p``, ``p*n_rbf``, ``p*ny*p``) or numbers are wrong."""
+    return (parse_numbers(A_init, M * p * p, "A_init"), parse_numbers(W_init, p * n_rbf, "W_init"),
+            parse_numbers(L_init, p * ny * p, "L_init"))
 
 
 class RBFNetwork:
@@ -441,39 +454,60 @@ class UModelLFFC(Core):
     feedforward from the Newton-Raphson inverse, applied input ``clip(U_ff + u_fb)``.
     """
 
-    def __init__(self, p: int, *, M: int = 3, n_rbf: int = 2, width: float = 1.0,
-                 centre_low=None, centre_high=None, ny: int = 1, a0_linear: bool = False,
-                 rate: str = "constant", mu: float = 0.05, fraction: float = 0.95, mu_max: float = 1.0,
-                 eps: float = 1e-6, u_min=None, u_max=None, seed: int = 1, init_scale: float = 0.1,
-                 A_init: np.ndarray | None = None, W_init: np.ndarray | None = None,
-                 L_init: np.ndarray | None = None, learn: bool = True, nr_tol: float = 1e-10,
-                 nr_max_iter: int = 30, remedy: str = "pinv", sing_tol: float = 1e-10, reg: float = 1e-3,
-                 line_search: bool = True, restarts: bool = True, grid: int = 5, u_scale: float = 1.0,
-                 ff_from_reference: bool = True):
-        super().__init__()
-        if rate not in ("constant", "adaptive"):
-            raise ValueError(f"unknown rate mode {rate!r}")
-        self.p, self.M, self.ny = int(p), int(M), int(ny)
-        self.rate, self.mu, self.fraction, self.mu_max, self.eps = rate, float(mu), float(fraction), \
-            float(mu_max), float(eps)
+    p = Param(2, "1", "number of inputs = outputs in use", low=1, high=P_MAX)
+    M = Param(3, "1", "degree of the U-model in U(t-1) (eq. 4)", low=1, high=M_MAX)
+    n_rbf = Param(2, "1", "number of RBF neurons for A0 (eq. 6)", low=1, high=N_RBF_MAX)
+    width = Param(1.0, "1", "Gaussian width of the RBF neurons", low=0.0, low_open=True)
+    centre_low = Param((0.0,) * P_MAX, "1", "first RBF centre, per output channel (centres evenly from low to high)")
+    centre_high = Param((1.0,) * P_MAX, "1", "last RBF centre, per output channel")
+    ny = Param(1, "1", "number of past outputs in the RBF input x = [Y(t-1); ...]", low=1, high=NY_MAX)
+    a0_linear = Param(False, None, "add L x to A0 (extension, not in the paper)")
+    rate = Param(0, "1", "learning-rate rule", choices={0: "constant mu", 1: "adaptive, eq. 38"})
+    mu = Param(0.05, "1", "constant normalised learning rate (paper: 0.05)", low=0.0)
+    fraction = Param(0.95, "1", "adaptive rate as a fraction of the eq. 38 bound (paper: 0.95)",
+                     low=0.0, high=1.0, low_open=True, high_open=True)
+    mu_max = Param(1.0, "1", "cap of the adaptive normalised rate (guard for y' -> 0)",
+                   low=0.0, high=2.0, low_open=True, high_open=True)
+    eps = Param(1e-6, "1", "nLMS regularisation of eta = 1/(eps + |Psi|^2)", low=0.0, low_open=True)
+    u_min = Param((-10.0,) * P_MAX, "1", "lower limit of the applied input")
+    u_max = Param((10.0,) * P_MAX, "1", "upper limit of the applied input")
+    u_scale = Param(1.0, "1", "the U-model works on U / u_scale", low=0.0, low_open=True)
+    seed = Param(1, "1", "seed of the random initial weights", low=0)
+    init_scale = Param(0.1, "1", "initial weights uniform in +-init_scale", low=0.0)
+    A_init = Param("", None, "initial A_1..A_M (M*p*p numbers, row-major; empty: random)")
+    W_init = Param("", None, "initial RBF weights W (p*n_rbf numbers, row-major; empty: random)")
+    L_init = Param("", None, "initial L of a0_linear (p*ny*p numbers, row-major; empty: zero)")
+    ff_from_reference = Param(True, None,
+                              "evaluate A0 on the desired output history in the inverse (true) or on the measured one")
+    nr_tol = Param(1e-10, "1", "Newton-Raphson tolerance on max|R - F(U)|", low=0.0, low_open=True)
+    nr_max_iter = Param(30, "1", "Newton-Raphson iterations per sample (all starts)", low=1, high=100000)
+    remedy = Param(0, "1", "singular-Jacobian remedy (Remark after eq. 16)", choices=dict(REMEDIES))
+    sing_tol = Param(1e-10, "1", "Jacobian singular when s_min/s_max <= sing_tol", low=0.0)
+    reg = Param(1e-3, "1", "regularisation delta added to the Jacobian's diagonal", low=0.0, low_open=True)
+    line_search = Param(True, None, "halve Newton steps that do not reduce |R - F|^2")
+    restarts = Param(True, None, "restart from the centre and a lattice of the range if needed")
+    grid = Param(5, "1", "restart lattice points per input axis", low=1, high=9)
+
+    def __init__(self, *, learn: bool = True, **values):
+        super().__init__(**values)
+        p, M, n_rbf = self.p, self.M, self.n_rbf
+        A_init, W_init, L_init = initial_numbers(self.A_init, self.W_init, self.L_init, p, M, n_rbf, self.ny)
         self.learn = bool(learn)
-        lo = np.zeros(p) if centre_low is None else np.asarray(centre_low, float)
-        hi = np.ones(p) if centre_high is None else np.asarray(centre_high, float)
-        rbf = RBFNetwork(RBFNetwork.line_centres(n_rbf, lo, hi, self.ny), width)
+        lo, hi = per_channel(self.centre_low, p), per_channel(self.centre_high, p)
+        rbf = RBFNetwork(RBFNetwork.line_centres(n_rbf, lo, hi, self.ny), self.width)
         n_x = self.ny * p
-        rng = np.random.default_rng(seed)
-        W = rng.uniform(-init_scale, init_scale, (p, n_rbf)) if W_init is None else W_init
-        A = rng.uniform(-init_scale, init_scale, (M, p, p)) if A_init is None else A_init
+        rng = np.random.default_rng(self.seed)
+        W = rng.uniform(-self.init_scale, self.init_scale, (p, n_rbf)) if W_init is None else W_init
+        A = rng.uniform(-self.init_scale, self.init_scale, (M, p, p)) if A_init is None else A_init
         L = np.zeros((p, n_x)) if L_init is None else L_init
-        self.model = UModel(p, M, rbf, n_x, a0_linear, W, L, A)
-        self.u_min = np.full(p, -1e6) if u_min is None else np.asarray(u_min, float)
-        self.u_max = np.full(p, 1e6) if u_max is None else np.asarray(u_max, float)
-        self.u_scale = float(u_scale)
-        self.inverse = NewtonRaphsonInverse(self.u_min / self.u_scale, self.u_max / self.u_scale, nr_tol,
-                                            nr_max_iter, remedy, sing_tol, reg, line_search, restarts, grid)
+        self.model = UModel(p, M, rbf, n_x, self.a0_linear, W, L, A)
+        self.u_min, self.u_max = per_channel(self.u_min, p), per_channel(self.u_max, p)
+        self.inverse = NewtonRaphsonInverse(
+            self.u_min / self.u_scale, self.u_max / self.u_scale, tol=self.nr_tol, max_iter=self.nr_max_iter,
+            remedy=REMEDIES[self.remedy], sing_tol=self.sing_tol, reg=self.reg, line_search=self.line_search,
+            restarts=self.restarts, grid=self.grid)
         # state
         self.started = False
-        self.ff_from_reference = bool(ff_from_reference)
         self.x = np.zeros(n_x)            # regressor of the last prediction: [Y(t-1); ...]
         self.x_ff = np.zeros(n_x)         # desired-output history for the inverse: [R(t-1); ...]
         self.u_prev = np.zeros(p)         # U(t-1) / u_scale, the (scaled) input applied last
@@ -498,7 +532,7 @@ class UModelLFFC(Core):
         dy = float(abs(J[0, 0])) if self.p == 1 else float(np.linalg.norm(J, 2))
         bound = 2.0 / dy if dy > 0.0 else math.inf
         eta = 1.0 / (self.eps + float(psi @ psi))
-        if self.rate == "constant":
+        if self.rate == 0:                  # constant
             mubar = self.mu
         else:
             mubar = min(self.fraction * bound, self.mu_max)

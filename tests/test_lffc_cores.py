@@ -21,7 +21,7 @@ from scipy.integrate import solve_ivp
 from scipy.signal import lfilter
 
 from aicosim.core import ModelError
-from aicosim.controllers.lffc_pid import PID, AdaptivePD, NonlinearPID, fal
+from aicosim.controllers.lffc_pid import ANTI_WINDUP, PID, AdaptivePD, NonlinearPID, fal
 from aicosim.controllers.lffc_umodel import NewtonRaphsonInverse, RBFNetwork, UModel, UModelLFFC
 from aicosim.plants.lffc_arm import (ArmParameters, TwoLinkArm, WorkspaceError, forward_kinematics,
                              inverse_kinematics)
@@ -120,7 +120,8 @@ def test_singular_jacobian_without_remedy_is_a_clear_error():
 # --------------------------------------------------------------------------- learning, eq. 38
 def test_adaptive_rate_is_the_eq38_bound_fraction_of_a_numerical_jacobian_norm():
     rng = np.random.default_rng(3)
-    c = UModelLFFC(2, M=3, rate="adaptive", fraction=0.95, mu_max=1e9, seed=4, init_scale=0.5)
+    c = UModelLFFC(p=2, M=3, rate=1, fraction=0.95, seed=4, init_scale=0.5)
+    c.mu_max = math.inf                 # the cap off (its declared range is (0, 2)): the bound itself
     for _ in range(5):
         U = rng.uniform(-1, 1, 2)
         x = rng.normal(size=2)
@@ -136,13 +137,14 @@ def test_adaptive_rate_is_the_eq38_bound_fraction_of_a_numerical_jacobian_norm()
         assert eta == pytest.approx(1.0 / (1e-6 + psi @ psi), rel=1e-12)
         assert abs(1.0 - mubar * dy) == pytest.approx(0.9, abs=1e-12)       # eq. (35) loop gain
     # the cap for y' -> 0 keeps the rate finite and below the bound
-    c2 = UModelLFFC(2, M=3, rate="adaptive", A_init=np.zeros((3, 2, 2)))
+    c2 = UModelLFFC(p=2, M=3, rate=1, A_init=" ".join(["0"] * 12))
     mubar, bound, dy, _ = c2.rate_for(np.zeros(2), c2.model.regressor(np.zeros(2), np.zeros(2)))
     assert dy == 0.0 and bound == math.inf and mubar == 1.0
 
 
 def test_one_nlms_step_is_eqs_7_and_8():
-    c = UModelLFFC(2, M=3, seed=9, init_scale=0.3, mu=0.05, centre_low=[0, 0], centre_high=[1, 1])
+    c = UModelLFFC(p=2, M=3, seed=9, init_scale=0.3, mu=0.05, centre_low=[0, 0], centre_high=[1, 1],
+                   u_min=-1e6, u_max=1e6)
     m = c.model
     W0, A0 = m.W.copy(), m.A.copy()
     y_first = np.array([0.2, -0.1])
@@ -295,7 +297,7 @@ def test_kinematics_outside_the_workspace_is_a_clear_error(target, why):
 # ----------------------------------------------------------------------------- feedback laws
 def test_pid_equals_its_z_transfer_function_when_unsaturated():
     h, kp, ki, kd, tf = 0.01, 2.0, 5.0, 0.3, 0.05
-    pid = PID(1, kp=kp, ki=ki, kd=kd, tf=tf, u_min=-1e9, u_max=1e9, anti_windup="none")
+    pid = PID(p=1, kp=kp, ki=ki, kd=kd, tf=tf, u_min=-1e9, u_max=1e9, anti_windup=0)       # none
     rng = np.random.default_rng(4)
     e = rng.normal(size=500)
     u = np.array([pid.step([ek], [0.0], h)[0] for ek in e])
@@ -308,8 +310,8 @@ def test_pid_equals_its_z_transfer_function_when_unsaturated():
 def test_pid_anti_windup_limits_the_integrator():
     h = 0.01
     runs = {}
-    for aw in ("none", "clamp", "back"):
-        pid = PID(1, kp=1.0, ki=10.0, kd=0.0, tf=0.01, u_min=-1.0, u_max=1.0, anti_windup=aw, tt=0.05)
+    for code, aw in ANTI_WINDUP.items():                       # none, clamp, back
+        pid = PID(p=1, kp=1.0, ki=10.0, kd=0.0, tf=0.01, u_min=-1.0, u_max=1.0, anti_windup=code, tt=0.05)
         for _ in range(300):          # large error: saturated for 3 s
             pid.step([5.0], [0.0], h)
         n = 0
@@ -321,7 +323,7 @@ def test_pid_anti_windup_limits_the_integrator():
 
 def test_decoupling_matrix_multiplies_the_error():
     G = np.array([[1.0, 2.0], [-1.0, 0.5]])
-    pid = PID(2, kp=[1.0, 3.0], ki=0.0, kd=0.0, tf=0.01, u_min=-1e9, u_max=1e9, G=G, anti_windup="none")
+    pid = PID(p=2, kp=[1.0, 3.0], ki=0.0, kd=0.0, tf=0.01, u_min=-1e9, u_max=1e9, G=G, anti_windup=0)
     u = pid.step([1.0, -2.0], [0.5, 0.0], 0.01)
     np.testing.assert_allclose(u, np.diag([1.0, 3.0]) @ G @ np.array([0.5, -2.0]), rtol=1e-14)
 
@@ -333,14 +335,14 @@ def test_fal_is_continuous_and_linear_inside_delta():
     np.testing.assert_allclose(y, np.where(np.abs(x) > d, np.abs(x) ** a * np.sign(x), x / d ** (1 - a)))
     eps = 1e-12
     assert fal(np.array([d + eps]), a, d)[0] == pytest.approx(fal(np.array([d - eps]), a, d)[0], abs=1e-9)
-    npid = NonlinearPID(1, kp=2.0, ki=0.0, kd=0.0, a_p=0.5, a_i=0.5, a_d=1.5, delta=d, tf=0.02, u_min=-10, u_max=10)
+    npid = NonlinearPID(p=1, kp=2.0, ki=0.0, kd=0.0, a_p=0.5, a_i=0.5, a_d=1.5, delta=d, tf=0.02, u_min=-10, u_max=10)
     assert npid.step([0.25], [0.0], 0.01)[0] == pytest.approx(2.0 * 0.25 ** 0.5)
 
 
 def test_adaptive_pd_without_adaptation_is_the_pd_law():
     h, kD, lam = 0.01, 0.8, 12.0
-    apd = AdaptivePD(1, kD=kD, lam=lam, gamma=0.0, tf=0.02, u_min=-1e9, u_max=1e9)
-    pid = PID(1, kp=kD * lam, ki=0.0, kd=kD, tf=0.02, u_min=-1e9, u_max=1e9, anti_windup="none", d_on_measurement=True)
+    apd = AdaptivePD(p=1, kD=kD, lam=lam, tf=0.02, u_min=-1e9, u_max=1e9)      # gamma_* = 0 by default
+    pid = PID(p=1, kp=kD * lam, ki=0.0, kd=kD, tf=0.02, u_min=-1e9, u_max=1e9, anti_windup=0, d_on_measurement=True)
     rng = np.random.default_rng(8)
     for _ in range(200):
         r, y = rng.normal(), rng.normal()
