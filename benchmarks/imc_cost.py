@@ -40,7 +40,7 @@ def bench_core(steps, p):
     from aicosim.controllers.imc import AdaptiveIMC
 
     rng = np.random.default_rng(0)
-    c = AdaptiveIMC(2, m=1, d=1, p=p, L=p // 2, alpha0=rng.uniform(-0.1, 0.1, 4), w0=rng.uniform(-0.1, 0.1, p + 1))
+    c = AdaptiveIMC(n=2, m=1, d=1, p=p, L=p // 2, alpha0=rng.uniform(-0.1, 0.1, 4), w0=rng.uniform(-0.1, 0.1, p + 1))
     y = 0.0
     t = time.process_time()
     for k in range(steps):

@@ -42,7 +42,7 @@ Readings of the garbled text (the dump drops Greek letters and minus signs):
   ``delta I`` every ``reset_every`` samples.
 * Appendix B: ``W(k) = W(k-1) + mu phi(k) eps(k) / (epsilon + phi^T(k) phi(k))``,
   ``eps(k) = u(k-L) - y_1(k)``, ``0 < mu < 1``, ``epsilon > 0``.  The inverse
-  is trained on the plant output ``y`` as printed; ``inverse_input = "model"``
+  is trained on the plant output ``y`` as printed; ``inverse_input = 1``
   trains it on ``yhat`` instead (the criterion of Sec. 3, ``||z^-L - Phat_1 Q||``,
   is stated for the model).
 * ``y_1(k)`` uses ``W(k-1)`` (the a-priori error of NLMS); the control at ``k``
@@ -57,10 +57,14 @@ import math
 
 import numpy as np
 
-from aicosim.core import Core, ModelError
+from aicosim.core import Core, ModelError, Param
 
 __all__ = ["DisturbanceFilter", "RobustRLS", "NLMSInverse", "AdaptiveIMC", "random_initial_estimates",
-           "closed_loop_polynomial", "max_root_modulus", "condition7_margin"]
+           "closed_loop_polynomial", "max_root_modulus", "condition7_margin", "N_MAX", "M_MAX", "P_MAX"]
+
+N_MAX = 4       # largest order n of A(q)
+M_MAX = 4       # largest order m of B(q)
+P_MAX = 30      # largest order p of the FIR inverse Q(q)
 
 
 class DisturbanceFilter:
@@ -220,22 +224,53 @@ class AdaptiveIMC(Core):
     only (``d >= 1``), so there is no algebraic loop inside the sample.
     """
 
-    def __init__(self, n: int, *, m: int, d: int, p: int, L: int, lam=1.0, mu_rls=1.0, delta=1000.0,
-                 cov_max=1e6, reset_every=0, filter_D=(1.0,), filter_F=(1.0,), mu=0.5, epsilon=1e-6,
-                 inverse_input="plant", u_min=-math.inf, u_max=math.inf, alpha0=None, w0=None,
-                 adapt_model=True, adapt_inverse=True, plant=None, diag_every=0):
-        super().__init__()
+    n = Param(2, "1", "order n of A(q)", low=0, high=N_MAX)
+    m = Param(1, "1", "order m of B(q)", low=0, high=M_MAX)
+    d = Param(1, "1", "plant delay d in samples (eq. 1)", low=1, high=200)
+    p = Param(10, "1", "order p of the FIR inverse Q(q)", low=0, high=P_MAX)
+    L = Param(5, "1", "delay L of the inverse: y tracks r(k-L) (samples, L >= d)", low=1, high=500)
+    lam = Param(1.0, "1", "RLS forgetting factor lambda (App. A)", low=0.0, high=1.0, low_open=True)
+    mu_rls = Param(1.0, "1", "RLS step gain in (0, 2) (App. A)", low=0.0, high=2.0, low_open=True, high_open=True)
+    delta = Param(1000.0, "1", "initial covariance Gamma(0) = delta I (App. A)", low=0.0, low_open=True)
+    cov_max = Param(1e6, "1", "bound on trace(Gamma) (robust RLS)", low=0.0, low_open=True)
+    reset_every = Param(0, "1", "covariance reset to delta I every N samples (0: never)", low=0)
+    filter_D = Param((1.0, 0.0, 0.0), "1",
+                     "disturbance filter numerator D(q) = D1 + D2 q^-1 + D3 q^-2 (eqs. A1-A2)")
+    filter_F = Param((0.0, 0.0), "1", "disturbance filter denominator F(q) = 1 + F1 q^-1 + F2 q^-2 (eqs. A1-A2)")
+    mu = Param(0.5, "1", "NLMS learning rate mu, 0 < mu < 1 (App. B)", low=0.0, high=1.0, low_open=True,
+               high_open=True)
+    epsilon = Param(1e-6, "1", "NLMS regulariser epsilon > 0 (App. B)", low=0.0, low_open=True)
+    inverse_input = Param(0, "1", "signal the inverse is trained on",
+                          choices={0: "plant output y (App. B)", 1: "internal model output yhat"})
+    u_min = Param(-1e9, "1", "lower end of the actuator range")
+    u_max = Param(1e9, "1", "upper end of the actuator range")
+    seed = Param(1, "1", "seed of the random initial estimates and taps", low=0)
+    init_scale = Param(0.1, "1", "initial estimates and taps uniform in +-init_scale", low=0.0)
+    init_gain = Param(0.0, "1", "added to the initial tap q_0 (prior static inverse gain; "
+                      "0: the paper's purely random start)")
+    adapt_model = Param(True, None, "adapt the internal model (RLS on)")
+    adapt_inverse = Param(True, None, "adapt the inverse (NLMS on)")
+    plant_known = Param(False, None, "true plant given in plant_a/plant_b/plant_d (diagnosis of D(z) only)")
+    plant_a = Param((0.0,) * N_MAX, "1", "true a_i for the diagnosis of D(z)")
+    plant_b = Param((0.0,) * (M_MAX + 1), "1", "true b_j (plant_b[j+1] = b_j) for D(z)")
+    plant_d = Param(1, "1", "true plant delay for D(z)", low=1, high=200)
+    diag_every = Param(1, "1", "evaluate rho, rho_model, margin7 every N samples (0: never)", low=0)
+
+    def __init__(self, *, alpha0=None, w0=None, **values):
+        """``alpha0`` (n + m + 1) and ``w0`` (p + 1), keywords that are not FMU parameters, replace the
+        random initial estimates and taps drawn from ``seed`` (:func:`random_initial_estimates`)."""
+        super().__init__(**values)
+        n, m, d, p, L = self.n, self.m, self.d, self.p, self.L
         if L < 1:
             raise ModelError(f"inverse delay L must be >= 1 (got {L})")
-        if inverse_input not in ("plant", "model"):
-            raise ModelError(f"inverse_input must be 'plant' or 'model' (got {inverse_input!r})")
-        self.n, self.m, self.d, self.p, self.L = int(n), int(m), int(d), int(p), int(L)
-        self.rls = RobustRLS(n, m, d, lam=lam, mu=mu_rls, delta=delta, cov_max=cov_max, reset_every=reset_every,
-                             filter_D=filter_D, filter_F=filter_F, alpha0=alpha0)
-        self.inv = NLMSInverse(p, mu=mu, epsilon=epsilon, w0=w0)
-        self.inverse_input = inverse_input
-        self.u_min, self.u_max = float(u_min), float(u_max)
-        self.adapt_model, self.adapt_inverse = bool(adapt_model), bool(adapt_inverse)
+        rand_alpha, rand_w = random_initial_estimates(n, m, p, self.seed, self.init_scale, self.init_gain)
+        alpha0 = rand_alpha if alpha0 is None else alpha0
+        w0 = rand_w if w0 is None else w0
+        D = np.trim_zeros(self.filter_D, "b")
+        F = np.trim_zeros(np.concatenate(([1.0], self.filter_F)), "b")
+        self.rls = RobustRLS(n=n, m=m, d=d, lam=self.lam, mu=self.mu_rls, delta=self.delta, cov_max=self.cov_max,
+                             reset_every=self.reset_every, filter_D=D, filter_F=F, alpha0=alpha0)
+        self.inv = NLMSInverse(p=p, mu=self.mu, epsilon=self.epsilon, w0=w0)
         self.uh = np.zeros(max(self.L, self.d + self.m))   # u(k-1), u(k-2), ...
         self.yh = np.zeros(self.n)                          # yhat(k-1) .. yhat(k-n)
         self.v = np.zeros(self.p + 1)                       # v(k) .. v(k-p), v = r - y + yhat
@@ -245,11 +280,8 @@ class AdaptiveIMC(Core):
         self.r_delayed = 0.0                                # r(k+1-L): the target of the next y
         self.k = 0                                          # samples taken
         # closed-loop diagnosis ([S05] Sec. 4, eq. 7): the true plant (A, B, d) if known
-        if plant is not None:
-            A, B, dp = plant
-            plant = (np.asarray(A, dtype=float), np.trim_zeros(np.asarray(B, dtype=float), "b"), int(dp))
-        self.plant = plant
-        self.diag_every = int(diag_every)
+        self.plant = ((np.concatenate(([1.0], self.plant_a)), np.trim_zeros(self.plant_b, "b"), self.plant_d)
+                      if self.plant_known else None)
         self._diagnosis: tuple[float, float, float] | None = None
         self._diagnosed = (self.rls.alpha, self.inv.W)      # diagnosed once at construction
 
@@ -268,7 +300,7 @@ class AdaptiveIMC(Core):
         if not math.isfinite(yhat) or abs(yhat) > 1e12:
             raise ModelError(f"internal model output diverged (yhat = {yhat:g}): estimated A(q) unstable?")
         if self.adapt_inverse:
-            self.inv.update(y if self.inverse_input == "plant" else yhat, self.uh[self.L - 1])
+            self.inv.update(y if self.inverse_input == 0 else yhat, self.uh[self.L - 1])
         v = self.v
         v[1:] = v[:-1]
         v[0] = r - y + yhat

@@ -10,11 +10,7 @@ Gauss-Seidel order before the plant this is the digital loop of [S05] Fig. 2.
 import numpy as np
 
 from aicosim.facade import AicoSlave
-from aicosim.controllers.imc import AdaptiveIMC, max_root_modulus, random_initial_estimates
-
-N_MAX = 4       # largest order n of A(q)
-M_MAX = 4       # largest order m of B(q)
-P_MAX = 30      # largest order p of the FIR inverse Q(q)
+from aicosim.controllers.imc import M_MAX, N_MAX, P_MAX, AdaptiveIMC, max_root_modulus
 
 
 class AdaptiveIMCController(AicoSlave):
@@ -54,45 +50,7 @@ class AdaptiveIMCController(AicoSlave):
     default_stop_time = 2000.0
 
     def define(self):
-        self.parameter("n", 2, "1", "order n of A(q)", low=0, high=N_MAX)
-        self.parameter("m", 1, "1", "order m of B(q)", low=0, high=M_MAX)
-        self.parameter("d", 1, "1", "plant delay d in samples (eq. 1)", low=1, high=200)
-        self.parameter("p", 10, "1", "order p of the FIR inverse Q(q)", low=0, high=P_MAX)
-        self.parameter("L", 5, "1", "delay L of the inverse: y tracks r(k-L) (samples, L >= d)",
-                       low=1, high=500)
-        self.parameter("lam", 1.0, "1", "RLS forgetting factor lambda (App. A)", low=0.0, high=1.0,
-                       low_open=True)
-        self.parameter("mu_rls", 1.0, "1", "RLS step gain in (0, 2) (App. A)", low=0.0, high=2.0,
-                       low_open=True, high_open=True)
-        self.parameter("delta", 1000.0, "1", "initial covariance Gamma(0) = delta I (App. A)", low=0.0,
-                       low_open=True)
-        self.parameter("cov_max", 1e6, "1", "bound on trace(Gamma) (robust RLS)", low=0.0, low_open=True)
-        self.parameter("reset_every", 0, "1", "covariance reset to delta I every N samples (0: never)",
-                       low=0)
-        self.parameter_vector("filter_D", [1.0, 0.0, 0.0], "1",
-                              "disturbance filter numerator D(q) = D1 + D2 q^-1 + D3 q^-2 (eqs. A1-A2)")
-        self.parameter_vector("filter_F", [0.0, 0.0], "1",
-                              "disturbance filter denominator F(q) = 1 + F1 q^-1 + F2 q^-2 (eqs. A1-A2)")
-        self.parameter("mu", 0.5, "1", "NLMS learning rate mu, 0 < mu < 1 (App. B)", low=0.0, high=1.0,
-                       low_open=True, high_open=True)
-        self.parameter("epsilon", 1e-6, "1", "NLMS regulariser epsilon > 0 (App. B)", low=0.0, low_open=True)
-        self.parameter("inverse_input", 0, "1", "signal the inverse is trained on",
-                       choices={0: "plant output y (App. B)", 1: "internal model output yhat"})
-        self.parameter("u_min", -1e9, "1", "lower end of the actuator range")
-        self.parameter("u_max", 1e9, "1", "upper end of the actuator range")
-        self.parameter("seed", 1, "1", "seed of the random initial estimates and taps", low=0)
-        self.parameter("init_scale", 0.1, "1", "initial estimates and taps uniform in +-init_scale", low=0.0)
-        self.parameter("init_gain", 0.0, "1", "added to the initial tap q_0 (prior static inverse gain; "
-                       "0: the paper's purely random start)")
-        self.parameter("adapt_model", True, None, "adapt the internal model (RLS on)")
-        self.parameter("adapt_inverse", True, None, "adapt the inverse (NLMS on)")
-        self.parameter("plant_known", False, None,
-                       "true plant given in plant_a/plant_b/plant_d (diagnosis of D(z) only)")
-        self.parameter_vector("plant_a", [0.0] * N_MAX, "1", "true a_i for the diagnosis of D(z)")
-        self.parameter_vector("plant_b", [0.0] * (M_MAX + 1), "1", "true b_j (plant_b[j+1] = b_j) for D(z)")
-        self.parameter("plant_d", 1, "1", "true plant delay for D(z)", low=1, high=200)
-        self.parameter("diag_every", 1, "1", "evaluate rho, rho_model, margin7 every N samples (0: never)",
-                       low=0)
+        self.parameters_of(AdaptiveIMC)     # n, m, d, p, L, RLS, filter_D/F, NLMS, limits, seed, ..., diag_every
         self.input("r", 0.0, "1", "reference r(k)")
         self.input("y", 0.0, "1", "measured plant output y(k)")
         self.output("u", "1", "control u(k) = Q(q)[r - y + yhat], held over the sample", depends=("r", "y"))
@@ -134,18 +92,7 @@ class AdaptiveIMCController(AicoSlave):
         return p
 
     def setup(self):
-        alpha0, w0 = random_initial_estimates(self.n, self.m, self.p, self.seed, self.init_scale, self.init_gain)
-        D = np.trim_zeros(np.array(self.filter_D, dtype=float), "b")
-        F = np.trim_zeros(np.concatenate(([1.0], self.filter_F)), "b")
-        plant = ((np.concatenate(([1.0], self.plant_a)), self.plant_b, self.plant_d) if self.plant_known
-                 else None)
-        self.model = AdaptiveIMC(
-            self.n, m=self.m, d=self.d, p=self.p, L=self.L, lam=self.lam, mu_rls=self.mu_rls, delta=self.delta,
-            cov_max=self.cov_max, reset_every=self.reset_every, filter_D=D, filter_F=F, mu=self.mu,
-            epsilon=self.epsilon, inverse_input=("plant", "model")[self.inverse_input],
-            u_min=self.u_min, u_max=self.u_max, alpha0=alpha0, w0=w0,
-            adapt_model=self.adapt_model, adapt_inverse=self.adapt_inverse, plant=plant,
-            diag_every=self.diag_every)
+        self.model = self.make_core(AdaptiveIMC)
         self._publish()
 
     def _publish(self):

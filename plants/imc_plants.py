@@ -28,10 +28,12 @@ import math
 
 import numpy as np
 
-from aicosim.core import Core, ModelError, Param, rk4_substeps
+from aicosim.core import Core, ModelError, Param, per_channel, rk4_substeps
 
 __all__ = ["ARMAPlant", "DelayedHold", "HeatingProcess", "CrouzetDCMotor", "PumpFlow", "Setpoints",
-           "pt326_discrete"]
+           "pt326_discrete", "N_LEVELS"]
+
+N_LEVELS = 8    # largest number of set-point levels
 
 
 class ARMAPlant(Core):
@@ -415,21 +417,22 @@ class PumpFlow(Core):
 
 
 class Setpoints(Core):
-    """Cyclic piecewise-constant set-points: ``levels[0]`` for ``hold`` s, then ``levels[1]``, ...
+    """Cyclic piecewise-constant set-points: ``levels[0]`` for ``hold`` s, then ``levels[1]``, ..., ``levels[n_levels-1]``.
 
     Intervals are counted from the start time with a relative tolerance, so a
     time grid in integer nanoseconds and one in float multiples of the step give
     the same level at every boundary (as :class:`aicosim.plants.signals.RandomLevels`).
     """
 
-    levels = Param((1.0, -1.0), "1", "set-point levels, in order")
+    levels = Param((1.0, -1.0) + (0.0,) * (N_LEVELS - 2), "1", "set-point level")
+    n_levels = Param(2, "1", "number of levels in use", low=1, high=N_LEVELS)
     hold = Param(20.0, "s", "hold time of each level", low=0.0, low_open=True)
     start_time = Param(0.0, "s", "time at which the first level starts")
     repeat = Param(True, None, "cycle through the levels (false: stay at the last)")
 
     def __init__(self, **values):
         super().__init__(**values)
-        self.levels = [float(v) for v in self.levels]
+        self.levels = [float(v) for v in per_channel(self.levels, self.n_levels)]     # the first n_levels
 
     def level(self, t: float) -> float:
         x = (t - self.start_time) / self.hold

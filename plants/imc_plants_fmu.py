@@ -14,8 +14,6 @@ from aicosim.plants.imc_plants import HeatingProcess as HeatingCore
 from aicosim.plants.imc_plants import PumpFlow as PumpCore
 from aicosim.plants.imc_plants import Setpoints
 
-N_LEVELS = 8
-
 
 class ARMAPlant(AicoSlave):
     """A(q) y(k) = B(q) u(k-d) with optional seeded output noise ([S05] eq. 1; eqs. 8-9 by default)."""
@@ -135,13 +133,11 @@ class IMCSetpoints(AicoSlave):
     default_stop_time = 2000.0
 
     def define(self):
-        self.parameter_vector("levels", [1.0, -1.0] + [0.0] * (N_LEVELS - 2), "1", "set-point level")
-        self.parameter("n_levels", 2, "1", "number of levels in use", low=1, high=N_LEVELS)
-        self.parameters_of(Setpoints, "hold", "repeat")     # levels: the first n_levels of the FMU's vector
+        self.parameters_of(Setpoints, "levels", "n_levels", "hold", "repeat")     # the first n_levels levels are used
         self.output("y", "1", "set-point r(t)", depends=())
 
     def setup(self):
-        self.model = self.make_core(Setpoints, levels=self.levels[:self.n_levels], start_time=self._time)
+        self.model = self.make_core(Setpoints, start_time=self._time)
         self.y = self.model.level(self._time)
 
     def step(self, t, h):

@@ -88,7 +88,7 @@ def test_closed_loop_polynomial_roots_are_the_frozen_loop_eigenvalues():
     ahat = np.array([0.45, 0.13])
     bhat = np.array([0.9, 1.3])
     W = rng.uniform(-0.4, 0.4, 7)
-    c = AdaptiveIMC(2, m=1, d=1, p=6, L=3, alpha0=np.concatenate((ahat, bhat)), w0=W,
+    c = AdaptiveIMC(n=2, m=1, d=1, p=6, L=3, alpha0=np.concatenate((ahat, bhat)), w0=W,
                     adapt_model=False, adapt_inverse=False)
     plant = ARMAPlant(a=A_TRUE[1:], b=B_TRUE, d=1)
     eig = np.linalg.eigvals(_frozen_loop_matrix(c, plant))
@@ -108,7 +108,8 @@ def test_core_keeps_the_delayed_reference_and_diagnoses_every_nth_sample():
     again = random_initial_estimates(2, 1, 6, seed=3, scale=0.1, gain=0.5)
     assert np.array_equal(alpha0, again[0]) and np.array_equal(w0, again[1]) and len(w0) == 7
     L = 4
-    c = AdaptiveIMC(2, m=1, d=1, p=6, L=L, alpha0=alpha0, w0=w0, plant=(A_TRUE, B_TRUE, 1), diag_every=3)
+    c = AdaptiveIMC(n=2, m=1, d=1, p=6, L=L, alpha0=alpha0, w0=w0, plant_known=True, plant_a=A_TRUE[1:],
+                    plant_b=B_TRUE, plant_d=1, diag_every=3)
     plant = ARMAPlant(a=A_TRUE[1:], b=B_TRUE, d=1)
     r = np.random.default_rng(6).uniform(-1.0, 1.0, 30)
     y, rho_then = 0.0, c.rho               # diagnosed once at construction
@@ -279,6 +280,6 @@ def test_arma_plant_is_lfilter_and_setpoints_cycle():
     y = [p.step(x) for x in u]
     # step(u(k)) returns y(k+1); with d = 2, y = (q^-2 B / A) u
     np.testing.assert_allclose(y[:-1], lfilter([0, 0, 1.0, 1.2], A_TRUE, u)[1:], rtol=1e-12, atol=1e-14)
-    s = Setpoints(levels=[1.0, -1.0, 3.0], hold=2.0)
+    s = Setpoints(levels=[1.0, -1.0, 3.0], n_levels=3, hold=2.0)
     assert [s.level(t) for t in (0.0, 1.999, 2.0, 4.0, 6.0 - 1e-12, 6.0)] == [1.0, 1.0, -1.0, 3.0, 1.0, 1.0]
-    assert Setpoints(levels=[1.0, 2.0], hold=1.0, repeat=False).level(10.0) == 2.0
+    assert Setpoints(levels=[1.0, 2.0], n_levels=2, hold=1.0, repeat=False).level(10.0) == 2.0
