@@ -125,17 +125,28 @@ class DCMotorSpeed(Core):
     """[SB11] eq. (34) (after Rubaai & Kotaru 2000): DC motor speed, discrete.
 
     ``w(n+1) = K1 w(n) + K2 w(n-1) + K3 sign(w(n)) w(n)^2 + K4 sign(w(n-1)) w(n-1)^2 + K5 v_a(n)``,
-    K1..K5 from :func:`dc_motor_coefficients`.  ``step(v_a)`` returns ``w(n+1)``.
+    K1..K5 (``coefficients``) from the motor parameters and the sample time by
+    :func:`dc_motor_coefficients`.  ``step(v_a)`` returns ``w(n+1)``.  Defaults: the
+    Weerasooriya/Rubaai candidate set (``docs/models.md#dc-motor-speed-model``).
     """
 
-    def __init__(self, coefficients, *, w0: float = 0.0):
-        super().__init__()
-        self.K = np.asarray(coefficients, dtype=float)
-        self.w = float(w0)
-        self.w_prev = float(w0)
+    Ra = Param(7.56, "Ohm", "armature resistance", low=0.0, low_open=True)
+    La = Param(0.055, "H", "armature inductance", low=0.0, low_open=True)
+    J = Param(0.068, "kg.m2", "rotor inertia", low=0.0, low_open=True)
+    D = Param(0.03475, "N.m.s/rad", "viscous friction constant", low=0.0)
+    K = Param(3.475, "N.m/A", "torque (= back-emf) constant", low=0.0, low_open=True)
+    xi = Param(0.0039, "N.m.s2", "load torque constant, T_L = xi w^2 sign(w)", low=0.0)
+    Ts = Param(0.01, "s", "sample time of the discretisation (= communication step)", low=0.0, low_open=True)
+    w0 = Param(0.0, "rad/s", "initial speed (w(0) = w(-1))")
+
+    def __init__(self, **values):
+        super().__init__(**values)
+        self.coefficients = dc_motor_coefficients(self.Ra, self.La, self.J, self.D, self.K, self.xi, self.Ts)
+        self.w = self.w0
+        self.w_prev = self.w0
 
     def step(self, v: float) -> float:
-        K1, K2, K3, K4, K5 = self.K
+        K1, K2, K3, K4, K5 = self.coefficients
         w, wp = self.w, self.w_prev
         w_new = K1 * w + K2 * wp + K3 * abs(w) * w + K4 * abs(wp) * wp + K5 * float(v)
         if not math.isfinite(w_new):

@@ -13,8 +13,8 @@ Output disturbance (eq. 26, the d(t) of Fig. 3): ``y = y_plant + d_value`` from
 """
 from aicosim.core import ModelError
 from aicosim.facade import AicoSlave
-from aicosim.plants.honn_plants import (DCMotorSpeed as MotorCore, Hammerstein, OutputStep, ScalarNonlinear,
-                                dc_motor_coefficients, hammerstein_x)
+from aicosim.plants.honn_plants import DCMotorSpeed as MotorCore
+from aicosim.plants.honn_plants import Hammerstein, OutputStep, ScalarNonlinear, hammerstein_x
 
 
 def _disturbance(slave):
@@ -59,7 +59,7 @@ class HammersteinPlant(AicoSlave):
 
 
 class DCMotorSpeed(AicoSlave):
-    """[SB11] eq. (34): DC motor speed, discrete, K1..K5 computed here from the motor parameters.
+    """[SB11] eq. (34): DC motor speed, discrete, K1..K5 computed by the core from the motor parameters.
 
     ``w(n+1) = K1 w(n) + K2 w(n-1) + K3 sign(w(n)) w(n)^2 + K4 sign(w(n-1)) w(n-1)^2 + K5 v_a(n)``.
     The coefficient formulas printed under eq. (34) are dimensionally inconsistent
@@ -79,15 +79,7 @@ class DCMotorSpeed(AicoSlave):
     _d_unit = "rad/s"
 
     def define(self):
-        self.parameter("Ra", 7.56, "Ohm", "armature resistance", low=0.0, low_open=True)
-        self.parameter("La", 0.055, "H", "armature inductance", low=0.0, low_open=True)
-        self.parameter("J", 0.068, "kg.m2", "rotor inertia", low=0.0, low_open=True)
-        self.parameter("D", 0.03475, "N.m.s/rad", "viscous friction constant", low=0.0)
-        self.parameter("K", 3.475, "N.m/A", "torque (= back-emf) constant", low=0.0, low_open=True)
-        self.parameter("xi", 0.0039, "N.m.s2", "load torque constant, T_L = xi w^2 sign(w)", low=0.0)
-        self.parameter("Ts", 0.01, "s", "sample time of the discretisation (= communication step)",
-                       low=0.0, low_open=True)
-        self.parameter("w0", 0.0, "rad/s", "initial speed (w(0) = w(-1))")
+        self.parameters_of(MotorCore)       # Ra, La, J, D, K, xi, Ts, w0
         _disturbance(self)
         self.input("v_a", 0.0, "V", "armature terminal voltage v_a(n)")
         self.output("y", "rad/s", "measured speed = w + disturbance", depends=())
@@ -96,11 +88,10 @@ class DCMotorSpeed(AicoSlave):
             self.output(f"K{i + 1}", unit, f"coefficient K{i + 1} of eq. (34) (constant)", depends=())
 
     def setup(self):
-        k = dc_motor_coefficients(self.Ra, self.La, self.J, self.D, self.K, self.xi, self.Ts)
-        self.model = MotorCore(k, w0=self.w0)
+        self.model = self.make_core(MotorCore)
         self.dist = OutputStep(self.d_time, self.d_value)
-        for i in range(5):
-            setattr(self, f"K{i + 1}", float(k[i]))
+        for i, k in enumerate(self.model.coefficients):
+            setattr(self, f"K{i + 1}", float(k))
         self.omega = self.model.w
         self.y = self.omega + self.dist(self._time)
 

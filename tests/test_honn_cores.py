@@ -20,7 +20,14 @@ from aicosim.controllers.honn_umodel import HONN, HONNUModelIMC, honn_terms, new
 from aicosim.plants.honn_plants import (DCMotorSpeed, Hammerstein, ScalarNonlinear, dc_motor_coefficients,
                                 dc_motor_coefficients_as_printed, hammerstein_x, scalar_rhs)
 
-MOTOR = dict(Ra=7.56, La=0.055, J=0.068, D=0.03475, K=3.475, xi=0.0039)   # docs/models.md#dc-motor-speed-model candidate set
+from aicosim.experiments.honn import MOTOR, cores         # MOTOR: docs/models.md#dc-motor-speed-model candidate set
+from aicosim.reproducing import Context
+
+
+@pytest.fixture(scope="module")
+def eq34(tmp_path_factory):
+    """The numbers of the experiment ``honn.cores`` (docs/reproduction.md), computed once and asserted below."""
+    return cores(Context({}, {}, tmp_path_factory.mktemp("honn_cores"), None))
 
 
 # ----------------------------------------------------------------------------- HONN and U-model
@@ -225,8 +232,11 @@ def test_hammerstein_against_the_recurrence_and_its_static_map():
     assert ys == pytest.approx(2.2 * hammerstein_x(0.3), rel=1e-12)
 
 
-def test_dc_motor_coefficients_poles_and_steady_state():
+def test_dc_motor_coefficients_poles_and_steady_state(eq34):
+    # the candidate set is the core's declared default, and the core's K1..K5 are those of its parameters
+    assert MOTOR == {k: DCMotorSpeed.params[k].default for k in MOTOR}
     k10 = dc_motor_coefficients(**MOTOR, Ts=0.01)
+    assert np.array_equal(DCMotorSpeed(Ts=0.01).coefficients, k10)
     np.testing.assert_allclose(k10, [1.2816, -0.42023, -5.72e-4, 2.41e-4, 0.039045], rtol=2e-3)
     poles = np.roots([1.0, -k10[0], -k10[1]])
     np.testing.assert_allclose(sorted(poles, key=lambda z: z.imag), [0.641 - 0.098j, 0.641 + 0.098j], atol=1e-3)
@@ -235,36 +245,20 @@ def test_dc_motor_coefficients_poles_and_steady_state():
     # the printed formulas: an unstable pole of 1.23 at Ts = 10 ms
     kp = dc_motor_coefficients_as_printed(**MOTOR, Ts=0.01)
     assert max(abs(np.roots([1.0, -kp[0], -kp[1]]))) == pytest.approx(1.229, abs=2e-3)
-    # exact steady state (Ra D + K^2) w = K v - Ra xi w^2 (docs/models.md#dc-motor-speed-model: 54.8 rad/s at 220 V)
-    m = DCMotorSpeed(k10)
-    for _ in range(3000):
-        w = m.step(220.0)
+    # exact steady state (Ra D + K^2) w = K v - Ra xi w^2 (docs/models.md#dc-motor-speed-model: 54.8 rad/s at 220 V),
+    # against the core's speed after 3000 samples at 220 V (experiment honn.cores)
     a, b, c = MOTOR["Ra"] * MOTOR["xi"], MOTOR["Ra"] * MOTOR["D"] + MOTOR["K"] ** 2, -MOTOR["K"] * 220.0
     w_ss = (-b + math.sqrt(b * b - 4 * a * c)) / (2 * a)
-    assert w == pytest.approx(w_ss, rel=1e-10) and w_ss == pytest.approx(54.79, abs=0.01)
+    assert eq34["honn.eq34.w_ss"] == pytest.approx(w_ss, rel=1e-10) and w_ss == pytest.approx(54.79, abs=0.01)
 
 
-def test_dc_motor_discretisation_converges_to_the_continuous_motor():
-    """Eq. (34) with the rebuilt K1..K5 against the continuous model it discretises (solve_ivp)."""
-    Ra, La, J, D, K, xi = (MOTOR[k] for k in ("Ra", "La", "J", "D", "K", "xi"))
-
-    def f(t, s, v):
-        i, w = s
-        return [(v - Ra * i - K * w) / La, (K * i - D * w - xi * w * abs(w)) / J]
-
-    T, v = 0.4, 150.0
-    sol = solve_ivp(f, (0, T), [0.0, 0.0], args=(v,), rtol=1e-11, atol=1e-11, dense_output=True)
-    errs = {}
-    for Ts in (0.01, 0.001):
-        m = DCMotorSpeed(dc_motor_coefficients(Ra, La, J, D, K, xi, Ts))
-        n = int(round(T / Ts))
-        w = np.array([m.step(v) for _ in range(n)])
-        # the difference equation lags one sample (w(n+1) from v(n) via the backward differences)
-        t = (np.arange(n) + 1) * Ts
-        errs[Ts] = np.max(np.abs(w - sol.sol(t)[1])) / 40.0
-    assert errs[0.01] < 0.06            # measured 0.044 (relative to 40 rad/s)
-    assert errs[0.001] < 0.007          # measured 0.0049: first order, error ~ Ts
-    assert errs[0.001] < errs[0.01] / 5
+def test_dc_motor_discretisation_converges_to_the_continuous_motor(eq34):
+    """Eq. (34) with the rebuilt K1..K5 against the continuous model it discretises (solve_ivp), over 0.4 s at
+    150 V (experiment honn.cores: the largest error in % of 40 rad/s; the difference equation lags one sample)."""
+    err10, err1 = eq34["honn.eq34.err10"] / 100.0, eq34["honn.eq34.err1"] / 100.0
+    assert err10 < 0.06                 # measured 0.044 at Ts = 10 ms (relative to 40 rad/s)
+    assert err1 < 0.007                 # measured 0.0049 at Ts = 1 ms: first order, error ~ Ts
+    assert err1 < err10 / 5
 
 
 def test_scalar_plant_rk4_matches_solve_ivp_with_held_input():

@@ -355,7 +355,7 @@ def cores(ctx):
         v[f"honn.eq34.k{i}"] = float(k)
     pole = max(np.roots([1.0, -k10[0], -k10[1]]), key=lambda z: z.imag)
     v["honn.eq34.pole_re"], v["honn.eq34.pole_im"] = float(pole.real), float(pole.imag)
-    m = DCMotorSpeed(k10)
+    m = DCMotorSpeed(**MOTOR, Ts=0.01)
     for _ in range(3000):
         w = m.step(220.0)
     v["honn.eq34.w_ss"] = float(w)
@@ -368,7 +368,7 @@ def cores(ctx):
     T, u = 0.4, 150.0
     sol = solve_ivp(f, (0, T), [0.0, 0.0], args=(u,), rtol=1e-11, atol=1e-11, dense_output=True)
     for Ts, key in ((0.01, "err10"), (0.001, "err1")):
-        m = DCMotorSpeed(dc_motor_coefficients(Ra, La, J, D, K, xi, Ts))
+        m = DCMotorSpeed(**MOTOR, Ts=Ts)
         n = int(round(T / Ts))
         w = np.array([m.step(u) for _ in range(n)])
         t = (np.arange(n) + 1) * Ts
