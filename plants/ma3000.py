@@ -34,7 +34,7 @@ Model (``docs/models.md#ma3000-arm``, "full model, joint i"), state
 * **Gravity** on shoulder and elbow only (``docs/models.md#ma3000-arm``)::
 
       tau_g2 = g [(m2 lc2 + m3 l2) cos q2 + m3 lc3 cos(q2 + q3)],   tau_g3 = g m3 lc3 cos(q2 + q3)
-* **Coupling switch.**  ``coupling = True`` is the model above.  ``coupling = False`` removes
+* **Coupling switch.**  ``coupling = 1`` is the model above.  ``coupling = 0`` removes
   every interaction between the joints: the inertia matrix becomes its constant diagonal at the
   nominal pose ``theta0``, ``h = 0``, and each gravity torque is evaluated with the other joint
   at its nominal angle.  The arm is then three independent SISO joints, exactly the plant a
@@ -61,19 +61,10 @@ import math
 
 import numpy as np
 
-from aicosim.core import Core, ModelError
+from aicosim.core import Core, ModelError, Param
 
 G = 9.81
 JOINTS = ("waist", "shoulder", "elbow")
-
-#: docs/models.md#ma3000-arm (assumptions); per-joint entries in the order waist, shoulder, elbow
-DEFAULTS = dict(
-    R=2.0, L=3e-3, K_t=0.08, K_e=0.08, J_m=6e-5, B_m=1e-5, eta=0.6,
-    N=(750.0, 750.0, 750.0), tau_f=(2.0, 2.0, 2.0), omega_s=1e-3,
-    I_waist=0.1, m_ua=3.0, l_ua=0.35, m_fa=2.0, l_fa=0.30, m_w=1.5, l_w=0.35, m_p=0.0, l_p=0.40,
-    theta0_deg=(0.0, 180.0, 0.0), limit_deg=135.0, k_stop=1.0e5, c_stop=4.0e3,
-)
-
 
 def forearm_lump(m_fa, l_fa, m_w, l_w, m_p, l_p):
     """Mass, centre-of-mass distance from the elbow and inertia about it of forearm + wrist + payload."""
@@ -87,41 +78,61 @@ def forearm_lump(m_fa, l_fa, m_w, l_w, m_p, l_p):
 class MA3000Arm(Core):
     """Waist, shoulder, elbow with gearmotors; ``step(v_a, h)`` advances one interval (see module doc)."""
 
-    def __init__(self, *, coupling: bool = True, substeps: int = 2, theta_start_deg=None, **params):
-        super().__init__()
-        p = dict(DEFAULTS)
-        unknown = set(params) - set(p)
-        if unknown:
-            raise ValueError(f"unknown MA3000 parameters {sorted(unknown)}")
-        p.update(params)
-        self.p = p
-        self.coupling = bool(coupling)
-        self.substeps = int(substeps)
-        self.R, self.L = float(p["R"]), float(p["L"])
-        self.K_t, self.K_e, self.eta = float(p["K_t"]), float(p["K_e"]), float(p["eta"])
-        self.N = [float(n) for n in p["N"]]
-        self.tau_f = [float(t) for t in p["tau_f"]]
-        self.omega_s = float(p["omega_s"])
-        self.Jr = [n * n * float(p["J_m"]) for n in self.N]          # reflected rotor inertia
-        self.Bv = [n * n * float(p["B_m"]) for n in self.N]          # reflected viscous friction
-        self.m2, self.l2 = float(p["m_ua"]), float(p["l_ua"])
+    # docs/models.md#ma3000-arm (assumptions); per-joint vectors in the order waist, shoulder, elbow
+    coupling = Param(1, "1", "joint coupling (inertia, Coriolis/centrifugal, gravity cross terms)",
+                     choices={0: "decoupled: three independent joints at the nominal pose", 1: "coupled"})
+    substeps = Param(2, "1", "RK4 substeps per communication step", low=1, high=10000)
+    R = Param(2.0, "Ohm", "armature resistance", low=0.0, low_open=True)
+    L = Param(3e-3, "H", "armature inductance", low=0.0, low_open=True)
+    K_t = Param(0.08, "N.m/A", "motor torque constant", low=0.0)
+    K_e = Param(0.08, "V.s/rad", "motor back-EMF constant", low=0.0)
+    J_m = Param(6e-5, "kg.m2", "rotor inertia (motor side)", low=0.0)
+    B_m = Param(1e-5, "N.m.s/rad", "rotor viscous friction (motor side)", low=0.0)
+    eta = Param(0.6, "1", "gear efficiency (scales the motor torque)", low=0.0, high=1.0, low_open=True)
+    N = Param((750.0, 750.0, 750.0), "1", "gear ratio (waist, shoulder, elbow)", low=1.0)
+    tau_f = Param((2.0, 2.0, 2.0), "N.m", "Coulomb friction at the joint (waist, shoulder, elbow)", low=0.0)
+    omega_s = Param(1e-3, "rad/s", "smoothing speed of the Coulomb friction (tanh)", low=0.0, low_open=True)
+    I_waist = Param(0.1, "kg.m2", "inertia of the waist column about the vertical", low=0.0)
+    m_ua = Param(3.0, "kg", "upper-arm mass (uniform rod)", low=0.0)
+    l_ua = Param(0.35, "m", "upper-arm length (shoulder to elbow)", low=0.0, low_open=True)
+    m_fa = Param(2.0, "kg", "forearm mass (uniform rod)", low=0.0)
+    l_fa = Param(0.30, "m", "forearm length", low=0.0, low_open=True)
+    m_w = Param(1.5, "kg", "wrist and gripper mass (point on the forearm line)", low=0.0)
+    l_w = Param(0.35, "m", "distance of the wrist mass from the elbow", low=0.0)
+    m_p = Param(0.0, "kg", "payload mass (0..2 kg, Table 1)", low=0.0)
+    l_p = Param(0.40, "m", "distance of the payload from the elbow", low=0.0)
+    theta0_deg = Param((0.0, 180.0, 0.0), "deg", "nominal angle = centre of the joint range (waist, shoulder, elbow)")
+    theta_start_deg = Param((0.0, 180.0, 0.0), "deg", "initial angle (waist, shoulder, elbow)")
+    limit_deg = Param(135.0, "deg", "joint range +- about theta0 (Table 1: 135)", low=0.0, high=180.0,
+                      low_open=True)
+    k_stop = Param(1.0e5, "N.m/rad", "end-stop stiffness", low=0.0)
+    c_stop = Param(4.0e3, "N.m.s/rad", "end-stop damping", low=0.0)
+
+    def __init__(self, **values):
+        super().__init__(**values)
+        self.N = [float(n) for n in self.N]
+        self.tau_f = [float(t) for t in self.tau_f]
+        self.Jr = [n * n * self.J_m for n in self.N]          # reflected rotor inertia
+        self.Bv = [n * n * self.B_m for n in self.N]          # reflected viscous friction
+        self.m2, self.l2 = self.m_ua, self.l_ua
         self.lc2 = self.l2 / 2.0
         self.I2 = self.m2 * self.l2 ** 2 / 12.0
-        self.m3, self.lc3, self.I3 = forearm_lump(p["m_fa"], p["l_fa"], p["m_w"], p["l_w"], p["m_p"], p["l_p"])
-        self.Iw = float(p["I_waist"])
-        self.theta0 = [math.radians(a) for a in p["theta0_deg"]]
-        self.lim = math.radians(float(p["limit_deg"]))
-        self.k_stop, self.c_stop = float(p["k_stop"]), float(p["c_stop"])
+        self.m3, self.lc3, self.I3 = forearm_lump(self.m_fa, self.l_fa, self.m_w, self.l_w, self.m_p, self.l_p)
+        if not self.m3 > 0.0:
+            raise ValueError("MA3000Arm: m_fa + m_w + m_p must be > 0 (the forearm needs a mass)")
+        self.Iw = self.I_waist
+        self.theta0 = [math.radians(a) for a in self.theta0_deg]
+        self.lim = math.radians(self.limit_deg)
         # constant diagonal inertia of the decoupled model (at the nominal pose)
         M = self.mass_matrix(self.theta0, full=True)
         self.Mdiag0 = [M[0][0], M[1][1], M[2][2]]
-        start = p["theta0_deg"] if theta_start_deg is None else theta_start_deg
+        start = self.theta_start_deg
         self.x = np.zeros(9)
-        self.x[:3] = np.radians(np.asarray(start, dtype=float))
+        self.x[:3] = np.radians(start)
         for j in range(3):
             if abs(self.x[j] - self.theta0[j]) > self.lim:
                 raise ModelError(f"start angle of the {JOINTS[j]} ({start[j]:g} deg) is outside the joint "
-                                 f"limits {math.degrees(self.theta0[j]):g} +- {p['limit_deg']:g} deg")
+                                 f"limits {math.degrees(self.theta0[j]):g} +- {self.limit_deg:g} deg")
 
     # ----------------------------------------------------------- mechanics
     def mass_matrix(self, q, full: bool | None = None):

@@ -10,8 +10,8 @@ import math
 
 from aicosim.core import ModelError
 from aicosim.facade import AicoSlave
-from aicosim.plants.ma3000 import DEFAULTS, JOINTS
-from aicosim.plants.ma3000 import MA3000Arm as Core
+from aicosim.plants.ma3000 import JOINTS
+from aicosim.plants.ma3000 import MA3000Arm as ArmCore
 
 #: output names per joint: (theta_, omega_, current_, angle_) + joint name
 _NAMES = tuple((f"theta_{n}", f"omega_{n}", f"current_{n}", f"angle_{n}") for n in JOINTS)
@@ -27,40 +27,11 @@ class MA3000Arm(AicoSlave):
     default_stop_time = 10.0
 
     def define(self):
-        d = DEFAULTS
-        self.parameter("coupling", 1, "1", "joint coupling (inertia, Coriolis/centrifugal, gravity cross terms)",
-                       choices={0: "decoupled: three independent joints at the nominal pose", 1: "coupled"})
-        self.parameter("substeps", 2, "1", "RK4 substeps per communication step", low=1, high=10000)
-        self.parameter("R", d["R"], "Ohm", "armature resistance", low=0.0, low_open=True)
-        self.parameter("L", d["L"], "H", "armature inductance", low=0.0, low_open=True)
-        self.parameter("K_t", d["K_t"], "N.m/A", "motor torque constant", low=0.0, low_open=True)
-        self.parameter("K_e", d["K_e"], "V.s/rad", "motor back-EMF constant", low=0.0)
-        self.parameter("J_m", d["J_m"], "kg.m2", "rotor inertia (motor side)", low=0.0)
-        self.parameter("B_m", d["B_m"], "N.m.s/rad", "rotor viscous friction (motor side)", low=0.0)
-        self.parameter("eta", d["eta"], "1", "gear efficiency (scales the motor torque)", low=0.0, high=1.0,
-                       low_open=True)
-        self.parameter_vector("N", d["N"], "1", "gear ratio (waist, shoulder, elbow)", low=1.0)
-        self.parameter_vector("tau_f", d["tau_f"], "N.m", "Coulomb friction at the joint (waist, shoulder, elbow)",
-                              low=0.0)
-        self.parameter("omega_s", d["omega_s"], "rad/s", "smoothing speed of the Coulomb friction (tanh)",
-                       low=0.0, low_open=True)
-        self.parameter("I_waist", d["I_waist"], "kg.m2", "inertia of the waist column about the vertical",
-                       low=0.0)
-        self.parameter("m_ua", d["m_ua"], "kg", "upper-arm mass (uniform rod)", low=0.0)
-        self.parameter("l_ua", d["l_ua"], "m", "upper-arm length (shoulder to elbow)", low=0.0, low_open=True)
-        self.parameter("m_fa", d["m_fa"], "kg", "forearm mass (uniform rod)", low=0.0)
-        self.parameter("l_fa", d["l_fa"], "m", "forearm length", low=0.0, low_open=True)
-        self.parameter("m_w", d["m_w"], "kg", "wrist and gripper mass (point on the forearm line)", low=0.0)
-        self.parameter("l_w", d["l_w"], "m", "distance of the wrist mass from the elbow", low=0.0)
-        self.parameter("m_p", d["m_p"], "kg", "payload mass (0..2 kg, Table 1)", low=0.0)
-        self.parameter("l_p", d["l_p"], "m", "distance of the payload from the elbow", low=0.0)
-        self.parameter_vector("theta0", d["theta0_deg"], "deg",
-                              "nominal angle = centre of the joint range (waist, shoulder, elbow)")
-        self.parameter_vector("theta_start", d["theta0_deg"], "deg", "initial angle (waist, shoulder, elbow)")
-        self.parameter("limit", d["limit_deg"], "deg", "joint range +- about theta0 (Table 1: 135)",
-                       low=0.0, high=180.0, low_open=True)
-        self.parameter("k_stop", d["k_stop"], "N.m/rad", "end-stop stiffness", low=0.0)
-        self.parameter("c_stop", d["c_stop"], "N.m.s/rad", "end-stop damping", low=0.0)
+        # the core's parameters; the angles are declared in degrees (core names *_deg)
+        self.parameters_of(ArmCore, "coupling", "substeps", "R", "L", "K_t", "K_e", "J_m", "B_m", "eta", "N", "tau_f",
+                           "omega_s", "I_waist", "m_ua", "l_ua", "m_fa", "l_fa", "m_w", "l_w", "m_p", "l_p",
+                           ("theta0", "theta0_deg"), ("theta_start", "theta_start_deg"), ("limit", "limit_deg"),
+                           "k_stop", "c_stop")
         for j in JOINTS:
             self.input(f"v_{j}", 0.0, "V", f"armature voltage of the {j} motor")
         for j in JOINTS:
@@ -93,13 +64,7 @@ class MA3000Arm(AicoSlave):
             d[angle] = math.degrees(x[j])
 
     def setup(self):
-        self.model = Core(
-            coupling=bool(self.coupling), substeps=self.substeps, theta_start_deg=list(self.theta_start),
-            R=self.R, L=self.L, K_t=self.K_t, K_e=self.K_e, J_m=self.J_m, B_m=self.B_m, eta=self.eta,
-            N=list(self.N), tau_f=list(self.tau_f), omega_s=self.omega_s, I_waist=self.I_waist,
-            m_ua=self.m_ua, l_ua=self.l_ua, m_fa=self.m_fa, l_fa=self.l_fa, m_w=self.m_w, l_w=self.l_w,
-            m_p=self.m_p, l_p=self.l_p, theta0_deg=list(self.theta0), limit_deg=self.limit,
-            k_stop=self.k_stop, c_stop=self.c_stop)
+        self.model = self.make_core(ArmCore)
         self._outputs()
 
     def step(self, t, h):

@@ -28,7 +28,7 @@ def _held_voltages():
 
 def _rk4_and_reference(coupling: bool, substeps: int, n: int = 1000, h: float = 1e-3):
     V = _held_voltages()
-    a = MA3000Arm(coupling=coupling, substeps=substeps, theta_start_deg=START)
+    a = MA3000Arm(coupling=int(coupling), substeps=substeps, theta_start_deg=START)
     x = a.x.copy()
     ours, ref = [], []
     for k in range(n):
@@ -78,7 +78,7 @@ def test_coriolis_terms_are_the_christoffel_symbols_of_the_mass_matrix():
         np.testing.assert_allclose(arm.coriolis(q, w), _christoffel_h(arm, q, w), rtol=1e-6, atol=1e-9)
         M = np.array(arm.mass_matrix(q))
         assert np.all(np.linalg.eigvalsh(M) > 0)
-    dec = MA3000Arm(coupling=False)
+    dec = MA3000Arm(coupling=0)
     assert dec.coriolis([0.1, 3.0, 0.5], [1.0, 1.0, 1.0]) == (0.0, 0.0, 0.0)
     np.testing.assert_allclose(np.diag(dec.mass_matrix([1.0, 2.0, 0.3])), dec.Mdiag0)
 
@@ -110,7 +110,7 @@ def test_free_arm_conserves_energy():
 @pytest.mark.parametrize("coupling", [True, False])
 def test_fused_rhs_equals_the_assembled_equations(coupling):
     """rhs() (fused for speed) against rhs_reference() (mass_matrix, coriolis, gravity, numpy solve)."""
-    arm = MA3000Arm(coupling=coupling)
+    arm = MA3000Arm(coupling=int(coupling))
     rng = np.random.default_rng(1)
     for _ in range(200):            # angles beyond the limits too: the end stops are included
         x = np.concatenate([rng.uniform(-3.0, 6.0, 3), rng.uniform(-1.0, 1.0, 3), rng.uniform(-10.0, 10.0, 3)])
@@ -123,7 +123,7 @@ def test_coupling_is_real_in_the_plant():
     (gravity of the forearm at q2 + q3, reaction torque M23 * shoulder acceleration); decoupled it does not."""
     runs = {}
     for c in (True, False):
-        arm = MA3000Arm(coupling=c)
+        arm = MA3000Arm(coupling=int(c))
         el = []
         for k in range(3000):
             arm.step((0.0, 24.0 if k < 1500 else -24.0, 0.0), 1e-3)
