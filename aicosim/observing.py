@@ -24,6 +24,7 @@ interrupted included (the rows so far); :meth:`CsvStream.abort` removes it.
 """
 from __future__ import annotations
 
+import contextlib
 import fnmatch
 import os
 from pathlib import Path
@@ -323,17 +324,13 @@ def check_writable(path: Path) -> None:
     _atomic_target(path)
 
 
-def write_csv(path: str | os.PathLike, result: np.ndarray) -> Path:
-    """Write a result in the FMI cross-check CSV format (readable by ``fmpy.util.read_csv``)."""
-    path = Path(path)
+@contextlib.contextmanager
+def _written_atomically(path: Path):
+    """Yield the temporary file to write; on success it replaces ``path``, on any failure it is removed
+    (an ``OSError`` becomes a :class:`UserError` naming ``path``)."""
     tmp = _atomic_target(path)
-    names = result.dtype.names
     try:
-        with open(tmp, "w") as f:
-            f.write(",".join(f'"{n}"' for n in names) + "\n")
-            if result.size:
-                cols = np.column_stack([result[n] for n in names])
-                np.savetxt(f, cols, delimiter=",", fmt="%.17g")
+        yield tmp
         os.replace(tmp, path)
     except OSError as e:
         tmp.unlink(missing_ok=True)
@@ -341,19 +338,22 @@ def write_csv(path: str | os.PathLike, result: np.ndarray) -> Path:
     except BaseException:
         tmp.unlink(missing_ok=True)
         raise
+
+
+def write_csv(path: str | os.PathLike, result: np.ndarray) -> Path:
+    """Write a result in the FMI cross-check CSV format (readable by ``fmpy.util.read_csv``)."""
+    path = Path(path)
+    names = result.dtype.names
+    with _written_atomically(path) as tmp, open(tmp, "w") as f:
+        f.write(",".join(f'"{n}"' for n in names) + "\n")
+        if result.size:
+            cols = np.column_stack([result[n] for n in names])
+            np.savetxt(f, cols, delimiter=",", fmt="%.17g")
     return path
 
 
 def atomic_savefig(fig, path: str | os.PathLike) -> Path:
     path = Path(path)
-    tmp = _atomic_target(path)
-    try:
+    with _written_atomically(path) as tmp:
         fig.savefig(tmp, format=path.suffix.lstrip(".").lower() or "png", dpi=110)
-        os.replace(tmp, path)
-    except OSError as e:
-        tmp.unlink(missing_ok=True)
-        raise UserError(f"cannot write {path}: {e}") from e
-    except BaseException:
-        tmp.unlink(missing_ok=True)
-        raise
     return path

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import os
 import sys
+import tempfile
 
 # One BLAS thread: the models' matrices are tiny, and OpenBLAS's thread pool shutting down after
 # FMU libraries were unloaded was seen to corrupt the heap at process exit.
@@ -37,6 +38,15 @@ def project_build():
     from aicosim.building import build
 
     return build(ROOT)
+
+
+@pytest.fixture
+def private_tmp(tmp_path, monkeypatch):
+    """A private folder for the temporary files of the code under test (``tempfile.tempdir``), below tmp_path."""
+    d = tmp_path / "tmp"
+    d.mkdir()
+    monkeypatch.setattr(tempfile, "tempdir", str(d))
+    return d
 
 
 @pytest.fixture

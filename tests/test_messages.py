@@ -5,7 +5,6 @@ import json
 import os
 import subprocess
 import sys
-import tempfile
 import zipfile
 from pathlib import Path
 
@@ -15,14 +14,6 @@ from aicosim.cli import main
 from aicosim.ssdwrite import Comp
 
 NOISE = ("PyObject_Call", "unknown error", "Fatal py exception", "Failed to instantiate model", "Traceback")
-
-
-@pytest.fixture
-def private_tmp(tmp_path, monkeypatch):
-    d = tmp_path / "tmp"
-    d.mkdir()
-    monkeypatch.setattr(tempfile, "tempdir", str(d))
-    return d
 
 
 def pack(folder: Path) -> Path:

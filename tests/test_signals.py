@@ -6,7 +6,6 @@ import os
 import signal
 import subprocess
 import sys
-import tempfile
 import time
 
 import numpy as np
@@ -59,14 +58,6 @@ def test_signal_stops_the_run_keeps_the_rows_and_leaves_nothing(loop_dir, tmp_pa
     # Ctrl-C still draws the rows so far; after SIGTERM or SIGHUP the process ends without a plot
     assert png.exists() == (sig == signal.SIGINT)
     assert not list(tmp_path.glob(".long.png.*"))
-
-
-@pytest.fixture
-def private_tmp(tmp_path, monkeypatch):
-    d = tmp_path / "tmp"
-    d.mkdir()
-    monkeypatch.setattr(tempfile, "tempdir", str(d))
-    return d
 
 
 def test_signal_while_the_fmus_are_instantiated(loop_dir, tmp_path, capsys, monkeypatch, private_tmp):

@@ -3,7 +3,6 @@ what write_csv writes, and a run that cannot fit is refused before it starts."""
 from __future__ import annotations
 
 import errno
-import tempfile
 
 import numpy as np
 import pytest
@@ -19,14 +18,6 @@ from aicosim.stepping import Execution, available_memory, simulate
 
 RAMP = Comp("ramp", "TestRamp", [], ["y"], {"slope": 0.3})
 GAIN = Comp("gain", "TestGain", ["u"], ["y"], {"k": -1.7})
-
-
-@pytest.fixture
-def private_tmp(tmp_path, monkeypatch):
-    d = tmp_path / "tmp"
-    d.mkdir()
-    monkeypatch.setattr(tempfile, "tempdir", str(d))
-    return d
 
 
 @pytest.fixture

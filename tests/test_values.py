@@ -3,7 +3,6 @@ against its FMI type and declared range; a bad one is exit 2 naming file, line a
 from __future__ import annotations
 
 import shutil
-import tempfile
 import zipfile
 from pathlib import Path
 from types import SimpleNamespace
@@ -19,14 +18,6 @@ from aicosim.ssdwrite import Comp, ssd_text
 RANGED = Comp("r", "TestRanged", ["u"], ["y"], {"a": 2.0})
 RAMP = Comp("ramp", "TestRamp", [], ["y"])
 GAIN = Comp("gain", "TestGain", ["u"], ["y"], {"k": 2.0})
-
-
-@pytest.fixture
-def private_tmp(tmp_path, monkeypatch):
-    d = tmp_path / "tmp"
-    d.mkdir()
-    monkeypatch.setattr(tempfile, "tempdir", str(d))
-    return d
 
 
 def run(capsys, folder, *args):
