@@ -35,21 +35,7 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "tests"))
 
-from master_overhead import make_loop  # noqa: E402
-
-
-def floor_calls(ex):
-    """The raw calls our master makes per macro step for every component of ``ex``, in order."""
-    calls = []
-    for name in ex.order:
-        p = ex._plans[name]
-        comp = p.inst.component
-        if p.n_in:
-            calls.append((p.inst.raw_set_real, (comp, p.in_vr, p.n_in, p.in_ptr)))
-        calls.append((p.inst.raw_do_step, (comp, 1.0, ex.h, 1)))
-        if p.n_out:
-            calls.append((p.inst.raw_get_real, (comp, p.out_vr, p.n_out, p.out_ptr)))
-    return calls
+from master_overhead import floor_calls, make_loop  # noqa: E402
 
 
 def time_floor(calls, steps: int) -> float:

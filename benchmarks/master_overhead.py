@@ -65,21 +65,27 @@ def bench_master(ssp: Path, algorithm: str, steps: int) -> float:
         return (CLOCK() - t) / steps * 1e6
 
 
+def floor_calls(ex):
+    """The raw calls our master makes per macro step for every component of ``ex``, in order."""
+    calls = []
+    for name in ex.order:
+        p = ex._plans[name]
+        comp = p.inst.component
+        if p.n_in:
+            calls.append((p.inst.raw_set_real, (comp, p.in_vr, p.n_in, p.in_ptr)))
+        calls.append((p.inst.raw_do_step, (comp, 1.0, ex.h, 1)))
+        if p.n_out:
+            calls.append((p.inst.raw_get_real, (comp, p.out_vr, p.n_out, p.out_ptr)))
+    return calls
+
+
 def bench_floor(ssp: Path, steps: int) -> float:
     from aicosim.loading import load_system
     from aicosim.stepping import Execution
 
     with load_system(ssp) as system, Execution(system) as ex:
         ex.initialize()
-        calls = []
-        for name in ex.order:
-            p = ex._plans[name]
-            comp = p.inst.component
-            if p.n_in:
-                calls.append((p.inst.raw_set_real, (comp, p.in_vr, p.n_in, p.in_ptr)))
-            calls.append((p.inst.raw_do_step, (comp, 1.0, ex.h, 1)))
-            if p.n_out:
-                calls.append((p.inst.raw_get_real, (comp, p.out_vr, p.n_out, p.out_ptr)))
+        calls = floor_calls(ex)
         t = CLOCK()
         for _ in range(steps):
             for f, a in calls:
