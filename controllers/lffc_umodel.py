@@ -500,7 +500,7 @@ class UModelLFFC(Core):
         W = rng.uniform(-self.init_scale, self.init_scale, (p, n_rbf)) if W_init is None else W_init
         A = rng.uniform(-self.init_scale, self.init_scale, (M, p, p)) if A_init is None else A_init
         L = np.zeros((p, n_x)) if L_init is None else L_init
-        self.model = UModel(p, M, rbf, n_x, self.a0_linear, W, L, A)
+        self.model = UModel(p=p, M=M, rbf=rbf, n_x=n_x, a0_linear=self.a0_linear, W=W, L=L, A=A)
         self.u_min, self.u_max = per_channel(self.u_min, p), per_channel(self.u_max, p)
         self.inverse = NewtonRaphsonInverse(
             self.u_min / self.u_scale, self.u_max / self.u_scale, tol=self.nr_tol, max_iter=self.nr_max_iter,
