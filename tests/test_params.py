@@ -21,15 +21,6 @@ from aicosim.loading import apply_variant, load_system
 
 FACADES = {f.name: f.cls for f in discover_facades(default_packages(ROOT), list(MODEL_PACKAGES))}
 
-#: Facades whose cores do not declare their parameters yet (issue 16 part 2, converted module by module).
-#: The test below fails when one of them is converted and not removed here, and when a new FMU is
-#: added without declarations.
-NOT_YET_DECLARED = {
-    "AdaptiveIMCController", "AdaptivePDController", "DCMotorSpeed",
-    "MA3000Arm", "NonlinearPIDController", "PIDController",
-    "UModelLFFC",
-}
-
 #: Facades without a core: a static map from inputs to outputs, whose parameters the facade declares
 #: itself (there is no second place for them).
 NO_CORE = {"OutputFeedback", "Potentiometer", "Kinematics", "LinearTransform"}
@@ -47,19 +38,17 @@ def _initialised(cls):
     return s
 
 
-def test_the_list_of_facades_without_declared_parameters_is_exact():
-    missing = (NOT_YET_DECLARED | NO_CORE) - set(FACADES)
+def test_every_facade_with_a_core_registers_declared_parameters():
+    missing = NO_CORE - set(FACADES)
     assert not missing, f"not facades (renamed?): {sorted(missing)}"
     declared = {name for name, cls in FACADES.items() if _slave(cls)._exposed}
-    assert not declared & NOT_YET_DECLARED, f"converted, remove from NOT_YET_DECLARED: {sorted(declared & NOT_YET_DECLARED)}"
-    assert declared | NOT_YET_DECLARED | NO_CORE == set(FACADES), sorted(
-        set(FACADES) - declared - NOT_YET_DECLARED - NO_CORE)
+    assert declared | NO_CORE == set(FACADES), sorted(set(FACADES) - declared - NO_CORE)
     for name in NO_CORE:
         assert _initialised(FACADES[name]).model is None, name
-    assert len(declared) >= 23, sorted(declared)          # 23 today
+    assert len(declared) >= 30, sorted(declared)          # 30 today
 
 
-@pytest.mark.parametrize("name", sorted(set(FACADES) - NOT_YET_DECLARED - NO_CORE))
+@pytest.mark.parametrize("name", sorted(set(FACADES) - NO_CORE))
 def test_the_core_an_fmu_builds_takes_keywords_only(name):
     """The FMU builds its core from its declared parameters, and that core refuses positional arguments."""
     s = _initialised(FACADES[name])
@@ -80,15 +69,15 @@ def test_the_core_an_fmu_builds_takes_keywords_only(name):
 
 
 @pytest.mark.parametrize("name", sorted(set(FACADES) - NO_CORE))
-def test_every_core_an_fmu_builds_is_keyword_only_past_its_first_argument(name):
-    """Also for the cores that do not declare their parameters yet: two positional arguments are refused."""
+def test_the_signature_of_every_core_an_fmu_builds_is_keyword_only(name):
+    """Its signature (what help() shows) has no positional argument: one is refused."""
     core = type(_initialised(FACADES[name]).model)
     sig = inspect.signature(core)
     positional = [p.name for p in sig.parameters.values()
                   if p.kind in (p.POSITIONAL_ONLY, p.POSITIONAL_OR_KEYWORD, p.VAR_POSITIONAL)]
-    assert len(positional) <= 1, (core.__name__, positional)
+    assert not positional, (core.__name__, positional)
     with pytest.raises(TypeError):
-        sig.bind(1, 2)
+        sig.bind(1)
 
 
 def _md_variables(project_build, name):
@@ -96,7 +85,7 @@ def _md_variables(project_build, name):
     return {v.name: v for v in md.modelVariables}
 
 
-@pytest.mark.parametrize("name", sorted(set(FACADES) - NOT_YET_DECLARED - NO_CORE))
+@pytest.mark.parametrize("name", sorted(set(FACADES) - NO_CORE))
 def test_modeldescription_defaults_units_ranges_are_the_core_declarations(project_build, name):
     s = _slave(FACADES[name])
     mv = _md_variables(project_build, name)
