@@ -17,18 +17,9 @@ import pytest
 from scipy.integrate import solve_ivp
 
 from aicosim.errors import SimulationError
+from aicosim.experiments.honn import mse, window
 from aicosim.stepping import simulate
 from aicosim.plants.honn_plants import scalar_rhs
-
-
-def window(r, t0, t1):
-    t = r["time"]
-    return (t >= t0 - 1e-9) & (t <= t1 + 1e-9)
-
-
-def mse(r, ref, out, t0=0.0, t1=np.inf):
-    m = window(r, t0, t1)
-    return float(np.mean((r[ref][m] - r[out][m]) ** 2))
 
 
 @pytest.fixture(scope="module")

@@ -15,6 +15,7 @@ from aicosim.core import Core, ModelError
 from aicosim.controllers.lnt import ATANH_MAX, LNT, S_MIN, LinearAdaptiveFilter, LyapunovNetwork
 from aicosim.controllers.lnt_gdnn import GDNN
 from aicosim.plants.lnt_plants import NoisyNonlinearMap, SingleLinkArm, TransferFunction
+from aicosim.experiments.lnt import _closed_form    # eqs. (9), (11) as an independent recursion
 
 
 def _net(beta=0.5, x=0.5, alpha=1.0, m=4, n=4, seed=3, w_init=1.0):
@@ -109,24 +110,6 @@ def test_guard_zero_delta_holds_w1_and_nonfinite_delta_stops():
 
 
 # -------------------------------------------------------------- the coupled controller (Sec. 4)
-def _closed_form(e_prev_seq, ordering, sC, sE, uC, uE):
-    """Eqs. (9), (11) with the chosen ordering (an independent recursion)."""
-    eE = uE - uC
-    out = []
-    for e in e_prev_seq:
-        if ordering == 0:
-            uE = sE * eE + uC
-            uC = sC * e + uE
-        elif ordering == 1:
-            uC = sC * e + uE
-            uE = sE * eE + uC
-        else:
-            uE, uC = sE * eE + uC, sC * e + uE
-        eE = uE - uC
-        out.append((uC, uE, eE))
-    return np.array(out)
-
-
 @pytest.mark.parametrize("ordering", [0, 1, 2])
 def test_lnt_networks_equal_closed_form_9_11(ordering):
     """Finding 2: the two networks reproduce eqs. (9), (11) (same ordering) to machine precision."""

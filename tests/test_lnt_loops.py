@@ -22,6 +22,7 @@ from aicosim.loading import load_system
 from aicosim.ssdwrite import Comp, write_loop
 from aicosim.stepping import Execution, simulate
 from aicosim.controllers.lnt import LNT
+from aicosim.experiments.lnt import _closed_form, _initial_outputs
 
 LOOPS = ["lnt_ex1_arm", "gdnn_ex1_arm", "lnt_ex2_map", "gdnn_ex2_map", "lnt_rem42_linear", "laf_rem42_linear"]
 STOP = 40.0
@@ -152,17 +153,6 @@ def test_finding_networks_equal_closed_form_eqs_9_11(runs):
     assert np.max(np.abs(a["plant.y"] - b["plant.y"])) < 1e-10
 
 
-def _initial_outputs(seed, x, alpha=1.0, m=4, n=4, w=1.0):
-    """u_C(-1), u_E(-1) from the documented draw order (NNC w1, w2, then NNE w1, w2), independently."""
-    rng = np.random.default_rng(seed)
-    outs = []
-    for _ in range(2):
-        w1 = rng.uniform(-w, w, (n, m))
-        w2 = rng.uniform(-w, w, n)
-        outs.append(float(w2 @ np.tanh(alpha * w1 @ np.full(m, x))))
-    return outs
-
-
 def test_finding_x_acts_only_through_the_initial_outputs_fig11(project_build):
     """Fig. 11: sigma over x from 0.01 to 10 (Ex. 1, tuned variant, 10 s runs).
 
@@ -179,15 +169,8 @@ def test_finding_x_acts_only_through_the_initial_outputs_fig11(project_build):
                 r = ex.result()
                 warned = [m for m in ex.messages() if m[1] >= 1]
         assert warned == []                              # no guard fired, even at x = 10
-        uC, uE = _initial_outputs(1, x)
-        eC = r["lnt.e_C"]
-        eE = uE - uC
-        ref = np.empty(len(r))
-        for j in range(len(r)):                          # eqs. (9), (11), ordering 0
-            uE = cE * eE + uC
-            uC = cC * (eC[j] if j else 0.0) + uE
-            eE = uE - uC
-            ref[j] = uC
+        errs = np.concatenate(([0.0], r["lnt.e_C"][1:]))  # e_C(k-1) of each row (row 0: e_C(-1) = 0)
+        ref = _closed_form(errs, 0, cC, cE, *_initial_outputs(1, x))[:, 0]     # eqs. (9), (11), ordering 0
         assert np.max(np.abs(r["lnt.u"] - ref)) < 1e-8 * np.max(np.abs(ref)), x   # measured 3e-13 relative
         sig[x] = _m(r, "sigma", "arm.y")
     s = np.array(list(sig.values()))
