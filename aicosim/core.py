@@ -203,7 +203,7 @@ class Core:
             self.warnings.append(text + " (reported once; further occurrences are counted)")
 
 
-def per_channel(values, p: int) -> np.ndarray:
+def per_channel(values, p: int, name: str = "values") -> np.ndarray:
     """The first ``p`` elements of a per-channel parameter vector, as a new float array.
 
     A core with ``p`` channels declares such a parameter with a default of the largest number of
@@ -214,7 +214,7 @@ def per_channel(values, p: int) -> np.ndarray:
     if v.size == 1:
         return np.full(p, v[0])
     if v.size < p:
-        raise ValueError(f"{v.size} values for {p} channels")
+        raise ValueError(f"{name}: {v.size} values for {p} channels")
     return v[:p].copy()
 
 

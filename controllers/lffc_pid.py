@@ -60,8 +60,14 @@ P_MAX = 4
 
 
 def _channels(default: float, unit: str, description: str, **limits) -> Param:
-    """A per-channel parameter: ``P_MAX`` elements, the first ``p`` used (:func:`aicosim.core.per_channel`)."""
+    """A per-channel parameter: ``P_MAX`` elements, the first ``p`` used (:func:`_use_channels`)."""
     return Param((default,) * P_MAX, unit, description, **limits)
+
+
+def _use_channels(core: Core, *names: str) -> None:
+    """Replace each named per-channel parameter of ``core`` by its first ``core.p`` elements."""
+    for name in names:
+        setattr(core, name, per_channel(getattr(core, name), core.p, f"{type(core).__name__} {name}"))
 
 
 def fal(x: np.ndarray, a: np.ndarray, d: np.ndarray) -> np.ndarray:
@@ -122,10 +128,10 @@ class PID(Core):
     def __init__(self, **values):
         super().__init__(**values)
         p = self.p
-        self.kp, self.ki, self.kd, self.tf, self.tt, self.u0 = (
-            per_channel(v, p) for v in (self.kp, self.ki, self.kd, self.tf, self.tt, self.u0))
-        self.u_min, self.u_max = per_channel(self.u_min, p), per_channel(self.u_max, p)
+        _use_channels(self, "kp", "ki", "kd", "tf", "u_min", "u_max", "u0", "tt")
         G = self.G
+        if G.size not in (p * p, P_MAX * P_MAX):
+            raise ValueError(f"PID G: {G.size} values, expected p*p = {p * p} or {P_MAX * P_MAX} (row-major)")
         self.G = G.reshape(p, p) if G.size == p * p else G.reshape(P_MAX, P_MAX)[:p, :p]
         self.lo, self.hi = self.u_min - self.u0, self.u_max - self.u0     # limits of the PID law v
         self.mode = ANTI_WINDUP[self.anti_windup]
@@ -171,10 +177,7 @@ class NonlinearPID(Core):
     def __init__(self, **values):
         super().__init__(**values)
         p = self.p
-        self.kp, self.ki, self.kd = per_channel(self.kp, p), per_channel(self.ki, p), per_channel(self.kd, p)
-        self.a_p, self.a_i, self.a_d, self.delta, self.tf = (
-            per_channel(v, p) for v in (self.a_p, self.a_i, self.a_d, self.delta, self.tf))
-        self.u_min, self.u_max = per_channel(self.u_min, p), per_channel(self.u_max, p)
+        _use_channels(self, "kp", "ki", "kd", "a_p", "a_i", "a_d", "delta", "tf", "u_min", "u_max")
         self.E = np.zeros(p)
         self.deriv = _Derivative(p, self.tf)
         self.e = np.zeros(p)
@@ -216,10 +219,8 @@ class AdaptivePD(Core):
     def __init__(self, *, a0=None, **values):
         super().__init__(**values)
         p = self.p
-        self.kD, self.lam, self.tf = per_channel(self.kD, p), per_channel(self.lam, p), per_channel(self.tf, p)
-        self.gamma = np.stack([per_channel(g, p) for g in (self.gamma_J, self.gamma_b, self.gamma_k, self.gamma_d)],
-                              axis=1)
-        self.u_min, self.u_max = per_channel(self.u_min, p), per_channel(self.u_max, p)
+        _use_channels(self, "kD", "lam", "gamma_J", "gamma_b", "gamma_k", "gamma_d", "tf", "u_min", "u_max")
+        self.gamma = np.stack([self.gamma_J, self.gamma_b, self.gamma_k, self.gamma_d], axis=1)
         self.a = np.zeros((p, self.N_REG)) if a0 is None else np.array(a0, float).reshape(p, self.N_REG)
         self.deriv = _Derivative(p, self.tf)
         self.s = np.zeros(p)
