@@ -248,7 +248,7 @@ def plant_coupling() -> float:
 
     runs = {}
     for c in (True, False):
-        arm = MA3000Arm(coupling=c)
+        arm = MA3000Arm(coupling=int(c))
         el = []
         for k in range(3000):
             arm.step((0.0, 24.0 if k < 1500 else -24.0, 0.0), 1e-3)
