@@ -11,6 +11,7 @@
 from __future__ import annotations
 
 import math
+import shutil
 
 import numpy as np
 import pytest
@@ -182,6 +183,7 @@ def _daq_outputs(fmu_path, params: dict, ao: np.ndarray, ai: np.ndarray):
         fmu.terminate()
     finally:
         fmu.freeInstance()
+        shutil.rmtree(folder, ignore_errors=True)         # fmpy's extract leaves a tmp* folder otherwise
     return np.array(out_ao), np.array(out_ai)
 
 
