@@ -32,7 +32,11 @@ import math
 
 import numpy as np
 
-__all__ = ["ModelError", "Core", "Param", "Limits", "rk4_substeps"]
+__all__ = ["ModelError", "Core", "Param", "Limits", "rk4_substeps", "MODEL_DIVERGED"]
+
+#: The words every warning of an internal model leaving its divergence bound starts with
+#: (:meth:`Core.model_diverged`).
+MODEL_DIVERGED = "internal model diverging"
 
 
 class ModelError(RuntimeError):
@@ -201,6 +205,21 @@ class Core:
         self.counts[key] = n + 1
         if n == 0:
             self.warnings.append(text + " (reported once; further occurrences are counted)")
+
+    def model_diverged(self, variable: str, value, bound: str, limit: float, what: str = "") -> None:
+        """Report once that an internal model or identifier state left its bound ``|variable| <= bound``.
+
+        Called by a core only after its own cheap check (``if not abs(x) <= self.bound``, which is
+        also true for NaN) tripped, so the check costs one compare per step.  The warning starts
+        with :data:`MODEL_DIVERGED` (``aicosim.jacobi`` counts a run with it as diverging); the
+        facade adds the instance and the time.  The count under ``"diverged <variable>"`` (the
+        "already warned" flag, state of the core) is reported at termination.  ``what`` says in
+        words what ``variable`` is.
+        """
+        named = f"{variable} ({what})" if what else variable
+        self.warn_once(f"diverged {variable}",
+                       f"{MODEL_DIVERGED}: {named} = {float(value):.6g} left the bound |{variable}| <= {bound} = "
+                       f"{limit:g}; its outputs are no longer a model of the plant")
 
 
 def rk4_substeps(f, x: np.ndarray, u, h: float, n: int) -> np.ndarray:

@@ -45,7 +45,8 @@ class AdaptiveBackstepping(Core):
 
     Parameters (declared below): the feedback gain c > 0, the adaptation gain Gamma (symmetric
     positive definite 2x2, by its elements), the initial estimate ``theta_hat(0)``; ``phi`` is
-    the known regressor (default :func:`phi_eq38`).
+    the known regressor (default :func:`phi_eq38`); theta_max bounds the estimates (a warning,
+    once, when one leaves it; ``docs/models.md#divergence-bounds-of-internal-models``).
     """
 
     c = Param(1.0, "1/s", "feedback gain c", low=0.0, low_open=True)
@@ -54,6 +55,8 @@ class AdaptiveBackstepping(Core):
     Gamma22 = Param(1.0, "1", "adaptation gain Gamma, element (2,2)")
     theta1_0 = Param(0.0, "1", "initial estimate of theta_1 (log term)")
     theta2_0 = Param(0.0, "1", "initial estimate of theta_2 (y^2 term)")
+    theta_max = Param(1e6, "1", "divergence bound of the estimates: |theta_hat_i| beyond it is reported once as "
+                      "the estimator diverging", low=0.0, low_open=True)
 
     def __init__(self, *, phi=phi_eq38, **values):
         super().__init__(**values)
@@ -73,5 +76,8 @@ class AdaptiveBackstepping(Core):
         theta = self.theta + h * (self.Gamma @ ph) * e
         if not (math.isfinite(u) and np.all(np.isfinite(theta))):
             raise ModelError(f"backstepping: control or estimate became non-finite (y = {y!r})")
+        if not (abs(theta[0]) <= self.theta_max and abs(theta[1]) <= self.theta_max):
+            self.model_diverged("theta_hat", max(abs(theta[0]), abs(theta[1])), "theta_max",
+                                self.theta_max, "largest |estimate| of theta")
         self.e, self.u, self.theta = e, u, theta
         return u

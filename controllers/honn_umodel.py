@@ -282,7 +282,9 @@ class HONNUModelIMC(Core):
     learning, see :class:`HONN`; u_scale, y_scale: signal scaling of the HONN (assumption,
     module docstring); u_min, u_max: input limits (plant units); u_start, y_start: past inputs
     and outputs before the start; mu, delta, deriv_tol, tol, max_iter: Newton-Raphson, see
-    :func:`newton_umodel` (tol in scaled output units).
+    :func:`newton_umodel` (tol in scaled output units); y_M_max, w_max: divergence bounds of the
+    model output and the weights (a warning, once, when one is left: a model output of 1e41 is
+    not a model; ``docs/models.md#divergence-bounds-of-internal-models``).
     """
 
     order = Param(3, "1", "HONN order N (odd: a real root exists)", low=1, high=MAX_ORDER)
@@ -304,6 +306,10 @@ class HONNUModelIMC(Core):
     deriv_tol = Param(1e-9, "1", "|derivative| below which eq. (21) applies", low=0.0, low_open=True)
     tol = Param(1e-10, "1", "Newton-Raphson tolerance on the residual (scaled y)", low=0.0, low_open=True)
     max_iter = Param(50, "1", "Newton-Raphson iteration limit", low=1, high=10000)
+    y_M_max = Param(1e6, "1", "divergence bound of the model output: |y_M| beyond it (plant units) is reported "
+                    "once as the internal model diverging", low=0.0, low_open=True)
+    w_max = Param(1e6, "1", "divergence bound of the HONN weights: max |w_i| beyond it is reported once as the "
+                  "internal model diverging", low=0.0, low_open=True)
 
     def __init__(self, **values):
         super().__init__(**values)
@@ -355,9 +361,12 @@ class HONNUModelIMC(Core):
         x_k = self._x_now()
         # 2. eps and learning (eqs. 4-5); the HONN returns the a-priori error in scaled units
         e = self.honn.learn(x_k, ys)
-        if not math.isfinite(e) or not np.isfinite(self.honn.w).all():
+        w_big = np.abs(self.honn.w).max()         # also NaN when a weight is: one check for both
+        if not math.isfinite(e) or not math.isfinite(w_big):
             raise ModelError("HONN weights diverged (eta |v|^2 too large: scale u and y, "
                              "parameters u_scale / y_scale)")
+        if not w_big <= self.w_max:
+            self.model_diverged("w", w_big, "w_max", self.w_max, "largest |HONN weight|")
         if self.honn.last_gain >= 2.0:
             self.warn_once("rate", f"eta |v|^2 = {self.honn.last_gain:.3g} >= 2: the gradient rule (4)-(5) "
                                    "amplifies the error at this sample (scale u and y: u_scale, y_scale)")
@@ -382,6 +391,8 @@ class HONNUModelIMC(Core):
         u_k = res.u
         # 5. model output for t_{k+1} (= U_k for d = 1 when converged), then shift the input history
         self.y_M = self.honn.output(self._x_next(u_k)) * self.y_scale
+        if not abs(self.y_M) <= self.y_M_max:
+            self.model_diverged("y_M", self.y_M, "y_M_max", self.y_M_max, "HONN model output")
         self.uh = [u_k] + self.uh[:-1]
         # (in plant units the limits hold exactly, not only up to the rounding of the scaling)
         self.u = min(max(u_k * self.u_scale, self.u_min), self.u_max)

@@ -192,6 +192,7 @@ class NLMSInverse(Core):
             raise ModelError(f"w0 has {self.W.size} taps, expected p + 1 = {self.p + 1}")
         self.phi = np.zeros(self.p + 1)
         self.error = 0.0
+        self.largest = float(np.abs(self.W).max())    # max |q_i| after the last update
 
     def update(self, x: float, target: float) -> np.ndarray:
         """Push ``x(k)`` into phi and adapt towards ``target = u(k-L)``."""
@@ -201,7 +202,8 @@ class NLMSInverse(Core):
         e = target - float(self.W @ phi)                          # eps(k) = u(k-L) - y_1(k)
         self.W = self.W + (self.mu / (self.epsilon + float(phi @ phi))) * e * phi   # eq. B1
         self.error = e
-        if not np.all(np.isfinite(self.W)):
+        self.largest = np.abs(self.W).max()       # max |q_i|; also NaN when a tap is
+        if not math.isfinite(self.largest):
             raise ModelError("NLMS inverse taps became non-finite")
         return self.W
 
@@ -218,12 +220,16 @@ class AdaptiveIMC(Core):
 
     Step 4 uses the ``Q`` of step 3; ``yhat(k)`` depends on ``u(k-d)`` and older
     only (``d >= 1``), so there is no algebraic loop inside the sample.
+
+    Divergence bounds (``docs/models.md#divergence-bounds-of-internal-models``): ``|yhat| >
+    yhat_max`` or a tap ``|q_i| > q_max`` is reported once (:meth:`Core.model_diverged`); a
+    non-finite value or ``|yhat| > 1e12`` stops the run.
     """
 
     def __init__(self, n: int, *, m: int, d: int, p: int, L: int, lam=1.0, mu_rls=1.0, delta=1000.0,
                  cov_max=1e6, reset_every=0, filter_D=(1.0,), filter_F=(1.0,), mu=0.5, epsilon=1e-6,
                  inverse_input="plant", u_min=-math.inf, u_max=math.inf, alpha0=None, w0=None,
-                 adapt_model=True, adapt_inverse=True, plant=None, diag_every=0):
+                 adapt_model=True, adapt_inverse=True, plant=None, diag_every=0, yhat_max=1e6, q_max=1e6):
         super().__init__()
         if L < 1:
             raise ModelError(f"inverse delay L must be >= 1 (got {L})")
@@ -236,6 +242,7 @@ class AdaptiveIMC(Core):
         self.inverse_input = inverse_input
         self.u_min, self.u_max = float(u_min), float(u_max)
         self.adapt_model, self.adapt_inverse = bool(adapt_model), bool(adapt_inverse)
+        self.yhat_max, self.q_max = float(yhat_max), float(q_max)   # divergence bounds (warnings)
         self.uh = np.zeros(max(self.L, self.d + self.m))   # u(k-1), u(k-2), ...
         self.yh = np.zeros(self.n)                          # yhat(k-1) .. yhat(k-n)
         self.v = np.zeros(self.p + 1)                       # v(k) .. v(k-p), v = r - y + yhat
@@ -267,8 +274,12 @@ class AdaptiveIMC(Core):
         yhat = self.model_output()
         if not math.isfinite(yhat) or abs(yhat) > 1e12:
             raise ModelError(f"internal model output diverged (yhat = {yhat:g}): estimated A(q) unstable?")
+        if not abs(yhat) <= self.yhat_max:
+            self.model_diverged("yhat", yhat, "yhat_max", self.yhat_max, "internal model output")
         if self.adapt_inverse:
             self.inv.update(y if self.inverse_input == "plant" else yhat, self.uh[self.L - 1])
+            if not self.inv.largest <= self.q_max:
+                self.model_diverged("q", self.inv.largest, "q_max", self.q_max, "largest |tap| of the inverse Q")
         v = self.v
         v[1:] = v[:-1]
         v[0] = r - y + yhat

@@ -93,6 +93,10 @@ class AdaptiveIMCController(AicoSlave):
         self.parameter("plant_d", 1, "1", "true plant delay for D(z)", low=1, high=200)
         self.parameter("diag_every", 1, "1", "evaluate rho, rho_model, margin7 every N samples (0: never)",
                        low=0)
+        self.parameter("yhat_max", 1e6, "1", "divergence bound of the internal model: |yhat| beyond it is "
+                       "reported once as the model diverging", low=0.0, low_open=True)
+        self.parameter("q_max", 1e6, "1", "divergence bound of the inverse: a tap |q_i| beyond it is reported "
+                       "once as the inverse diverging", low=0.0, low_open=True)
         self.input("r", 0.0, "1", "reference r(k)")
         self.input("y", 0.0, "1", "measured plant output y(k)")
         self.output("u", "1", "control u(k) = Q(q)[r - y + yhat], held over the sample", depends=("r", "y"))
@@ -145,7 +149,7 @@ class AdaptiveIMCController(AicoSlave):
             epsilon=self.epsilon, inverse_input=("plant", "model")[self.inverse_input],
             u_min=self.u_min, u_max=self.u_max, alpha0=alpha0, w0=w0,
             adapt_model=self.adapt_model, adapt_inverse=self.adapt_inverse, plant=plant,
-            diag_every=self.diag_every)
+            diag_every=self.diag_every, yhat_max=self.yhat_max, q_max=self.q_max)
         self._publish()
 
     def _publish(self):

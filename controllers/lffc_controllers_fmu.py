@@ -119,6 +119,8 @@ class UModelLFFC(AicoSlave):
         self.parameter("line_search", True, None, "halve Newton steps that do not reduce |R - F|^2")
         self.parameter("restarts", True, None, "restart from the centre and a lattice of the range if needed")
         self.parameter("grid", 5, "1", "restart lattice points per input axis", low=1, high=9)
+        self.parameter("y_m_max", 1e6, "1", "divergence bound of the U-model: a prediction |y_m[i]| beyond it is "
+                       "reported once as the model diverging", low=0.0, low_open=True)
         _channels(self)
         self.input_vector("u_fb", P_MAX, "1", "feedback controller output U_fb(t)")
         deps_all = tuple(f"{n}[{i + 1}]" for n in ("r", "y", "u_fb") for i in range(P_MAX))
@@ -169,7 +171,7 @@ class UModelLFFC(AicoSlave):
             init_scale=self.init_scale, A_init=A, W_init=W, L_init=L, nr_tol=self.nr_tol,
             nr_max_iter=self.nr_max_iter, remedy=REMEDIES[self.remedy], sing_tol=self.sing_tol, reg=self.reg,
             line_search=self.line_search, restarts=self.restarts, grid=self.grid, u_scale=self.u_scale,
-            ff_from_reference=self.ff_from_reference)
+            ff_from_reference=self.ff_from_reference, y_m_max=self.y_m_max)
 
     def _publish(self):
         m, p = self.model, self.p

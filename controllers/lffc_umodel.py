@@ -438,7 +438,9 @@ class UModelLFFC(Core):
     """The U-model learning feedforward controller of [A10] Fig. 2 (see the module docstring).
 
     ``step(r, y, u_fb)`` is one sample: model error and learning with ``(Y(t), U(t-1))``,
-    feedforward from the Newton-Raphson inverse, applied input ``clip(U_ff + u_fb)``.
+    feedforward from the Newton-Raphson inverse, applied input ``clip(U_ff + u_fb)``.  A
+    prediction ``|y_m| > y_m_max`` is reported once as the model diverging
+    (``docs/models.md#divergence-bounds-of-internal-models``).
     """
 
     def __init__(self, p: int, *, M: int = 3, n_rbf: int = 2, width: float = 1.0,
@@ -449,7 +451,7 @@ class UModelLFFC(Core):
                  L_init: np.ndarray | None = None, learn: bool = True, nr_tol: float = 1e-10,
                  nr_max_iter: int = 30, remedy: str = "pinv", sing_tol: float = 1e-10, reg: float = 1e-3,
                  line_search: bool = True, restarts: bool = True, grid: int = 5, u_scale: float = 1.0,
-                 ff_from_reference: bool = True):
+                 ff_from_reference: bool = True, y_m_max: float = 1e6):
         super().__init__()
         if rate not in ("constant", "adaptive"):
             raise ValueError(f"unknown rate mode {rate!r}")
@@ -469,6 +471,7 @@ class UModelLFFC(Core):
         self.u_min = np.full(p, -1e6) if u_min is None else np.asarray(u_min, float)
         self.u_max = np.full(p, 1e6) if u_max is None else np.asarray(u_max, float)
         self.u_scale = float(u_scale)
+        self.y_m_max = float(y_m_max)     # divergence bound of the model's prediction (a warning)
         self.inverse = NewtonRaphsonInverse(self.u_min / self.u_scale, self.u_max / self.u_scale, nr_tol,
                                             nr_max_iter, remedy, sing_tol, reg, line_search, restarts, grid)
         # state
@@ -543,6 +546,9 @@ class UModelLFFC(Core):
         self.u_prev = self.u / self.u_scale
         # the model's prediction of the next output for the input just chosen
         self.y_next = m.output(self.x, self.u_prev)
+        big = _maxabs(self.y_next.tolist())       # p floats; NaN gives inf
+        if not big <= self.y_m_max:
+            self.model_diverged("y_m", big, "y_m_max", self.y_m_max, "U-model prediction, largest |element|")
         if self.inverse.counts:
             for k, n in self.inverse.counts.items():
                 if k not in self.counts:

@@ -313,6 +313,8 @@ class LNT(Core):
     w_init = Param(1.0, "1", "initial weights uniform in [-w_init, w_init]", low=0.0, low_open=True)
     seed = Param(1, "1", "random seed of the initial weights", low=0)
     ordering = Param(0, "1", "how the NNC-NNE algebraic loop is broken in one sample", choices=ORDER_CHOICES)
+    u_E_max = Param(1e6, "1", "divergence bound of the estimator: |u_E| beyond it is reported once as the NNE "
+                    "diverging", low=0.0, low_open=True)
 
     def __init__(self, **values):
         super().__init__(**values)
@@ -353,6 +355,8 @@ class LNT(Core):
             u_E = self.nne.update(self.delta_E)
             u_C = self.nnc.update(self.delta_C)
         self.u_C, self.u_E = u_C, u_E
+        if not abs(u_E) <= self.u_E_max:
+            self.model_diverged("u_E", u_E, "u_E_max", self.u_E_max, "NNE output")
         self.e_E = u_E - u_C                                    # eq. (4) for the NNE, d_E = u_C
         self.k += 1
         return u_C
@@ -380,6 +384,8 @@ class LinearAdaptiveFilter(Core):
     ordering = Param(0, "1", "how the eq. (9)-(11) algebraic loop is broken in one sample", choices=ORDER_CHOICES)
     u_C0 = Param(0.0, "1", "u_C at k = -1")
     u_E0 = Param(0.0, "1", "u_E at k = -1")
+    u_E_max = Param(1e6, "1", "divergence bound of the estimator: |u_E| beyond it is reported once as the "
+                    "estimator (eq. 9) diverging", low=0.0, low_open=True)
 
     def __init__(self, **values):
         super().__init__(**values)
@@ -402,6 +408,8 @@ class LinearAdaptiveFilter(Core):
         if not math.isfinite(u_C):
             raise ModelError(f"linear adaptive filter: u became {u_C}; the loop diverged")
         self.u_C, self.u_E = u_C, u_E
+        if not abs(u_E) <= self.u_E_max:
+            self.model_diverged("u_E", u_E, "u_E_max", self.u_E_max, "estimator output, eq. 9")
         self.e_E = u_E - u_C
         self.k += 1
         return u_C

@@ -64,6 +64,8 @@ class GDNN(Core):
     jacobian_sign = Param(1, "1", "sign of the plant Jacobian dy/du", choices={1: "positive", -1: "negative"})
     delay = Param(1, "1", "credit delay d: e(k) trains the gradient of u(k-d)", low=1, high=100000)
     bias = Param(True, None, "bias on the hidden neurons and the output")
+    output_max = Param(1e6, "1", "divergence bound of the network: |u| beyond it is reported once as the weights "
+                       "diverging", low=0.0, low_open=True)
 
     def __init__(self, **values):
         super().__init__(**values)
@@ -144,6 +146,8 @@ class GDNN(Core):
         u = float(np.dot(self.w2, self.S)) + float(self.b2[0])
         if not math.isfinite(u):
             raise ModelError(f"GDNN: output became {u}; the weights diverged")
+        if not abs(u) <= self.output_max:
+            self.model_diverged("u", u, "output_max", self.output_max, "GDNN output")
         # gradient du/dtheta
         self.gw2[:] = self.S
         np.multiply(self.S, self.S, out=self.tmp)
