@@ -258,6 +258,13 @@ def cmd_info(args) -> int:
     path, fmu_dirs = resolve_loop(args.path)
     with load_system(path, fmu_dirs=fmu_dirs) as system:
         _info_system(system)
+    from aicosim.building import ssp_dir
+    from aicosim.jacobi import info_lines, load
+
+    loops = ssp_dir(_root())
+    here = Path(path).resolve()
+    if here.parent in (loops.resolve(), *(d.resolve() for d in fmu_dirs)) and (loops / here.stem).is_dir():
+        print("\n".join(info_lines(load(loops), here.stem)))    # one of ours: what a Jacobi importer gets
     return 0
 
 
@@ -424,6 +431,20 @@ def cmd_docs(args) -> int:
         print(f"{doc} is up to date ({len(report.fmus)} FMUs)")
     else:
         print(f"{doc}: {'unchanged' if ok else 'updated'} ({len(report.fmus)} FMUs)")
+    return 0
+
+
+# ------------------------------------------------------------------- jacobi
+def cmd_jacobi(args) -> int:
+    """Every loop under Gauss-Seidel and Jacobi: ssp/jacobi.json, docs/jacobi.md, README (or --check them)."""
+    from aicosim.jacobi import regenerate
+
+    problems = regenerate(_root(), check=args.check, workers=args.workers, quiet=args.quiet)
+    for p in problems:
+        print(f"aicosim: {p}", file=sys.stderr)
+    if problems:
+        return 1
+    print("check passed" if args.check else "ssp/jacobi.json, docs/jacobi.md and README.md regenerated")
     return 0
 
 
@@ -645,6 +666,13 @@ def _parser() -> argparse.ArgumentParser:
     rp.add_argument("--doc", help="the document (default: docs/reproduction.md of the project)")
     rp.add_argument("-q", "--quiet", action="store_true")
     rp.set_defaults(func=cmd_reproduce)
+
+    jc = sub.add_parser("jacobi", help="run every loop under Gauss-Seidel and Jacobi (what libcosim and ecos run); "
+                                       "write ssp/jacobi.json, the table of docs/jacobi.md and the README list")
+    jc.add_argument("--check", action="store_true", help="rewrite nothing; fail naming each row that differs")
+    jc.add_argument("--workers", type=int, help="parallel worker processes (default: one per core; 1: in-process)")
+    jc.add_argument("-q", "--quiet", action="store_true")
+    jc.set_defaults(func=cmd_jacobi)
 
     xc = sub.add_parser("crosscheck", help="write an FMI cross-check vendor tree: every FMU, its reference, "
                                            "and fmpy's, libcosim's and ecos's results")

@@ -88,6 +88,7 @@ def test_the_wheel_puts_only_aicosim_into_site_packages(installed):
     loops = sorted(p.parent.name for p in (ROOT / "ssp").glob("*/SystemStructure.ssd"))
     assert sorted(n.split("/")[2] for n in names if n.endswith("/SystemStructure.ssd")) == loops
     assert "aicosim/controllers/lnt_fmu.py" in names and "aicosim/plants/signals_fmu.py" in names
+    assert "aicosim/ssp/jacobi.json" in names               # what `aicosim info LOOP` says about Jacobi
     for pkg in ("controllers", "plants", "ssp", "fmus"):
         assert not (installed["site"] / pkg).exists(), pkg
     # every dependency it declares is satisfied where it runs (a pip resolution would cost 12 s more)
@@ -125,6 +126,15 @@ def test_installed_lists_and_runs_a_loop_from_any_folder(installed, project_buil
     assert rows.dtype.names == here.dtype.names
     for name in here.dtype.names:
         np.testing.assert_array_equal(rows[name], here[name], err_msg=name)
+
+    # info prints the loop's row of the Jacobi table from the installed package data
+    from aicosim.jacobi import load, rows_of
+
+    r = subprocess.run([aicosim, "info", "lnt_ex2_map"], cwd=work, env=env, capture_output=True, text=True,
+                       timeout=120)
+    assert r.returncode == 0, r.stderr
+    verdict = rows_of(load(ROOT / "ssp"), "lnt_ex2_map")[0]["text"]
+    assert f"    default: {verdict}" in r.stdout.splitlines(), r.stdout
 
     # built into $AICOSIM_CACHE (the FMUs, the loop, and .native: the compiled C shim of the FMU
     # binaries), nothing into site-packages, nothing under HOME, nothing else in the folder

@@ -1,0 +1,108 @@
+"""What a Jacobi-only importer (libcosim, ecos) gets: the verdict of every loop and variant (aicosim/jacobi.py).
+
+``aicosim jacobi`` runs every loop of ``ssp/`` and every variant for its whole default run under
+Gauss-Seidel and Jacobi and commits the metrics and a verdict (``ssp/jacobi.json``, the table of
+``docs/jacobi.md``, the README's list).  Whole runs of all of them take minutes (the full check is
+``aicosim jacobi --check``), so the test of each case runs it only for ``test_steps`` base steps:
+the shortest of ``aicosim.jacobi.TEST_STEPS`` at which the generator found the whole run's
+verdict (None: the whole run, tested when it is at most ``TEST_MAX_STEPS`` long, else skipped and
+left to ``--check``).  That length suffices because the generator measured both and they agree;
+``--check`` recomputes both and fails when the committed data (and so that length) is stale.
+"""
+from __future__ import annotations
+
+import math
+import re
+
+import pytest
+from conftest import ROOT
+
+from aicosim import jacobi
+from aicosim.building import ssp_dir
+
+LOOPS = ssp_dir(ROOT)
+DATA = jacobi.load(LOOPS)
+CASES = jacobi.cases(LOOPS)
+ROWS = {(r["loop"], r["variant"]): r for r in (DATA or {}).get("cases", [])}
+
+
+def test_every_loop_and_variant_has_a_committed_verdict():
+    assert DATA is not None, "ssp/jacobi.json is missing: run aicosim jacobi"
+    have = set(ROWS)
+    want = {(c.loop, c.variant) for c in CASES}
+    assert have == want, (f"not in ssp/jacobi.json (run aicosim jacobi): {sorted(want - have, key=str)}; "
+                          f"no such loop or variant: {sorted(have - want, key=str)}")
+    assert DATA["metric"] == jacobi.METRIC and DATA["same_ratio"] == jacobi.SAME_RATIO
+    for r in ROWS.values():
+        assert (r["verdict"], r["factor"]) == jacobi.verdict(r), r["loop"]      # the rule, applied to the numbers
+
+
+def test_the_documents_show_the_committed_data():
+    """docs/jacobi.md's table and the README's list are what ssp/jacobi.json renders to."""
+    assert jacobi.stale_documents(ROOT, DATA) == []
+    readme = (ROOT / "README.md").read_text()
+    block = readme[readme.index(jacobi.README_BEGIN):readme.index(jacobi.README_END)]
+    listed, items = {}, 0
+    for line in block.splitlines()[1:]:
+        kind = re.match(r"\* \*\*(\w+)\*\*", line).group(1)
+        for item in line.split(": ", 1)[1].rstrip(".").split(", "):
+            m = re.match(r"`([^`]+)`(?: \(variant `([^`]+)`\))?", item)
+            listed[(m.group(1), m.group(2))] = kind
+            items += 1
+    assert listed == {k: r["verdict"] for k, r in ROWS.items()} and items == len(ROWS)   # each once, as judged
+
+
+def test_the_verdict_rule():
+    def row(pairs, status="ok", diverged=(), gs="ok"):
+        return {"jacobi": {"status": status, "diverged": list(diverged)}, "gauss-seidel": {"status": gs},
+                "outputs": [{"gauss-seidel": g, "jacobi": j} for g, j in pairs], "signals": []}
+
+    r = jacobi.SAME_RATIO
+    assert jacobi.verdict(row([(1.0, r)])) == ("same", None)
+    assert jacobi.verdict(row([(1.0, 1.0 / r)])) == ("same", None)
+    assert jacobi.verdict(row([(1.0, 2.0), (1.0, 0.1)])) == ("degraded", 2.0)       # the worst output decides
+    assert jacobi.verdict(row([(1.0, 1.0), (2.0, 1.0)])) == ("better", 2.0)
+    assert jacobi.verdict(row([(1.0, math.nan)]))[0] == "diverges"
+    assert jacobi.verdict(row([(1.0, 1.0)], status="failed"))[0] == "diverges"
+    assert jacobi.verdict(row([(1.0, 1.0)], diverged=["internal model diverging: ..."]))[0] == "diverges"
+    assert jacobi.verdict(row([(None, math.nan)], status="failed", gs="failed")) == ("diverges", None)
+    assert jacobi.verdict(row([(None, 1.0)], gs="failed")) == ("better", None)
+
+
+def _too_long(row: dict) -> bool:
+    """No shorter run decides the verdict and the whole run exceeds the CI budget of ``TEST_MAX_STEPS``."""
+    return row["test_steps"] is None and row["stop_time"] / row["step_size"] > jacobi.TEST_MAX_STEPS + 0.5
+
+
+@pytest.fixture(scope="module")
+def short_runs(request, project_build):
+    """The selected cases, each to its ``test_steps``, both algorithms: on Dask, two workers, as aicosim sweep."""
+    selected = [item.callspec.params["case"] for item in request.session.items
+                if getattr(item, "originalname", "") == "test_verdict" and item.module.__name__ == __name__]
+    by_length: dict = {}
+    for c in selected:
+        row = ROWS.get((c.loop, c.variant))
+        if row is not None and not _too_long(row):
+            by_length.setdefault(row["test_steps"], []).append(c)
+    out = {}
+    for steps, chosen in by_length.items():
+        got = jacobi.evaluate(LOOPS, project_build.ssps, chosen, lengths=(steps,), workers=2)[steps]
+        out.update({(c.loop, c.variant): r for c, r in zip(chosen, got)})
+    return out
+
+
+@pytest.mark.parametrize("case", CASES, ids=[c.label.replace(" --variant ", "-") for c in CASES])
+def test_verdict(case, short_runs):
+    """The case's verdict, on a run of its committed test_steps (None: the whole run)."""
+    row = ROWS.get((case.loop, case.variant))
+    if row is None:
+        pytest.fail(f"{case.label}: no verdict in ssp/jacobi.json; run aicosim jacobi")
+    if _too_long(row):
+        pytest.skip(f"{case.label}: only the whole run ({row['stop_time'] / row['step_size']:.0f} steps) decides "
+                    f"its verdict; aicosim jacobi --check checks it")
+    got = short_runs[(case.loop, case.variant)]
+    # the divergence bounds trip under Gauss-Seidel exactly where the whole run says (robot_uimc_load, whose
+    # HONN models diverge in the paper's loop too); a Gauss-Seidel run stops only where the paper's case diverges
+    assert bool(got["gauss-seidel"]["diverged"]) == bool(row["gauss-seidel"]["diverged"]), got["gauss-seidel"]
+    assert got["gauss-seidel"]["status"] == row["gauss-seidel"]["status"], got["gauss-seidel"]
+    assert got["verdict"] == row["verdict"], (got["text"], got["outputs"], got["signals"], got["jacobi"])
