@@ -184,10 +184,13 @@ def verdict_text(kind: str, factor: float | None, row: dict | None = None) -> st
     return kind
 
 
-def _g(x: float) -> str:
+def _g(x: float, digits: int = 3) -> str:
+    """Three significant digits; 1000 and above as a whole number (1550, not 1.55e+03), 1e6 and above as 1.2e+06."""
     if x is None or not math.isfinite(x):
         return str(x)
-    return f"{x:.3g}" if abs(x) < 1e5 else f"{x:.2e}"
+    if abs(x) >= 1e6:
+        return f"{x:.{digits - 1}e}"
+    return f"{x:.0f}" if abs(x) >= 10 ** digits else f"{x:.{digits}g}"
 
 
 def make_row(case: Case, stop_time, step_size, pairs, signals, runs: dict) -> dict:
@@ -389,9 +392,9 @@ def readme_lines(data: dict) -> list[str]:
             gs = r["gauss-seidel"]
             note = " (also under Gauss-Seidel)" if gs["status"] != "ok" or gs["diverged"] else ""
         elif r["verdict"] == "differs":
-            note = f" {100 * r['factor']:.2g} %"
+            note = f" {_g(100 * r['factor'], 2)} %"
         else:
-            note = f" {r['factor']:.2g}x"
+            note = f" {_g(r['factor'], 2)}x"
         groups[r["verdict"]].append(name + note)
     said = {"same": "the same tracking error (within a factor %g)" % SAME_RATIO,
             "better": "a smaller tracking error (factor)",
