@@ -32,7 +32,7 @@ import math
 
 import numpy as np
 
-__all__ = ["ModelError", "Core", "Param", "Limits", "rk4_substeps", "MODEL_DIVERGED"]
+__all__ = ["ModelError", "Core", "Param", "Limits", "per_channel", "rk4_substeps", "MODEL_DIVERGED"]
 
 #: The words every warning of an internal model leaving its divergence bound starts with
 #: (:meth:`Core.model_diverged`).
@@ -220,6 +220,21 @@ class Core:
         self.warn_once(f"diverged {variable}",
                        f"{MODEL_DIVERGED}: {named} = {float(value):.6g} left the bound |{variable}| <= {bound} = "
                        f"{limit:g}; its outputs are no longer a model of the plant")
+
+
+def per_channel(values, p: int, name: str = "values") -> np.ndarray:
+    """The first ``p`` elements of a per-channel parameter vector, as a new float array.
+
+    A core with ``p`` channels declares such a parameter with a default of the largest number of
+    channels it allows (``Param((1.0,) * 4, ...)``: an FMU registers ``name[1]..name[4]`` and
+    ignores the channels above ``p``); a single value stands for every channel.
+    """
+    v = np.asarray(values, dtype=float).reshape(-1)
+    if v.size == 1:
+        return np.full(p, v[0])
+    if v.size < p:
+        raise ValueError(f"{name}: {v.size} values for {p} channels")
+    return v[:p].copy()
 
 
 def rk4_substeps(f, x: np.ndarray, u, h: float, n: int) -> np.ndarray:

@@ -30,12 +30,12 @@ CORES = [
     ("LinearAdaptiveFilter", lambda **b: LinearAdaptiveFilter(u_C0=0.2, **b), lambda c: c.sample(0.3),
      "u_E_max", "u_E"),
     ("GDNN", lambda **b: GDNN(**b), lambda c: c.sample(0.5, 0.1), "output_max", "u"),
-    ("AdaptiveIMC", lambda **b: AdaptiveIMC(2, m=1, d=1, p=4, L=2, alpha0=[0.1, 0.1, 0.5, 0.2],
+    ("AdaptiveIMC", lambda **b: AdaptiveIMC(n=2, m=1, d=1, p=4, L=2, alpha0=[0.1, 0.1, 0.5, 0.2],
                                        w0=[0.5, 0.1, 0.0, 0.0, 0.0], **b),
      lambda c: c.step(1.0, 0.1), "yhat_max", "yhat"),
-    ("AdaptiveIMC inverse", lambda **b: AdaptiveIMC(2, m=1, d=1, p=4, L=2, w0=[0.5, 0.1, 0.0, 0.0, 0.0], **b),
+    ("AdaptiveIMC inverse", lambda **b: AdaptiveIMC(n=2, m=1, d=1, p=4, L=2, w0=[0.5, 0.1, 0.0, 0.0, 0.0], **b),
      lambda c: c.step(1.0, 0.1), "q_max", "q"),
-    ("UModelLFFC", lambda **b: UModelLFFC(2, **b),
+    ("UModelLFFC", lambda **b: UModelLFFC(p=2, **b),
      lambda c: c.step(np.array([0.5, 0.5]), np.array([0.1, 0.2]), np.zeros(2)), "y_m_max", "y_m"),
 ]
 IDS = [c[0] for c in CORES]
