@@ -40,6 +40,8 @@ def test_every_loop_and_variant_has_a_committed_verdict():
 def test_the_documents_show_the_committed_data():
     """docs/jacobi.md's table and the README's list are what ssp/jacobi.json renders to."""
     assert jacobi.stale_documents(ROOT, DATA) == []
+    doc = (ROOT / "docs" / "jacobi.md").read_text()          # the thresholds the text states are the code's
+    assert f"`SAME_RATIO` = {jacobi.SAME_RATIO:g}" in doc and f"`SAME_DIFF` = {100 * jacobi.SAME_DIFF:g} %" in doc
     readme = (ROOT / "README.md").read_text()
     block = readme[readme.index(jacobi.README_BEGIN):readme.index(jacobi.README_END)]
     listed, items = {}, 0
