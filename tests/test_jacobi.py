@@ -108,3 +108,16 @@ def test_verdict(case, short_runs):
     assert bool(got["gauss-seidel"]["diverged"]) == bool(row["gauss-seidel"]["diverged"]), got["gauss-seidel"]
     assert got["gauss-seidel"]["status"] == row["gauss-seidel"]["status"], got["gauss-seidel"]
     assert got["verdict"] == row["verdict"], (got["text"], got["outputs"], got["signals"], got["jacobi"])
+
+
+def test_info_prints_the_loops_rows(capsys, project_build):
+    from aicosim.cli import main
+
+    assert main(["info", "honn_hammerstein"]) == 0
+    out = capsys.readouterr().out.splitlines()
+    for r in jacobi.rows_of(DATA, "honn_hammerstein"):
+        head = "    default" if r["variant"] is None else f"    variant {r['variant']}"
+        assert f"{head}: {r['text']}" in out, out
+        o = r["outputs"][0]
+        assert f"      {o['output']}: Gauss-Seidel {jacobi._num(o['gauss-seidel'])}, Jacobi {jacobi._num(o['jacobi'])}" in out
+    assert sum("Jacobi run: honn: t=" in line and "internal model diverging: y_M" in line for line in out) == 2
