@@ -196,6 +196,7 @@ class NLMSInverse(Core):
             raise ModelError(f"w0 has {self.W.size} taps, expected p + 1 = {self.p + 1}")
         self.phi = np.zeros(self.p + 1)
         self.error = 0.0
+        self.largest = float(np.abs(self.W).max())    # max |q_i| after the last update
 
     def update(self, x: float, target: float) -> np.ndarray:
         """Push ``x(k)`` into phi and adapt towards ``target = u(k-L)``."""
@@ -205,7 +206,8 @@ class NLMSInverse(Core):
         e = target - float(self.W @ phi)                          # eps(k) = u(k-L) - y_1(k)
         self.W = self.W + (self.mu / (self.epsilon + float(phi @ phi))) * e * phi   # eq. B1
         self.error = e
-        if not np.all(np.isfinite(self.W)):
+        self.largest = np.abs(self.W).max()       # max |q_i|; also NaN when a tap is
+        if not math.isfinite(self.largest):
             raise ModelError("NLMS inverse taps became non-finite")
         return self.W
 
@@ -222,6 +224,10 @@ class AdaptiveIMC(Core):
 
     Step 4 uses the ``Q`` of step 3; ``yhat(k)`` depends on ``u(k-d)`` and older
     only (``d >= 1``), so there is no algebraic loop inside the sample.
+
+    Divergence bounds (``docs/models.md#divergence-bounds-of-internal-models``): ``|yhat| >
+    yhat_max`` or a tap ``|q_i| > q_max`` is reported once (:meth:`Core.model_diverged`); a
+    non-finite value or ``|yhat| > 1e12`` stops the run.
     """
 
     n = Param(2, "1", "order n of A(q)", low=0, high=N_MAX)
@@ -255,6 +261,10 @@ class AdaptiveIMC(Core):
     plant_b = Param((0.0,) * (M_MAX + 1), "1", "true b_j (plant_b[j+1] = b_j) for D(z)")
     plant_d = Param(1, "1", "true plant delay for D(z)", low=1, high=200)
     diag_every = Param(1, "1", "evaluate rho, rho_model, margin7 every N samples (0: never)", low=0)
+    yhat_max = Param(1e6, "1", "divergence bound of the internal model: |yhat| beyond it is reported once as the "
+                     "model diverging", low=0.0, low_open=True)
+    q_max = Param(1e6, "1", "divergence bound of the inverse: a tap |q_i| beyond it is reported once as the "
+                  "inverse diverging", low=0.0, low_open=True)
 
     def __init__(self, *, alpha0=None, w0=None, **values):
         """``alpha0`` (n + m + 1) and ``w0`` (p + 1), keywords that are not FMU parameters, replace the
@@ -299,8 +309,12 @@ class AdaptiveIMC(Core):
         yhat = self.model_output()
         if not math.isfinite(yhat) or abs(yhat) > 1e12:
             raise ModelError(f"internal model output diverged (yhat = {yhat:g}): estimated A(q) unstable?")
+        if not abs(yhat) <= self.yhat_max:
+            self.model_diverged("yhat", yhat, "yhat_max", self.yhat_max, "internal model output")
         if self.adapt_inverse:
             self.inv.update(y if self.inverse_input == 0 else yhat, self.uh[self.L - 1])
+            if not self.inv.largest <= self.q_max:
+                self.model_diverged("q", self.inv.largest, "q_max", self.q_max, "largest |tap| of the inverse Q")
         v = self.v
         v[1:] = v[:-1]
         v[0] = r - y + yhat

@@ -451,7 +451,9 @@ class UModelLFFC(Core):
     """The U-model learning feedforward controller of [A10] Fig. 2 (see the module docstring).
 
     ``step(r, y, u_fb)`` is one sample: model error and learning with ``(Y(t), U(t-1))``,
-    feedforward from the Newton-Raphson inverse, applied input ``clip(U_ff + u_fb)``.
+    feedforward from the Newton-Raphson inverse, applied input ``clip(U_ff + u_fb)``.  A
+    prediction ``|y_m| > y_m_max`` is reported once as the model diverging
+    (``docs/models.md#divergence-bounds-of-internal-models``).
     """
 
     p = Param(2, "1", "number of inputs = outputs in use", low=1, high=P_MAX)
@@ -487,6 +489,8 @@ class UModelLFFC(Core):
     line_search = Param(True, None, "halve Newton steps that do not reduce |R - F|^2")
     restarts = Param(True, None, "restart from the centre and a lattice of the range if needed")
     grid = Param(5, "1", "restart lattice points per input axis", low=1, high=9)
+    y_m_max = Param(1e6, "1", "divergence bound of the U-model: a prediction |y_m[i]| beyond it is reported once "
+                    "as the model diverging", low=0.0, low_open=True)
 
     def __init__(self, *, learn: bool = True, **values):
         super().__init__(**values)
@@ -577,6 +581,9 @@ class UModelLFFC(Core):
         self.u_prev = self.u / self.u_scale
         # the model's prediction of the next output for the input just chosen
         self.y_next = m.output(self.x, self.u_prev)
+        big = _maxabs(self.y_next.tolist())       # p floats; NaN gives inf
+        if not big <= self.y_m_max:
+            self.model_diverged("y_m", big, "y_m_max", self.y_m_max, "U-model prediction, largest |element|")
         if self.inverse.counts:
             for k, n in self.inverse.counts.items():
                 if k not in self.counts:
