@@ -389,7 +389,7 @@ def cmd_list(args) -> int:
 def cmd_export(args) -> int:
     from fmpy.validation import validate_fmu
 
-    from aicosim.exporting import export_container
+    from aicosim.exporting import export_container, export_loop
     from aicosim.loading import load_system
     from aicosim.observing import check_writable
 
@@ -398,11 +398,20 @@ def cmd_export(args) -> int:
     check_writable(out)
     with load_system(path, fmu_dirs=fmu_dirs, variant=args.variant, overrides=args.set) as system:
         check_outputs(system, [("--output", str(out))])
-        export_container(system, out, step_size=args.step_size, stop_time=args.stop_time)
+        if args.container:
+            if args.algorithm not in (None, "jacobi"):
+                raise UserError("--container steps the loop Jacobi only; it cannot take --algorithm "
+                                f"{args.algorithm}")
+            export_container(system, out, step_size=args.step_size, stop_time=args.stop_time)
+            how = "fmpy container, Jacobi"
+        else:
+            algorithm = args.algorithm or "gauss-seidel"
+            export_loop(system, out, step_size=args.step_size, stop_time=args.stop_time, algorithm=algorithm)
+            how = f"our master inside, {algorithm}"
     problems = validate_fmu(str(out))
     if problems:
         raise AicoError(f"{out}: the exported FMU does not validate: " + "; ".join(problems))
-    print(f"{out}: loop {system.name} as one co-simulation FMU ({len(system.components)} components)")
+    print(f"{out}: loop {system.name} as one co-simulation FMU ({len(system.components)} components; {how})")
     return 0
 
 
@@ -621,13 +630,19 @@ def _parser() -> argparse.ArgumentParser:
                     help="print nothing on stdout (no table, no summary) and no progress; warnings still show")
     sw.set_defaults(func=cmd_sweep)
 
-    ex = sub.add_parser("export", help="pack a loop into one co-simulation FMU (fmpy container, Jacobi)")
+    ex = sub.add_parser("export", help="pack a loop into one co-simulation FMU that runs it as 'aicosim run' does "
+                                       "(--container: fmpy's container FMU, Jacobi)")
     ex.add_argument("loop", help=LOOP_HELP)
     ex.add_argument("-o", "--output", help="FMU file (default: <loop>.fmu)")
     ex.add_argument("--set", action="append", default=[], metavar="COMP.VAR=VALUE",
                     help="override a parameter before export (repeatable)")
     ex.add_argument("--variant", help="apply the loop's variants/<VARIANT>.ssv parameter set")
-    ex.add_argument("--step-size", type=float, help="the container's fixed step (default: the SSD's base step)")
+    ex.add_argument("--algorithm", choices=["gauss-seidel", "jacobi"],
+                    help="how the FMU steps the loop inside (default: gauss-seidel, as 'aicosim run')")
+    ex.add_argument("--container", action="store_true",
+                    help="make fmpy's container FMU instead (a Rust binary that steps the loop Jacobi, "
+                         "like libcosim and ecos; no Python master inside)")
+    ex.add_argument("--step-size", type=float, help="the base step inside (default: the SSD's base step)")
     ex.add_argument("--stop-time", type=float, help="the FMU's DefaultExperiment stop time")
     ex.set_defaults(func=cmd_export)
 

@@ -1,6 +1,16 @@
 """Export a whole loop as one co-simulation FMU (``aicosim export LOOP -o LOOP.fmu``).
 
-The FMU is fmpy's container FMU (``fmpy.container_fmu``, a Rust binary that
+Two kinds of FMU:
+
+* **the loop FMU** (:func:`export_loop`, the default): a pythonfmu FMU that runs
+  our own master over the loop's FMUs (:mod:`aicosim.loopfmu`): Gauss-Seidel
+  with latched state outputs and multi-rate as ``aicosim run LOOP`` (or Jacobi
+  with ``algorithm="jacobi"``), so that in any importer its outputs equal that
+  run's;
+* **the container FMU** (:func:`export_container`, ``aicosim export --container``),
+  described below: Jacobi only, like libcosim and ecos.
+
+The container FMU is fmpy's container FMU (``fmpy.container_fmu``, a Rust binary that
 holds the loop's FMUs under ``resources/`` and steps them Jacobi at a fixed
 internal step), configured from the loop's SSD:
 
@@ -38,7 +48,11 @@ third-party FMU without that parameter is refused.
 from __future__ import annotations
 
 import functools
+import hashlib
+import json
+import re
 import shutil
+import sys
 from pathlib import Path
 
 from aicosim.errors import UserError
@@ -256,3 +270,177 @@ def _text(value) -> str:
     if isinstance(value, float):
         return repr(value)
     return str(value)
+
+
+# ------------------------------------------------------------------ the loop FMU
+#: the prefix of the master package a loop FMU bundles (``aicomaster_<hash of its code>``)
+MASTER_PREFIX = "aicomaster_"
+_IMPORT = re.compile(r"^(\s*)(from|import)(\s+)aicosim(?=[\s.])", re.M)
+
+
+def _identifier(name: str) -> str:
+    ident = re.sub(r"\W", "_", name)
+    return ident if ident and not ident[0].isdigit() else f"loop_{ident}"
+
+
+def _master_sources() -> tuple[str, dict[str, str]]:
+    """The master package a loop FMU bundles: (its name, {relative path: source}).
+
+    The modules of :mod:`aicosim` that :mod:`aicosim.loopfmu` imports (followed through the
+    imports, :func:`aicosim.building.import_closure`), with every ``aicosim`` import renamed to
+    the package, whose name is ``aicomaster_`` and a hash of the code.
+    """
+    import ast
+
+    from aicosim.building import _module_name, import_closure
+    from aicosim.errors import BuildError
+
+    here = Path(__file__).resolve().parent
+    packages = {"aicosim": here}
+    files = import_closure(here / "loopfmu.py", packages)
+    texts = {str(f.relative_to(here)): f.read_text() for f in files}
+    digest = hashlib.sha256(json.dumps(sorted(texts.items())).encode()).hexdigest()[:12]
+    pkg = MASTER_PREFIX + digest
+    out = {}
+    for rel, text in texts.items():
+        new = _IMPORT.sub(lambda m: f"{m[1]}{m[2]}{m[3]}{pkg}", text)
+        for node in ast.walk(ast.parse(new)):
+            names = ([a.name for a in node.names] if isinstance(node, ast.Import)
+                     else [node.module or ""] if isinstance(node, ast.ImportFrom) and not node.level else [])
+            if any(n == "aicosim" or n.startswith("aicosim.") for n in names):
+                raise BuildError(f"{rel} line {node.lineno}: an import of aicosim the loop FMU cannot rename")
+        out[f"{pkg}/{rel}"] = new
+    assert all(_module_name(f, packages).startswith("aicosim") for f in files)
+    return pkg, out
+
+
+def _loop_needs(system: SystemSpec):
+    """What the loop FMU needs from the host's Python: the master's imports and every inner FMU's."""
+    from aicosim import requirements
+    from aicosim.building import _module_name, import_closure
+
+    here = Path(__file__).resolve().parent
+    packages = {"aicosim": here}
+    files = import_closure(here / "loopfmu.py", packages)
+    mods = requirements.third_party_imports(
+        "aicosim.loopfmu", "LoopSlave",
+        {_module_name(f, packages): (f, f.name == "__init__.py") for f in files}, set(packages))
+    for c in system.components:
+        for dist in requirements.read_packages(c.fmu) or ():
+            if dist not in mods:
+                mods.append(dist)
+    return requirements.needs_for(sorted(mods))
+
+
+def _unit(var) -> str | None:
+    return var.unit or (var.declaredType.unit if getattr(var, "declaredType", None) is not None else None)
+
+
+def loop_manifest(system: SystemSpec, step: float, stop: float, algorithm: str) -> dict:
+    """What the loop FMU exposes (``resources/aicosim_loop.json``): the container export's names.
+
+    Every value the SSD binds (and ``--set``, ``--variant``) is a parameter
+    ``component.variable`` with that start value; every Real connector output an output
+    ``component.variable`` with the inner FMU's unit and description.
+    """
+    kinds = {"Real": "Real", "Integer": "Integer", "Enumeration": "Integer", "Boolean": "Boolean",
+             "String": "String"}
+    cast = {"Real": float, "Integer": int, "Boolean": bool, "String": str}
+    params, outputs = [], []
+    for c in system.components:
+        for name, (value, origin) in c.values.items():
+            v = c.variables[name]
+            kind = kinds[v.type]
+            params.append({"name": f"{c.name}.{name}", "component": c.name, "variable": name, "kind": kind,
+                           "start": cast[kind](value), "unit": _unit(v) if kind == "Real" else None,
+                           "description": f"{c.name}: {v.description or name} (set by {origin})"})
+        for name, kind in c.connectors.items():
+            v = c.variables[name]
+            if kind == "output" and v.type == "Real":
+                outputs.append({"name": f"{c.name}.{name}", "component": c.name, "variable": name,
+                                "unit": _unit(v), "description": f"{c.name}: {v.description or name}"})
+    how = ("Gauss-Seidel with latched state outputs, as aicosim run" if algorithm == "gauss-seidel"
+           else "Jacobi, as aicosim run --algorithm jacobi")
+    return {"loop": system.name, "algorithm": algorithm, "clock": "nanoseconds",
+            "start": system.start_time, "stop": stop, "step": step,
+            "description": f"aicosim loop {system.name} as one FMU (our master inside, {how}, base step "
+                           f"{step:g} s): {system.description or ''}".strip(),
+            "parameters": params, "outputs": outputs}
+
+
+def _loop_files(system: SystemSpec) -> dict[str, Path]:
+    """The loop as a folder: {path inside it: file}: the SSD, its parameter files, every FMU at its source."""
+    folder = Path(system.ssd_file).parent
+    files = {"SystemStructure.ssd": Path(system.ssd_file)}
+    for f in sorted(folder.rglob("*.ssv")):
+        rel = f.relative_to(folder)
+        if rel.parts[0] != "variants":          # a variant's values are the FMU's parameters
+            files[rel.as_posix()] = f
+    for c in system.components:
+        files[c.source] = Path(c.fmu)
+    return files
+
+
+def export_loop(system: SystemSpec, out: Path, step_size: float | None = None, stop_time: float | None = None,
+                algorithm: str = "gauss-seidel") -> Path:
+    """Write ``system`` as a loop FMU at ``out`` (:mod:`aicosim.loopfmu`); returns ``out``.
+
+    ``step_size`` is the base step of the master inside (default: the loop's); an importer
+    may step the FMU by any whole multiple of it.
+    """
+    from pythonfmu import FmuBuilder
+
+    from aicosim import native
+    from aicosim.building import MANIFEST, Facade, _after_docstring, build_dir, entry_script, project_root
+    from aicosim.clock import check_timing
+    from aicosim.loopfmu import LOOP_FOLDER, MANIFEST as LOOP_MANIFEST
+    from aicosim.safety import private_dir
+    from aicosim.stepping import ALGORITHMS
+
+    if algorithm not in ALGORITHMS:
+        raise UserError(f"unknown algorithm {algorithm!r} (choose {' or '.join(ALGORITHMS)})")
+    step = step_size or system.step_size
+    if step is None:
+        raise UserError(f"{system.ssd}: no base step size; give --step-size")
+    stop = stop_time or system.stop_time
+    if stop is None:
+        raise UserError(f"{system.ssd}: no stop time in the DefaultExperiment; give --stop-time")
+    check_timing(system, system.start_time, stop, step)          # the grid fits, or a UserError
+    ident = _identifier(system.name)
+    pkg, sources = _master_sources()
+    manifest = loop_manifest(system, step, stop, algorithm)
+    needs = _loop_needs(system)
+    facade = Facade(ident, f"{pkg}.loopfmu", Path(__file__).with_name("loopfmu.py"), None)
+    script = entry_script(facade, [pkg], base="LoopSlave", tool="aicosim export")
+    script = _after_docstring(script, needs.check_code(ident))
+    shim = native.compile_shim(build_dir(project_root()))
+    out = Path(out)
+    with private_dir("export") as tmp:
+        stage = tmp                     # beside the entry script: pythonfmu imports it from there
+        for rel, text in sources.items():
+            (stage / rel).parent.mkdir(parents=True, exist_ok=True)
+            (stage / rel).write_text(text)
+        for rel, f in _loop_files(system).items():
+            (stage / LOOP_FOLDER / rel).parent.mkdir(parents=True, exist_ok=True)
+            shutil.copyfile(f, stage / LOOP_FOLDER / rel)
+        (stage / LOOP_MANIFEST).write_text(json.dumps(manifest, indent=1))
+        entry = tmp / f"aicoloop_{ident}.py"
+        entry.write_text(script)
+        try:
+            built = FmuBuilder.build_FMU(entry, dest=tmp / "out",
+                                         project_files=[stage / pkg, stage / LOOP_FOLDER, stage / LOOP_MANIFEST])
+        finally:   # the modules imported from the staging folder: the FMU brings its own copy
+            for name in [n for n in sys.modules if n == entry.stem or n.split(".")[0] == pkg]:
+                del sys.modules[name]
+            if str(tmp) in sys.path:
+                sys.path.remove(str(tmp))
+        import zipfile
+
+        with zipfile.ZipFile(built, "a") as zf:
+            zf.writestr(MANIFEST, json.dumps({"loop": system.name, "master": pkg, "algorithm": algorithm,
+                                              "sources": sorted(sources)}, indent=1))
+            zf.writestr("documentation/_main.html", needs.main_html(ident, manifest["description"]))
+            zf.writestr("documentation/requirements.txt", needs.requirements_txt(ident))
+        native.install_shim(built, ident, shim, needs.record())
+        shutil.move(str(built), str(out))
+    return out
