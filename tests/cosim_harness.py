@@ -437,8 +437,119 @@ def _fmu_job(ssp, variant, stop, workdir):
     return validate_fmu(str(out)), simulate_fmu(str(out), stop_time=stop, output_interval=step)
 
 
+# ------------------------------------------------------------ the loop FMU
+#
+# ``aicosim export LOOP`` (default) makes the loop FMU: our master inside one pythonfmu FMU
+# (aicosim/loopfmu.py).  Its outputs must equal ``aicosim run LOOP`` (Gauss-Seidel, integer-ns
+# clock) in every host, whatever the host's own clock: it steps its inner FMUs on its own clock
+# and only checks that the host's time is the one it has reached.  libcosim and ecos take SSPs,
+# so they get a one-component SSP holding the loop FMU (:func:`loop_fmu_ssp`).
+
+
+def loop_fmu_ssp(fmu: Path, out: Path, step: float, stop: float) -> Path:
+    """A one-component SSP (component ``loop``) holding the loop FMU ``fmu``, every output a connector."""
+    from fmpy import read_model_description
+
+    from aicosim.ssdwrite import Comp, ssd_text
+
+    md = read_model_description(str(fmu))
+    model = md.coSimulation.modelIdentifier
+    outs = [v.name for v in md.modelVariables if v.causality == "output"]
+    with zipfile.ZipFile(out, "w") as zf:
+        zf.writestr("SystemStructure.ssd", ssd_text(md.modelName, [Comp("loop", model, [], outs)], [],
+                                                    stop=stop, step=step))
+        zf.write(fmu, f"resources/{model}.fmu")
+    return out
+
+
+def fmpy_steps(fmu: Path, stop: float, step: float, workdir: Path, every: int = 1) -> dict:
+    """Run ``fmu`` with fmpy's FMU2Slave (times ``k * H``, ``H = every * step``); {output: values}."""
+    from fmpy import extract, read_model_description
+    from fmpy.fmi2 import FMU2Slave
+
+    md = read_model_description(str(fmu))
+    outs = [v for v in md.modelVariables if v.causality == "output"]
+    unzipped = extract(str(fmu), unzipdir=str(Path(workdir) / f"{Path(fmu).stem}_fmpy"))
+    s = FMU2Slave(guid=md.guid, unzipDirectory=unzipped, modelIdentifier=md.coSimulation.modelIdentifier,
+                  instanceName="loop")
+    s.instantiate()
+    n = int(round(stop / (every * step)))
+    rows = np.empty((n + 1, len(outs)))
+    try:
+        s.setupExperiment(startTime=0.0, stopTime=stop)
+        s.enterInitializationMode()
+        s.exitInitializationMode()
+        vrs, h = [v.valueReference for v in outs], every * step
+        rows[0] = s.getReal(vrs)
+        for k in range(n):
+            s.doStep(currentCommunicationPoint=k * h, communicationStepSize=h)
+            rows[k + 1] = s.getReal(vrs)
+        s.terminate()
+    finally:
+        s.freeInstance()
+    return {v.name: rows[:, j] for j, v in enumerate(outs)}
+
+
+def compare_with_loop_fmu(ssp: Path, workdir: Path, hosts=("fmpy",), stop_time: float | None = None,
+                          rtol: float = 1e-12, variant: str | None = None, importers=None):
+    """Export the loop FMU (the default export), check it validates, run it in each host and compare
+    every output with our default run (``aicosim run``: Gauss-Seidel, integer-ns clock) over the whole
+    default run (or ``stop_time``); returns {host: worst differences}.
+
+    Hosts: ``fmpy`` (FMU2Slave), ``libcosim`` (libcosimpy) and ``ecos`` (ecospy) with the loop FMU in
+    a one-component SSP (:func:`loop_fmu_ssp`).  Every host must give one row per tick.
+    """
+    from aicosim.loading import load_system
+    from aicosim.stepping import Execution
+
+    with load_system(ssp, variant=variant) as system:
+        stop = system.stop_time if stop_time is None else stop_time
+        outputs = [f"{c.name}.{n}" for c in system.components for n, k in c.connectors.items()
+                   if k == "output" and c.variables[n].type == "Real"]
+        theirs = _run("loop", importers, ssp=ssp, variant=variant, stop=stop, workdir=workdir, hosts=list(hosts))
+        with Execution(system, stop_time=stop) as ex:     # aicosim run's defaults
+            ex.advance()
+            ours = ex.result()
+    problems, results = theirs()
+    assert problems == [], problems
+    assert set(results) == set(hosts)
+    worst = {}
+    steps = np.arange(len(ours))
+    for host, res in results.items():
+        assert set(res) == set(outputs), f"{host}: the loop FMU's outputs are not the loop's connector outputs"
+        assert all(len(v) == len(ours) for v in res.values()), f"{host}: row count differs from ours ({len(ours)})"
+        worst[host] = compare(ours, {n: (steps, v) for n, v in res.items()}, rtol)
+    return worst
+
+
+def _loop_job(ssp, variant, stop, workdir, hosts):
+    """Export the default loop FMU (with the variant's values), validate, run it in each host."""
+    from fmpy.validation import validate_fmu
+
+    from aicosim.exporting import export_loop
+    from aicosim.loading import load_system
+
+    with load_system(Path(ssp), variant=variant) as system:
+        fmu = Path(workdir) / f"{system.name}{'_' + variant if variant else ''}_loop.fmu"
+        export_loop(system, fmu)
+        step = system.step_size
+    problems, out = validate_fmu(str(fmu)), {}
+    if "fmpy" in hosts:
+        out["fmpy"] = fmpy_steps(fmu, stop, step, Path(workdir))
+    if "libcosim" in hosts or "ecos" in hosts:
+        from fmpy import read_model_description
+
+        names = [v.name for v in read_model_description(str(fmu)).modelVariables if v.causality == "output"]
+        one = loop_fmu_ssp(fmu, fmu.with_suffix(".ssp"), step, stop)
+        for host, run in (("libcosim", libcosim_run), ("ecos", ecos_run)):
+            if host in hosts:
+                got = run(one, step, stop, [("loop", n) for n in names])
+                out[host] = {n: got[f"loop.{n}"][1] for n in names}
+    return problems, out
+
+
 # --------------------------------------------------------- a second process
-_JOBS = {"libcosim": _libcosim_job, "ecos": _ecos_job, "fmu": _fmu_job}
+_JOBS = {"libcosim": _libcosim_job, "ecos": _ecos_job, "fmu": _fmu_job, "loop": _loop_job}
 
 
 def _run(kind: str, importers, **kw):

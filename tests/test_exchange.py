@@ -140,6 +140,39 @@ def test_exported_container_fmu_equals_our_jacobi(built, importers, where, loop,
     assert worst
 
 
+#: the loop FMU in libcosim and ecos too: one loop per paper, among them honn_dcmotor and imc_heating,
+#: whose Jacobi runs (libcosim's, ecos's, the container's) diverge from the Gauss-Seidel one
+LOOP_FMU_HOSTS = ["backstepping_scalar", "gdnn_ex2_map", "honn_dcmotor", "imc_heating", "laf_rem42_linear",
+                  "lffc_heatex_pi", "lnt_ex2_map", "ma3000_stab", "robot_pid_load"]
+LOOP_RTOL = 1e-12
+
+
+def loop_fmu_stop(ssp) -> float | None:
+    """The loop FMU's compared run: the whole default run (None); ``AICOSIM_EXCHANGE_WHOLE=0`` shortens
+    runs longer than ``cosim_harness.LONG_STEPS`` base steps to that many (a quick local check)."""
+    from cosim_harness import compared_stop
+
+    if os.environ.get("AICOSIM_EXCHANGE_WHOLE", "1") != "0":
+        return None
+    with load_system(ssp) as system:
+        return compared_stop(system)
+
+
+@pytest.mark.parametrize("where, loop, variant", CASES, ids=CASE_IDS)
+def test_exported_loop_fmu_equals_our_run(built, importers, where, loop, variant, tmp_path):
+    """``aicosim export LOOP`` (the loop FMU, our master inside) equals ``aicosim run LOOP`` (Gauss-Seidel)
+    over the whole default run to 1e-12 relative (measured: 0, bit for bit) in fmpy, and for one loop per
+    paper in libcosim and ecos too."""
+    from cosim_harness import compare_with_loop_fmu
+
+    ssp = built[(where, loop)]
+    hosts = ("fmpy", "libcosim", "ecos") if where == "ssp" and loop in LOOP_FMU_HOSTS and variant is None \
+        else ("fmpy",)
+    worst = compare_with_loop_fmu(ssp, tmp_path, hosts=hosts, stop_time=loop_fmu_stop(ssp), rtol=LOOP_RTOL,
+                                  variant=variant, importers=importers)
+    assert set(worst) == set(hosts) and all(worst.values())
+
+
 @pytest.fixture(scope="module")
 def bare_venv(tmp_path_factory):
     """A virtual environment with only numpy, scipy and fmpy (no aicosim, no pythonfmu)."""
