@@ -374,7 +374,8 @@ class AicoSlave(Fmi2Slave):
         """Value reference -> how to read / write each Real variable, built on first use.
 
         A scalar variable registered by :meth:`parameter`, :meth:`input` or :meth:`output`
-        (without ``compute``) is the instance attribute of its name: the entry is that name,
+        (without ``compute``, and without a dot in its name, which ``attrgetter`` would follow:
+        the loop FMU's ``component.parameter``) is the instance attribute of its name: the entry is that name,
         read from and written to ``self.__dict__`` directly (what its getter and setter do,
         without two Python calls).  Every other Real (vector elements, computed outputs, an
         attribute shadowed by a class descriptor) keeps its registered getter and setter.
@@ -389,7 +390,7 @@ class AicoSlave(Fmi2Slave):
             if not isinstance(var, Real):
                 continue
             name = var.name
-            plain = (name not in self._computed and name in d
+            plain = (name not in self._computed and name in d and "." not in name   # attrgetter: a.b nests
                      and not hasattr(type(getattr(cls, name, None)), "__set__"))
             get[vr] = name if plain else var.getter
             put[vr] = name if plain else var.setter

@@ -174,6 +174,103 @@ def test_exported_loop_fmu_equals_our_run(built, importers, where, loop, variant
 
 
 @pytest.fixture(scope="module")
+def short_loop_fmu(built, tmp_path_factory):
+    """honn_dcmotor's loop FMU for 0.5 s (50 base steps), and our run of the same."""
+    from aicosim.exporting import export_loop
+    from aicosim.stepping import simulate
+
+    ssp = built[("ssp", "honn_dcmotor")]
+    out = tmp_path_factory.mktemp("loopfmu") / "honn_dcmotor.fmu"
+    with load_system(ssp) as system:
+        export_loop(system, out, stop_time=0.5)
+        h = system.step_size
+    return out, h, simulate(ssp, stop_time=0.5)
+
+
+def test_loop_fmu_in_a_c_host_and_the_ecos_command_line(short_loop_fmu, tmp_path):
+    """Nested pythonfmu: a C host and the ecos command line (no Python in either) load the loop FMU, whose
+    shim starts Python, whose master loads the inner FMUs, whose shims find Python running; both exit
+    cleanly and leave no temporary folder.  The C host saves, serialises and restores the state midway."""
+    import zipfile
+
+    from fmpy import read_model_description
+
+    from cosim_harness import bare_env, ecos_cli_run, loop_fmu_ssp
+
+    fmu, h, ours = short_loop_fmu
+    cc = shutil.which("cc") or shutil.which("gcc")
+    if cc is None:
+        pytest.skip("no C compiler")
+    exe = tmp_path / "c_host"
+    subprocess.run([cc, "-O1", "-o", str(exe), str(ROOT / "tests" / "c_host.c"), "-ldl"], check=True, timeout=120)
+    md = read_model_description(str(fmu))
+    outs = [v for v in md.modelVariables if v.causality == "output"]
+    zipfile.ZipFile(fmu).extractall(tmp_path / "unzipped")
+    scratch = tmp_path / "scratch"
+    scratch.mkdir()
+    env = dict(bare_env(), TMPDIR=str(scratch))
+    r = subprocess.run([str(exe), str(tmp_path / "unzipped"), md.coSimulation.modelIdentifier, md.guid, repr(h), "50"]
+                       + [str(v.valueReference) for v in outs], capture_output=True, text=True, env=env, timeout=300)
+    assert r.returncode == 0, r.stderr[-3000:]
+    rows = np.array([[float(x) for x in line.split()] for line in r.stdout.splitlines()])
+    assert rows.shape == (51, len(outs) + 1)
+    for j, v in enumerate(outs):
+        assert np.array_equal(rows[:, j + 1], ours[v.name]), v.name        # bit for bit
+    assert list(scratch.iterdir()) == []
+    one = loop_fmu_ssp(fmu, tmp_path / "one.ssp", h, 0.5)
+    (tmp_path / "ecos").mkdir()
+    cli = ecos_cli_run(one, h, 0.5, tmp_path / "ecos")        # raises unless ecos exits with 0
+    n = len(cli["time"])
+    assert n >= 50
+    for v in outs:
+        assert np.max(np.abs(cli[f"loop.{v.name}"] - ours[v.name][:n])) <= 5.1e-7 * max(1, np.max(np.abs(ours[v.name])))
+
+
+def test_loop_fmu_steps_by_whole_multiples_only(short_loop_fmu, tmp_path):
+    """A communication step of 5 base steps gives every 5th row of our run; 1.5 base steps is an FMI error
+    that names the step."""
+    from fmpy import extract, read_model_description
+    from fmpy.fmi2 import FMU2Slave
+
+    from aicosim.fmi import LogSink
+    from cosim_harness import fmpy_steps
+
+    fmu, h, ours = short_loop_fmu
+    got = fmpy_steps(fmu, 0.5, h, tmp_path, every=5)
+    for name, values in got.items():
+        assert np.array_equal(values, ours[name][::5]), name
+    md = read_model_description(str(fmu))
+    s = FMU2Slave(guid=md.guid, unzipDirectory=extract(str(fmu), unzipdir=str(tmp_path / "u")),
+                  modelIdentifier=md.coSimulation.modelIdentifier, instanceName="loop")
+    sink = LogSink()
+    s.instantiate(callbacks=sink.callbacks, loggingOn=True)
+    s.setupExperiment(startTime=0.0, stopTime=0.5)
+    s.enterInitializationMode()
+    s.exitInitializationMode()
+    with pytest.raises(Exception):
+        s.doStep(currentCommunicationPoint=0.0, communicationStepSize=1.5 * h)
+    said = " ".join(t for _n, st, _c, t in sink.messages if st >= 3)
+    assert f"communication step {1.5 * h!r} s is not a whole multiple of the loop's base step {h!r} s" in said
+    s.terminate()
+    s.freeInstance()
+
+
+def test_loop_fmu_runs_its_own_master(short_loop_fmu, tmp_path):
+    """The master the loop FMU runs is the copy in its resources, not this process's aicosim."""
+    import sys
+
+    from cosim_harness import fmpy_steps
+
+    fmu, h, _ours = short_loop_fmu
+    fmpy_steps(fmu, 0.1, h, tmp_path)
+    masters = [m for name, m in sys.modules.items() if name.startswith("aicomaster_") and name.endswith(".stepping")]
+    # one copy per master code in a process: the first loop FMU's unpacked resources (perhaps another test's)
+    assert masters and all(Path(m.__file__).parent.parent.name == "resources"
+                           and (Path(m.__file__).parent.parent / "aicosim_loop.json").is_file()
+                           for m in masters), [m.__file__ for m in masters]
+
+
+@pytest.fixture(scope="module")
 def bare_venv(tmp_path_factory):
     """A virtual environment with only numpy, scipy and fmpy (no aicosim, no pythonfmu)."""
     d = tmp_path_factory.mktemp("venv")
@@ -201,7 +298,7 @@ _RUNNER = textwrap.dedent('''
     ''')
 
 
-def test_every_fmu_runs_in_a_bare_environment_like_here(bare_venv, project_build, tmp_path):
+def test_every_fmu_runs_in_a_bare_environment_like_here(bare_venv, project_build, short_loop_fmu, tmp_path):
     from fmpy import read_model_description, simulate_fmu
 
     copies = []
@@ -209,6 +306,9 @@ def test_every_fmu_runs_in_a_bare_environment_like_here(bare_venv, project_build
         dst = tmp_path / f"{name}.fmu"
         shutil.copy(fmu, dst)
         copies.append(str(dst))
+    loop_fmu = tmp_path / "honn_dcmotor_loop.fmu"      # the loop FMU: its master runs without aicosim
+    shutil.copy(short_loop_fmu[0], loop_fmu)
+    copies.append(str(loop_fmu))
     env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}     # a worktree's PYTHONPATH
     r = subprocess.run([str(bare_venv), "-c", _RUNNER, *copies], cwd=tmp_path, capture_output=True,
                        text=True, timeout=900, env=env)
