@@ -85,7 +85,7 @@ class LoopSlave(AicoSlave):
         self._ex = self._system = self._values = self._bus = None
         self._index: dict[str, int] = {}
         self._said = 0
-        self.description = loop["description"]
+        type(self).description = loop["description"]     # pythonfmu writes the class attribute
         for p in loop["parameters"]:
             self.parameter(p["name"], p["start"], p["unit"], p["description"], kind=p["kind"])
         for o in loop["outputs"]:

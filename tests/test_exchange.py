@@ -270,6 +270,31 @@ def test_loop_fmu_runs_its_own_master(short_loop_fmu, tmp_path):
                            for m in masters), [m.__file__ for m in masters]
 
 
+def test_export_command_makes_the_loop_fmu_and_on_request_the_container(built, capsys, tmp_path):
+    from fmpy import read_model_description
+
+    from aicosim.cli import main
+
+    ssp = built[("tests", "chain")]
+    assert main(["export", str(ssp), "-o", str(tmp_path / "a.fmu")]) == 0
+    assert "our master inside, gauss-seidel" in capsys.readouterr().out
+    md = read_model_description(str(tmp_path / "a.fmu"))
+    assert md.coSimulation.modelIdentifier == "chain" and "Gauss-Seidel" in md.description
+    assert main(["export", str(ssp), "--container", "-o", str(tmp_path / "b.fmu")]) == 0
+    assert "fmpy container, Jacobi" in capsys.readouterr().out
+    assert read_model_description(str(tmp_path / "b.fmu")).coSimulation.modelIdentifier == "container_fmu"
+    # bad input: exit 2, a message, nothing written
+    for args, words in ((["--container", "--algorithm", "gauss-seidel"], "--container steps the loop Jacobi only"),
+                        (["--step-size", "0.003"], "does not divide"),
+                        (["--set", "nope.k=1"], "nope")):
+        assert main(["export", str(ssp), "-o", str(tmp_path / "c.fmu"), *args]) == 2
+        err = capsys.readouterr().err
+        assert words in err and "Traceback" not in err, err
+        assert not (tmp_path / "c.fmu").exists()
+    assert main(["export", str(tmp_path / "missing.ssp"), "-o", str(tmp_path / "c.fmu")]) == 2
+    assert "missing.ssp" in capsys.readouterr().err
+
+
 @pytest.fixture(scope="module")
 def bare_venv(tmp_path_factory):
     """A virtual environment with only numpy, scipy and fmpy (no aicosim, no pythonfmu)."""

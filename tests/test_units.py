@@ -171,17 +171,18 @@ def test_inline_value_uses_the_ssd_units_and_a_variant_its_own(loop):
     assert last(run(folder, variant="half"), "sink.tau_seen") == pytest.approx(30.0, rel=1e-15)
 
 
-def test_export_carries_the_conversions(loop, tmp_path):
+@pytest.mark.parametrize("kind", ["container", "loop"])
+def test_export_carries_the_conversions(loop, tmp_path, kind):
     from fmpy import simulate_fmu
     from fmpy.validation import validate_fmu
 
-    from aicosim.exporting import export_container
+    from aicosim.exporting import export_container, export_loop
 
     conn = PLAIN.replace('endConnector="angle"/>', 'endConnector="angle"><ssc:LinearTransformation factor="2.0" '
                                                      'offset="0.1"/></ssd:Connection>')
     folder = loop(ssd(conn))
     with load_system(folder) as system:
-        out = export_container(system, tmp_path / "units.fmu")
+        out = (export_container if kind == "container" else export_loop)(system, tmp_path / "units.fmu")
     assert validate_fmu(str(out)) == []
     res = simulate_fmu(str(out), stop_time=0.05, output_interval=0.01)
     assert res["sink.angle_seen"][-1] == pytest.approx(2.0 * math.pi / 2 + 0.1, rel=1e-15)
