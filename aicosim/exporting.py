@@ -348,12 +348,12 @@ def loop_manifest(system: SystemSpec, step: float, stop: float, algorithm: str) 
     cast = {"Real": float, "Integer": int, "Boolean": bool, "String": str}
     params, outputs = [], []
     for c in system.components:
-        for name, (value, origin) in c.values.items():
+        for name, (value, _origin) in c.values.items():
             v = c.variables[name]
             kind = kinds[v.type]
             params.append({"name": f"{c.name}.{name}", "component": c.name, "variable": name, "kind": kind,
                            "start": cast[kind](value), "unit": _unit(v) if kind == "Real" else None,
-                           "description": f"{c.name}: {v.description or name} (set by {origin})"})
+                           "description": f"{c.name}: {v.description or name}"})
         for name, kind in c.connectors.items():
             v = c.variables[name]
             if kind == "output" and v.type == "Real":

@@ -53,7 +53,8 @@ from aicosim.facade import AicoSlave
 
 MANIFEST = "aicosim_loop.json"
 LOOP_FOLDER = "loop"
-#: ticks of an execution whose importer gives no stop time (2**40 base steps: 35 years at 1 ms)
+#: base steps of an execution whose importer gives no stop time: 2**40 (35 years at 1 ms), fewer
+#: where the integer-nanosecond clock would not hold them (2**62 ns: 146 years)
 OPEN_ENDED = 2**40
 #: the executions of the live loop FMU instances, by token (serialised states name theirs)
 _RUNS: "weakref.WeakValueDictionary[str, object]" = weakref.WeakValueDictionary()
@@ -122,7 +123,8 @@ class LoopSlave(AicoSlave):
                 system.component(p["component"]).values[p["variable"]] = (value, "loop FMU parameter")
             h, start = loop["step"], self._time
             stop = getattr(self, "_stop", None)
-            ticks = OPEN_ENDED // max(1, round(h * 1e9)) if stop is None else round((stop - start) / h)
+            ticks = (min(OPEN_ENDED, 2**62 // max(1, round(h * 1e9))) if stop is None
+                     else round((stop - start) / h))
             ex = Execution(system, algorithm=loop["algorithm"], clock=loop["clock"], start_time=start,
                            stop_time=start + max(1, ticks) * h, step_size=h, record_every=max(1, ticks))
             try:

@@ -16,7 +16,14 @@ whichever is shorter (``cosim_harness.compared_stop``), in
   the components' ``decimation`` parameters, linear transformations through
   the LinearTransform FMU): it validates with no messages and every container
   output equals our Jacobi run (the container's clock: t = k*h, steps of exactly
-  h) to 1e-9 relative, with equal row counts.
+  h) to 1e-9 relative, with equal row counts (``aicosim export --container``);
+* the loop FMU, the default ``aicosim export`` (our master inside one FMU,
+  ``aicosim/loopfmu.py``), in fmpy for every loop and variant and in libcosim
+  and ecos for one loop per paper: every output equals ``aicosim run``'s
+  Gauss-Seidel run to 1e-12 relative (measured: bit for bit), over the whole
+  default run or its first 20,000 base steps (all of it with
+  ``AICOSIM_EXCHANGE_WHOLE=1``); and a C host and the ecos command line run it
+  (nested pythonfmu) and exit cleanly.
 
 Variants reach libcosim and ecos, which cannot choose a parameter set, as a
 copy of the SSP whose parameter sets hold the variant's values
@@ -148,11 +155,13 @@ LOOP_RTOL = 1e-12
 
 
 def loop_fmu_stop(ssp) -> float | None:
-    """The loop FMU's compared run: the whole default run (None); ``AICOSIM_EXCHANGE_WHOLE=0`` shortens
-    runs longer than ``cosim_harness.LONG_STEPS`` base steps to that many (a quick local check)."""
+    """The loop FMU's compared run: the whole default run where it has at most
+    ``cosim_harness.LONG_STEPS`` base steps, else its first LONG_STEPS (as the other comparisons);
+    ``AICOSIM_EXCHANGE_WHOLE=1``: the whole default run of every loop (None), about 10 minutes more
+    on two cores (measured: see ``benchmarks/exchange_timing.py --loop-fmu``)."""
     from cosim_harness import compared_stop
 
-    if os.environ.get("AICOSIM_EXCHANGE_WHOLE", "1") != "0":
+    if os.environ.get("AICOSIM_EXCHANGE_WHOLE") == "1":
         return None
     with load_system(ssp) as system:
         return compared_stop(system)
@@ -161,8 +170,9 @@ def loop_fmu_stop(ssp) -> float | None:
 @pytest.mark.parametrize("where, loop, variant", CASES, ids=CASE_IDS)
 def test_exported_loop_fmu_equals_our_run(built, importers, where, loop, variant, tmp_path):
     """``aicosim export LOOP`` (the loop FMU, our master inside) equals ``aicosim run LOOP`` (Gauss-Seidel)
-    over the whole default run to 1e-12 relative (measured: 0, bit for bit) in fmpy, and for one loop per
-    paper in libcosim and ecos too."""
+    to 1e-12 relative (measured: 0, bit for bit) in fmpy, and for one loop per paper in libcosim and ecos
+    too, over the whole default run (the first 20,000 base steps of longer runs unless
+    ``AICOSIM_EXCHANGE_WHOLE=1``, see :func:`loop_fmu_stop`)."""
     from cosim_harness import compare_with_loop_fmu
 
     ssp = built[(where, loop)]
