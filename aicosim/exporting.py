@@ -361,7 +361,10 @@ def loop_manifest(system: SystemSpec, step: float, stop: float, algorithm: str) 
                                 "unit": _unit(v), "description": f"{c.name}: {v.description or name}"})
     how = ("Gauss-Seidel with latched state outputs, as aicosim run" if algorithm == "gauss-seidel"
            else "Jacobi, as aicosim run --algorithm jacobi")
+    cs = [c.md.coSimulation for c in system.components]
     return {"loop": system.name, "algorithm": algorithm, "clock": "nanoseconds",
+            "can_get_set": all(x.canGetAndSetFMUstate for x in cs),
+            "can_serialize": all(x.canGetAndSetFMUstate and x.canSerializeFMUstate for x in cs),
             "start": system.start_time, "stop": stop, "step": step,
             "description": f"aicosim loop {system.name} as one FMU (our master inside, {how}, base step "
                            f"{step:g} s): {system.description or ''}".strip(),

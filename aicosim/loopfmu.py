@@ -113,6 +113,14 @@ class LoopSlave(AicoSlave):
         if self._ex is not None and values == self._values:
             return
         self._close()
+        from aicosim.errors import AicoError
+
+        try:
+            self._open(values)
+        except AicoError as e:          # a bad parameter value, an inner FMU that fails: its message only
+            raise ModelError(str(e)) from None
+
+    def _open(self, values: tuple) -> None:
         from aicosim.loading import load_system
         from aicosim.stepping import Execution
 
@@ -202,6 +210,14 @@ class LoopSlave(AicoSlave):
             raise RuntimeError("this FMU state belongs to another run of the loop FMU")
         self._ex.restore(state.snap)
         self._calls = state.calls
+
+    def to_xml(self, model_options: dict = dict()):  # noqa: B006 - pythonfmu signature
+        """The capability flags say what every inner FMU can (a third-party FMU may not save its state)."""
+        root = super().to_xml(model_options)
+        cs = root.find("CoSimulation")
+        cs.set("canGetAndSetFMUstate", "true" if self._loop["can_get_set"] else "false")
+        cs.set("canSerializeFMUstate", "true" if self._loop["can_serialize"] else "false")
+        return root
 
     # pythonfmu calls these two on the class: the execution is found by the token in the bytes
     @staticmethod

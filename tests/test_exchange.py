@@ -21,7 +21,8 @@ whichever is shorter (``cosim_harness.compared_stop``), in
   ``aicosim/loopfmu.py``), in fmpy for every loop and variant and in libcosim
   and ecos for one loop per paper: every output equals ``aicosim run``'s
   Gauss-Seidel run to 1e-12 relative (measured: bit for bit), over the whole
-  default run or its first 20,000 base steps (all of it with
+  default run of honn_dcmotor and imc_heating (whose Jacobi runs diverge) and the
+  first 2,000 base steps of the others (every whole default run with
   ``AICOSIM_EXCHANGE_WHOLE=1``); and a C host and the ecos command line run it
   (nested pythonfmu) and exit cleanly.
 
@@ -154,31 +155,37 @@ LOOP_FMU_HOSTS = ["backstepping_scalar", "gdnn_ex2_map", "honn_dcmotor", "imc_he
 LOOP_RTOL = 1e-12
 
 
-def loop_fmu_stop(ssp) -> float | None:
-    """The loop FMU's compared run: the whole default run where it has at most
-    ``cosim_harness.LONG_STEPS`` base steps, else its first LONG_STEPS (as the other comparisons);
-    ``AICOSIM_EXCHANGE_WHOLE=1``: the whole default run of every loop (None), about 10 minutes more
-    on two cores (measured: see ``benchmarks/exchange_timing.py --loop-fmu``)."""
-    from cosim_harness import compared_stop
+#: the loop FMU's CI comparison: its first base steps, the whole default run of the two whose Jacobi diverges
+LOOP_FMU_STEPS = 2000
+LOOP_FMU_WHOLE = {"honn_dcmotor", "imc_heating"}
 
-    if os.environ.get("AICOSIM_EXCHANGE_WHOLE") == "1":
+
+def loop_fmu_stop(ssp, loop: str, variant: str | None) -> float | None:
+    """Stop time of the loop FMU's comparison: the whole default run (None) of honn_dcmotor and
+    imc_heating, and of every loop with ``AICOSIM_EXCHANGE_WHOLE=1`` (measured: about 12 minutes more
+    on two shared cores); else the first :data:`LOOP_FMU_STEPS` base steps (the loop FMU runs the
+    master's own code: what can differ is the wrapping - parameters, variants, outputs, clock, step
+    multiples - which shows from the first steps)."""
+    if os.environ.get("AICOSIM_EXCHANGE_WHOLE") == "1" or (loop in LOOP_FMU_WHOLE and variant is None):
         return None
     with load_system(ssp) as system:
-        return compared_stop(system)
+        n = round((system.stop_time - system.start_time) / system.step_size)
+        return None if n <= LOOP_FMU_STEPS else system.start_time + LOOP_FMU_STEPS * system.step_size
 
 
 @pytest.mark.parametrize("where, loop, variant", CASES, ids=CASE_IDS)
 def test_exported_loop_fmu_equals_our_run(built, importers, where, loop, variant, tmp_path):
     """``aicosim export LOOP`` (the loop FMU, our master inside) equals ``aicosim run LOOP`` (Gauss-Seidel)
     to 1e-12 relative (measured: 0, bit for bit) in fmpy, and for one loop per paper in libcosim and ecos
-    too, over the whole default run (the first 20,000 base steps of longer runs unless
-    ``AICOSIM_EXCHANGE_WHOLE=1``, see :func:`loop_fmu_stop`)."""
+    too, over the whole default run of honn_dcmotor and imc_heating and the first 2,000 base steps of
+    the others (their whole default runs with ``AICOSIM_EXCHANGE_WHOLE=1``, see :func:`loop_fmu_stop`)."""
     from cosim_harness import compare_with_loop_fmu
 
     ssp = built[(where, loop)]
     hosts = ("fmpy", "libcosim", "ecos") if where == "ssp" and loop in LOOP_FMU_HOSTS and variant is None \
         else ("fmpy",)
-    worst = compare_with_loop_fmu(ssp, tmp_path, hosts=hosts, stop_time=loop_fmu_stop(ssp), rtol=LOOP_RTOL,
+    worst = compare_with_loop_fmu(ssp, tmp_path, hosts=hosts, stop_time=loop_fmu_stop(ssp, loop, variant),
+                                  rtol=LOOP_RTOL,
                                   variant=variant, importers=importers)
     assert set(worst) == set(hosts) and all(worst.values())
 
@@ -263,6 +270,18 @@ def test_loop_fmu_steps_by_whole_multiples_only(short_loop_fmu, tmp_path):
     assert f"communication step {1.5 * h!r} s is not a whole multiple of the loop's base step {h!r} s" in said
     s.terminate()
     s.freeInstance()
+    # a bad parameter fails initialisation with the inner FMU's words
+    s = FMU2Slave(guid=md.guid, unzipDirectory=str(tmp_path / "u"), modelIdentifier=md.coSimulation.modelIdentifier,
+                  instanceName="loop2")
+    sink = LogSink()
+    s.instantiate(callbacks=sink.callbacks, loggingOn=True)
+    s.setupExperiment(startTime=0.0, stopTime=0.5)
+    s.setInteger([next(v.valueReference for v in md.modelVariables if v.name == "honn.order")], [0])
+    s.enterInitializationMode()
+    with pytest.raises(Exception):
+        s.exitInitializationMode()
+    said = " ".join(t for _n, st, _c, t in sink.messages if st >= 3)
+    assert "initialisation failed" in said and "honn" in said and "order = 0" in said, said
 
 
 def test_loop_fmu_runs_its_own_master(short_loop_fmu, tmp_path):
