@@ -283,21 +283,47 @@ def _identifier(name: str) -> str:
     return ident if ident and not ident[0].isdigit() else f"loop_{ident}"
 
 
-def _master_sources() -> tuple[str, dict[str, str]]:
-    """The master package a loop FMU bundles: (its name, {relative path: source}).
+def _master_files() -> tuple[dict[str, Path], list[Path]]:
+    """The project packages of the master and the files :mod:`aicosim.loopfmu` imports from them."""
+    here = Path(__file__).resolve().parent
+    return _master_files_of(_stamp(sorted(here.glob("*.py"))), here)
+
+
+@functools.lru_cache(maxsize=4)
+def _master_files_of(_stamp, here: Path) -> tuple[dict[str, Path], list[Path]]:
+    from aicosim.building import import_closure
+
+    packages = {"aicosim": here}
+    return packages, import_closure(here / "loopfmu.py", packages)
+
+
+def _stamp(files: list[Path]) -> tuple:
+    return tuple((str(f), f.stat().st_mtime_ns, f.stat().st_size) for f in files)
+
+
+def _master_sources() -> tuple[str, dict[str, str], list[str]]:
+    """The master package a loop FMU bundles: (its name, {relative path: source}, the host's packages).
 
     The modules of :mod:`aicosim` that :mod:`aicosim.loopfmu` imports (followed through the
     imports, :func:`aicosim.building.import_closure`), with every ``aicosim`` import renamed to
-    the package, whose name is ``aicomaster_`` and a hash of the code.
+    the package, whose name is ``aicomaster_`` and a hash of the code; and the third-party
+    modules they need (:func:`aicosim.requirements.third_party_imports`).  Cached while the
+    files are unchanged.
     """
+    packages, files = _master_files()
+    return _master_sources_of(_stamp(files), tuple(files), tuple(packages.items()))
+
+
+@functools.lru_cache(maxsize=4)
+def _master_sources_of(_stamp, files, packages) -> tuple[str, dict[str, str], list[str]]:
     import ast
 
-    from aicosim.building import _module_name, import_closure
+    from aicosim import requirements
+    from aicosim.building import _module_name
     from aicosim.errors import BuildError
 
-    here = Path(__file__).resolve().parent
-    packages = {"aicosim": here}
-    files = import_closure(here / "loopfmu.py", packages)
+    packages = dict(packages)
+    here = packages["aicosim"]
     texts = {str(f.relative_to(here)): f.read_text() for f in files}
     digest = hashlib.sha256(json.dumps(sorted(texts.items())).encode()).hexdigest()[:12]
     pkg = MASTER_PREFIX + digest
@@ -310,26 +336,29 @@ def _master_sources() -> tuple[str, dict[str, str]]:
             if any(n == "aicosim" or n.startswith("aicosim.") for n in names):
                 raise BuildError(f"{rel} line {node.lineno}: an import of aicosim the loop FMU cannot rename")
         out[f"{pkg}/{rel}"] = new
-    assert all(_module_name(f, packages).startswith("aicosim") for f in files)
-    return pkg, out
-
-
-def _loop_needs(system: SystemSpec):
-    """What the loop FMU needs from the host's Python: the master's imports and every inner FMU's."""
-    from aicosim import requirements
-    from aicosim.building import _module_name, import_closure
-
-    here = Path(__file__).resolve().parent
-    packages = {"aicosim": here}
-    files = import_closure(here / "loopfmu.py", packages)
     mods = requirements.third_party_imports(
         "aicosim.loopfmu", "LoopSlave",
         {_module_name(f, packages): (f, f.name == "__init__.py") for f in files}, set(packages))
+    return pkg, out, mods
+
+
+def _loop_needs(system: SystemSpec, mods: list[str]):
+    """What the loop FMU needs from the host's Python: the master's imports ``mods`` and every inner FMU's."""
+    from aicosim import requirements
+
+    mods = list(mods)
     for c in system.components:
         for dist in requirements.read_packages(c.fmu) or ():
             if dist not in mods:
                 mods.append(dist)
-    return requirements.needs_for(sorted(mods))
+    return _needs(tuple(sorted(mods)))
+
+
+@functools.lru_cache(maxsize=16)
+def _needs(mods: tuple):
+    from aicosim import requirements
+
+    return requirements.needs_for(list(mods))
 
 
 def _unit(var) -> str | None:
@@ -410,9 +439,9 @@ def export_loop(system: SystemSpec, out: Path, step_size: float | None = None, s
         raise UserError(f"{system.ssd}: no stop time in the DefaultExperiment; give --stop-time")
     check_timing(system, system.start_time, stop, step)          # the grid fits, or a UserError
     ident = _identifier(system.name)
-    pkg, sources = _master_sources()
+    pkg, sources, mods = _master_sources()
     manifest = loop_manifest(system, step, stop, algorithm)
-    needs = _loop_needs(system)
+    needs = _loop_needs(system, mods)
     facade = Facade(ident, f"{pkg}.loopfmu", Path(__file__).with_name("loopfmu.py"), None)
     script = entry_script(facade, [pkg], base="LoopSlave", tool="aicosim export")
     script = _after_docstring(script, needs.check_code(ident))

@@ -108,7 +108,12 @@ class LoopSlave(AicoSlave):
         super().setup_experiment(start_time, stop_time, tolerance)
         self._stop = stop_time
 
+    def enter_initialization_mode(self):
+        self._initialising = True
+
     def setup(self) -> None:
+        if not getattr(self, "_initialising", False):
+            return              # before fmi2EnterInitializationMode (pythonfmu reads start values at build)
         values = self._parameter_values()
         if self._ex is not None and values == self._values:
             return
