@@ -413,6 +413,31 @@ def _loop_files(system: SystemSpec) -> dict[str, Path]:
     return files
 
 
+def _fmu_builder():
+    """pythonfmu's ``FmuBuilder``, building from the installed pythonfmu's files.
+
+    In a process that has run pythonfmu FMUs before importing pythonfmu, ``pythonfmu`` is the
+    runtime copy the first FMU bundles (its ``resources/``), which has no ``resources/binaries``:
+    its builder would write an FMU without binaries.  The builder takes everything it copies
+    from its module's ``HERE``, which is then pointed at the installed package.
+    """
+    import importlib.metadata
+
+    import pythonfmu.builder as builder
+
+    from aicosim.errors import BuildError
+
+    if not (Path(builder.HERE) / "resources" / "binaries").is_dir():
+        try:
+            real = Path(importlib.metadata.distribution("pythonfmu").locate_file("pythonfmu"))
+        except importlib.metadata.PackageNotFoundError:
+            real = None
+        if real is None or not (real / "resources" / "binaries").is_dir():
+            raise BuildError("pythonfmu is not installed with its binaries; the loop FMU cannot be built")
+        builder.HERE = real
+    return builder.FmuBuilder
+
+
 def export_loop(system: SystemSpec, out: Path, step_size: float | None = None, stop_time: float | None = None,
                 algorithm: str = "gauss-seidel") -> Path:
     """Write ``system`` as a loop FMU at ``out`` (:mod:`aicosim.loopfmu`); returns ``out``.
@@ -420,8 +445,6 @@ def export_loop(system: SystemSpec, out: Path, step_size: float | None = None, s
     ``step_size`` is the base step of the master inside (default: the loop's); an importer
     may step the FMU by any whole multiple of it.
     """
-    from pythonfmu import FmuBuilder
-
     from aicosim import native
     from aicosim.building import MANIFEST, Facade, _after_docstring, build_dir, entry_script, project_root
     from aicosim.clock import check_timing
@@ -459,7 +482,7 @@ def export_loop(system: SystemSpec, out: Path, step_size: float | None = None, s
         entry = tmp / f"aicoloop_{ident}.py"
         entry.write_text(script)
         try:
-            built = FmuBuilder.build_FMU(entry, dest=tmp / "out",
+            built = _fmu_builder().build_FMU(entry, dest=tmp / "out",
                                          project_files=[stage / pkg, stage / LOOP_FOLDER, stage / LOOP_MANIFEST])
         finally:   # the modules imported from the staging folder: the FMU brings its own copy
             for name in [n for n in sys.modules if n == entry.stem or n.split(".")[0] == pkg]:
@@ -474,5 +497,10 @@ def export_loop(system: SystemSpec, out: Path, step_size: float | None = None, s
             zf.writestr("documentation/_main.html", needs.main_html(ident, manifest["description"]))
             zf.writestr("documentation/requirements.txt", needs.requirements_txt(ident))
         native.install_shim(built, ident, shim, needs.record())
+        with zipfile.ZipFile(built) as zf:
+            if f"binaries/linux64/{ident}.so" not in zf.namelist():
+                from aicosim.errors import BuildError
+
+                raise BuildError(f"the loop FMU {ident} was built without its binary binaries/linux64/{ident}.so")
         shutil.move(str(built), str(out))
     return out

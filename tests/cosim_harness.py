@@ -37,8 +37,13 @@ What is asserted, per importer (the README states the same):
 * ecos (ecospy): every connector output at every tick, and every connector
   input one tick later (see below), equal within ``rtol`` to our Jacobi run
   with ecos's clock and decimation; the tests use 1e-9;
-* the exported FMU run by fmpy: every container output at every output
-  point, with as many rows as our run, within ``rtol`` (1e-9 in the tests).
+* the exported container FMU (``aicosim export --container``) run by fmpy:
+  every container output at every output point, with as many rows as our run,
+  within ``rtol`` (1e-9 in the tests), against our Jacobi run;
+* the loop FMU (the default ``aicosim export``: our master inside one FMU) run
+  by fmpy, libcosim and ecos (:func:`compare_with_loop_fmu`): every output at
+  every tick, with as many rows as our run, against our default Gauss-Seidel
+  run (``aicosim run``) within ``rtol`` (1e-12 in the tests).
 
 Compared runs are whole default runs or their first :data:`LONG_STEPS` base
 steps, whichever is shorter (:func:`compared_stop`).

@@ -284,6 +284,48 @@ def test_loop_fmu_steps_by_whole_multiples_only(short_loop_fmu, tmp_path):
     assert "initialisation failed" in said and "honn" in said and "order = 0" in said, said
 
 
+def test_loop_fmu_rolls_back(short_loop_fmu, tmp_path):
+    """fmi2GetFMUstate at step 10, on to step 30, fmi2SetFMUstate: steps 11..30 again give the same outputs
+    (our run's, bit for bit); a state is also restored from its serialised bytes."""
+    from fmpy import extract, read_model_description
+    from fmpy.fmi2 import FMU2Slave
+
+    fmu, h, ours = short_loop_fmu
+    md = read_model_description(str(fmu))
+    assert md.coSimulation.canGetAndSetFMUstate and md.coSimulation.canSerializeFMUstate
+    outs = [v for v in md.modelVariables if v.causality == "output"]
+    vrs = [v.valueReference for v in outs]
+    s = FMU2Slave(guid=md.guid, unzipDirectory=extract(str(fmu), unzipdir=str(tmp_path / "u")),
+                  modelIdentifier=md.coSimulation.modelIdentifier, instanceName="loop")
+    s.instantiate()
+    s.setupExperiment(startTime=0.0, stopTime=0.5)
+    s.enterInitializationMode()
+    s.exitInitializationMode()
+
+    def run(k0, k1):
+        rows = []
+        for k in range(k0, k1):
+            s.doStep(currentCommunicationPoint=k * h, communicationStepSize=h)
+            rows.append(s.getReal(vrs))
+        return np.array(rows)
+
+    run(0, 10)
+    state = s.getFMUstate()
+    data = s.serializeFMUstate(state)
+    first = run(10, 30)
+    s.setFMUstate(state)
+    again = run(10, 30)
+    restored = s.deSerializeFMUstate(data)
+    s.setFMUstate(restored)
+    third = run(10, 30)
+    s.freeFMUstate(state)
+    s.freeFMUstate(restored)
+    expected = np.array([[ours[v.name][k] for v in outs] for k in range(11, 31)])
+    assert np.array_equal(first, expected) and np.array_equal(again, expected) and np.array_equal(third, expected)
+    s.terminate()
+    s.freeInstance()
+
+
 def test_loop_fmu_runs_its_own_master(short_loop_fmu, tmp_path):
     """The master the loop FMU runs is the copy in its resources, not this process's aicosim."""
     import sys
