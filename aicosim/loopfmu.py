@@ -78,12 +78,12 @@ class LoopSlave(AicoSlave):
     """A whole loop as one FMU, run by the bundled master (see the module docstring)."""
 
     abstract = True
-    _BOOKKEEPING = AicoSlave._BOOKKEEPING | {"_loop", "_ex", "_system", "_values", "_said", "_bus", "_index"}
 
     def define(self) -> None:
         with open(os.path.join(self.resources, MANIFEST), encoding="utf-8") as f:
             self._loop = loop = json.load(f)
-        self._ex = self._system = self._values = self._bus = None
+        self._ex = self._system = self._values = self._bus = self._stop = None
+        self._initialising = False
         self._index: dict[str, int] = {}
         self._said = 0
         type(self).description = loop["description"]     # pythonfmu writes the class attribute
@@ -112,7 +112,7 @@ class LoopSlave(AicoSlave):
         self._initialising = True
 
     def setup(self) -> None:
-        if not getattr(self, "_initialising", False):
+        if not self._initialising:
             return              # before fmi2EnterInitializationMode (pythonfmu reads start values at build)
         values = self._parameter_values()
         if self._ex is not None and values == self._values:
@@ -135,7 +135,7 @@ class LoopSlave(AicoSlave):
             for p, value in zip(loop["parameters"], values):
                 system.component(p["component"]).values[p["variable"]] = (value, "loop FMU parameter")
             h, start = loop["step"], self._time
-            stop = getattr(self, "_stop", None)
+            stop = self._stop
             ticks = (min(OPEN_ENDED, 2**62 // max(1, round(h * 1e9))) if stop is None
                      else round((stop - start) / h))
             ex = Execution(system, algorithm=loop["algorithm"], clock=loop["clock"], start_time=start,

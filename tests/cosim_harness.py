@@ -468,7 +468,10 @@ def loop_fmu_ssp(fmu: Path, out: Path, step: float, stop: float) -> Path:
 
 
 def fmpy_steps(fmu: Path, stop: float, step: float, workdir: Path, every: int = 1) -> dict:
-    """Run ``fmu`` with fmpy's FMU2Slave (times ``k * H``, ``H = every * step``); {output: values}."""
+    """Run ``fmu`` with fmpy's FMU2Slave (times ``k * H``, ``H = every * step``); {output: values}.
+
+    A step that fails ends the run: the rows before it are returned (as ``aicosim run`` keeps them).
+    """
     from fmpy import extract, read_model_description
     from fmpy.fmi2 import FMU2Slave
 
@@ -487,7 +490,11 @@ def fmpy_steps(fmu: Path, stop: float, step: float, workdir: Path, every: int = 
         vrs, h = [v.valueReference for v in outs], every * step
         rows[0] = s.getReal(vrs)
         for k in range(n):
-            s.doStep(currentCommunicationPoint=k * h, communicationStepSize=h)
+            try:
+                s.doStep(currentCommunicationPoint=k * h, communicationStepSize=h)
+            except Exception:  # noqa: BLE001 - fmpy raises a plain Exception on fmi2Discard/fmi2Error
+                rows = rows[:k + 1]
+                break
             rows[k + 1] = s.getReal(vrs)
         s.terminate()
     finally:
@@ -503,7 +510,10 @@ def compare_with_loop_fmu(ssp: Path, workdir: Path, hosts=("fmpy",), stop_time: 
 
     Hosts: ``fmpy`` (FMU2Slave), ``libcosim`` (libcosimpy) and ``ecos`` (ecospy) with the loop FMU in
     a one-component SSP (:func:`loop_fmu_ssp`).  Every host must give one row per tick.
+    A run that fails (a loop that diverges, as ``aicosim run lnt_ex1_arm`` does at 20.5 s) must fail in the
+    loop FMU at the same step, with the same rows before it.
     """
+    from aicosim.errors import SimulationError
     from aicosim.loading import load_system
     from aicosim.stepping import Execution
 
@@ -513,8 +523,11 @@ def compare_with_loop_fmu(ssp: Path, workdir: Path, hosts=("fmpy",), stop_time: 
                    if k == "output" and c.variables[n].type == "Real"]
         theirs = _run("loop", importers, ssp=ssp, variant=variant, stop=stop, workdir=workdir, hosts=list(hosts))
         with Execution(system, stop_time=stop) as ex:     # aicosim run's defaults
-            ex.advance()
-            ours = ex.result()
+            try:
+                ex.advance()
+                ours = ex.result()
+            except SimulationError as e:                  # a loop that diverges: the rows before
+                ours = e.result
     problems, results = theirs()
     assert problems == [], problems
     assert set(results) == set(hosts)
