@@ -162,8 +162,9 @@ LOOP_FMU_WHOLE = {"honn_dcmotor", "imc_heating"}
 
 def loop_fmu_stop(ssp, loop: str, variant: str | None) -> float | None:
     """Stop time of the loop FMU's comparison: the whole default run (None) of honn_dcmotor and
-    imc_heating, and of every loop with ``AICOSIM_EXCHANGE_WHOLE=1`` (measured: about 12 minutes more
-    on two shared cores); else the first :data:`LOOP_FMU_STEPS` base steps (the loop FMU runs the
+    imc_heating, and of every loop with ``AICOSIM_EXCHANGE_WHOLE=1`` (measured 2026-12-15: about 23
+    minutes of test time on two shared cores for all but ma3000_lnt's two 500,000-step runs, every
+    output bit for bit); else the first :data:`LOOP_FMU_STEPS` base steps (the loop FMU runs the
     master's own code: what can differ is the wrapping - parameters, variants, outputs, clock, step
     multiples - which shows from the first steps)."""
     if os.environ.get("AICOSIM_EXCHANGE_WHOLE") == "1" or (loop in LOOP_FMU_WHOLE and variant is None):
