@@ -20,7 +20,7 @@ whichever is shorter (``cosim_harness.compared_stop``), in
 * the loop FMU, the default ``aicosim export`` (our master inside one FMU,
   ``aicosim/loopfmu.py``), in fmpy for every loop and variant and in libcosim
   and ecos for one loop per paper: every output equals ``aicosim run``'s
-  Gauss-Seidel run to 1e-12 relative (measured: bit for bit), over the whole
+  Gauss-Seidel run to 1e-12 relative (measured 0 where printed), over the whole
   default run of honn_dcmotor and imc_heating (whose Jacobi runs diverge) and the
   first 2,000 base steps of the others (every whole default run with
   ``AICOSIM_EXCHANGE_WHOLE=1``); and a C host and the ecos command line run it
@@ -162,9 +162,8 @@ LOOP_FMU_WHOLE = {"honn_dcmotor", "imc_heating"}
 
 def loop_fmu_stop(ssp, loop: str, variant: str | None) -> float | None:
     """Stop time of the loop FMU's comparison: the whole default run (None) of honn_dcmotor and
-    imc_heating, and of every loop with ``AICOSIM_EXCHANGE_WHOLE=1`` (measured 2026-12-15: about 23
-    minutes of test time on two shared cores for all but ma3000_lnt's two 500,000-step runs, every
-    output bit for bit); else the first :data:`LOOP_FMU_STEPS` base steps (the loop FMU runs the
+    imc_heating, and of every loop with ``AICOSIM_EXCHANGE_WHOLE=1`` (measured 2026-12-15: all 45 pass,
+    about 25 minutes of test time on two shared cores); else the first :data:`LOOP_FMU_STEPS` base steps (the loop FMU runs the
     master's own code: what can differ is the wrapping - parameters, variants, outputs, clock, step
     multiples - which shows from the first steps)."""
     if os.environ.get("AICOSIM_EXCHANGE_WHOLE") == "1" or (loop in LOOP_FMU_WHOLE and variant is None):
@@ -177,7 +176,8 @@ def loop_fmu_stop(ssp, loop: str, variant: str | None) -> float | None:
 @pytest.mark.parametrize("where, loop, variant", CASES, ids=CASE_IDS)
 def test_exported_loop_fmu_equals_our_run(built, importers, where, loop, variant, tmp_path):
     """``aicosim export LOOP`` (the loop FMU, our master inside) equals ``aicosim run LOOP`` (Gauss-Seidel)
-    to 1e-12 relative (measured: 0, bit for bit) in fmpy, and for one loop per paper in libcosim and ecos
+    to 1e-12 relative (measured 0 wherever printed: honn_dcmotor, lnt_ex2_map, lnt_ex1_arm, ma3000_stab,
+    robot_lffc_load) in fmpy, and for one loop per paper in libcosim and ecos
     too, over the whole default run of honn_dcmotor and imc_heating and the first 2,000 base steps of
     the others (their whole default runs with ``AICOSIM_EXCHANGE_WHOLE=1``, see :func:`loop_fmu_stop`)."""
     from cosim_harness import compare_with_loop_fmu
