@@ -283,34 +283,21 @@ def evaluate(ssp_root: Path, ssps: dict[str, Path], chosen: list[Case] | None = 
 
 
 def _on_dask(tasks, plans, n, done) -> None:
-    import logging
+    from dask.distributed import as_completed
 
-    import dask
-    from dask.distributed import Client, LocalCluster, as_completed
+    from aicosim.sweeping import local_client
 
-    from aicosim.safety import private_dir
-
-    for lname in ("distributed", "distributed.scheduler", "distributed.nanny", "distributed.core",
-                  "distributed.http.proxy", "distributed.worker"):
-        logging.getLogger(lname).setLevel(logging.ERROR)
-    scratch = private_dir("jacobi")
-    try:
-        with dask.config.set({"temporary-directory": str(scratch.path)}), \
-                LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=":0",
-                             silence_logs=logging.ERROR, local_directory=str(scratch.path)) as cluster, \
-                Client(cluster) as client:
-            futures = {client.submit(run_case, plans[c][0], c.variant, a, plans[c][1], plans[c][2], stop,
-                                     key=f"aicosim-jacobi-{c.loop}-{c.variant}-{a}-{stop}-{time.time_ns()}",
-                                     pure=False): (c, a, stop) for c, a, stop in tasks}
-            for fut in as_completed(futures):
-                key = futures[fut]
-                try:
-                    out = fut.result()
-                except Exception as exc:  # noqa: BLE001 - a worker died: the run failed
-                    out = {"status": "failed", "error": f"task failed: {exc!r}", "time": None, "warnings": []}
-                done(key, out)
-    finally:
-        scratch.remove()
+    with local_client("jacobi", n) as client:
+        futures = {client.submit(run_case, plans[c][0], c.variant, a, plans[c][1], plans[c][2], stop,
+                                 key=f"aicosim-jacobi-{c.loop}-{c.variant}-{a}-{stop}-{time.time_ns()}",
+                                 pure=False): (c, a, stop) for c, a, stop in tasks}
+        for fut in as_completed(futures):
+            key = futures[fut]
+            try:
+                out = fut.result()
+            except Exception as exc:  # noqa: BLE001 - a worker died: the run failed
+                out = {"status": "failed", "error": f"task failed: {exc!r}", "time": None, "warnings": []}
+            done(key, out)
 
 
 # ------------------------------------------------------------------ the data and the documents

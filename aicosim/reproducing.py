@@ -203,22 +203,11 @@ def run_all(experiments: list[Experiment], *, figures: Path | None, workers: int
             if progress:
                 _say(e.name, results[e.name])
         return results
-    import logging
+    from dask.distributed import as_completed
 
-    from dask.distributed import Client, LocalCluster, as_completed
+    from aicosim.sweeping import local_client
 
-    for lname in ("distributed", "distributed.scheduler", "distributed.nanny", "distributed.core",
-                  "distributed.http.proxy", "distributed.worker"):
-        logging.getLogger(lname).setLevel(logging.ERROR)
-    import dask
-
-    from aicosim.safety import private_dir
-
-    # dask's scratch space in a private folder (as aicosim sweep does), not dask-scratch-space in the temp folder
-    with private_dir("reproduce") as scratch, dask.config.set({"temporary-directory": str(scratch)}), \
-            LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=":0",
-                         silence_logs=logging.ERROR, local_directory=str(scratch)) as cluster, \
-            Client(cluster) as client:
+    with local_client("reproduce", n) as client:
         futures = {client.submit(_guarded, e.name, ssps, fmus, fig, key=f"aicosim-reproduce-{e.name}-{time.time_ns()}",
                                  pure=False): e.name for e in order}
         for fut in as_completed(futures):

@@ -31,6 +31,7 @@ import itertools
 import math
 import os
 import time
+from contextlib import ExitStack, contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -327,9 +328,7 @@ def sweep(spec: SweepSpec, output: Path, *, workers: int | None = None, schedule
     :func:`run_label` (default: printed on stderr above the progress bar).
     """
     import sys
-    from dask.distributed import Client, LocalCluster, as_completed
-
-    from aicosim.safety import private_dir
+    from dask.distributed import Client, as_completed
 
     runs = make_runs(spec.axes, spec.seed_targets, spec.n_seeds, spec.seed_base)
     header = header_of(spec)
@@ -338,25 +337,12 @@ def sweep(spec: SweepSpec, output: Path, *, workers: int | None = None, schedule
     rows: dict[int, list] = {}
     raw: dict[int, dict] = {}
     write_rows(output, header, rows)
-    cluster = None
-    scratch = None
+    stack = ExitStack()
     if scheduler:
-        client = Client(scheduler)
+        client = stack.enter_context(Client(scheduler))
         _upload_package(client)
     else:
-        n = workers or os.cpu_count() or 1
-        import logging
-
-        for name in ("distributed", "distributed.scheduler", "distributed.nanny", "distributed.core",
-                     "distributed.http.proxy", "distributed.worker"):
-            logging.getLogger(name).setLevel(logging.ERROR)
-        import dask
-
-        scratch = private_dir("sweep")       # dask's scratch space, removed with the cluster
-        with dask.config.set({"temporary-directory": str(scratch.path)}):
-            cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=":0",
-                                   silence_logs=logging.ERROR, local_directory=str(scratch.path))
-        client = Client(cluster)
+        client = stack.enter_context(local_client("sweep", workers or os.cpu_count() or 1))
     bar = None
     try:
         blob_f = client.scatter(blob, broadcast=True)
@@ -389,12 +375,34 @@ def sweep(spec: SweepSpec, output: Path, *, workers: int | None = None, schedule
     finally:
         if bar:
             bar.close()
-        client.close()
-        if cluster is not None:
-            cluster.close()
-        if scratch is not None:
-            scratch.remove()
+        stack.close()
     return runs, rows, raw
+
+
+_DASK_LOGGERS = ("distributed", "distributed.scheduler", "distributed.nanny", "distributed.core",
+                 "distributed.http.proxy", "distributed.worker")
+
+
+@contextmanager
+def local_client(kind: str, workers: int):
+    """A Dask client of a ``LocalCluster`` of ``workers`` one-thread worker processes, for
+    ``aicosim sweep``, ``reproduce`` and ``jacobi``: quiet (errors only), its scratch space in a
+    private folder of :mod:`aicosim.safety` (``aicosim_<kind>.*``, removed with the cluster, or by
+    the next run if this process is killed) instead of ``dask-scratch-space`` in the temp folder."""
+    import logging
+
+    import dask
+    from dask.distributed import Client, LocalCluster
+
+    from aicosim.safety import private_dir
+
+    for name in _DASK_LOGGERS:
+        logging.getLogger(name).setLevel(logging.ERROR)
+    with private_dir(kind) as scratch, dask.config.set({"temporary-directory": str(scratch)}), \
+            LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=":0",
+                         silence_logs=logging.ERROR, local_directory=str(scratch)) as cluster, \
+            Client(cluster) as client:
+        yield client
 
 
 def _upload_package(client) -> None:
