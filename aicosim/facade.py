@@ -282,16 +282,22 @@ class AicoSlave(Fmi2Slave):
         setattr(self, name, arr)
         for i in range(arr.size):
             vname = f"{name}[{i + 1}]"
-
-            def get(i=i):
-                return float(getattr(self, name)[i])
-
-            def put(v, i=i):
-                getattr(self, name)[i] = v
+            get, put = self._element(name, i)
 
             self._add(Real(vname, causality=Fmi2Causality.parameter, variability=Fmi2Variability.fixed,
                            description=f"{description} (element {i + 1})", getter=get, setter=put), unit)
             self._specs.append(_ArraySpec(vname, name, i, **limits))
+
+    def _element(self, name: str, i: int):
+        """The getter and setter of element ``i`` of the array ``self.<name>`` (looked up at each
+        call, so a restored state's array is the one read)."""
+        def get():
+            return float(getattr(self, name)[i])
+
+        def put(v):
+            getattr(self, name)[i] = v
+
+        return get, put
 
     def input_vector(self, name: str, n: int, unit: str = "1", description: str = "",
                      start: float = 0.0) -> None:
@@ -299,12 +305,7 @@ class AicoSlave(Fmi2Slave):
         setattr(self, name, np.full(n, float(start)))
         for i in range(n):
             vname = f"{name}[{i + 1}]"
-
-            def get(i=i):
-                return float(getattr(self, name)[i])
-
-            def put(v, i=i):
-                getattr(self, name)[i] = v
+            get, put = self._element(name, i)
 
             self._add(Real(vname, causality=Fmi2Causality.input, variability=Fmi2Variability.continuous,
                            description=f"{description} (channel {i + 1})", getter=get, setter=put), unit)
@@ -319,12 +320,7 @@ class AicoSlave(Fmi2Slave):
         setattr(self, name, np.full(n, float(start)))
         for i in range(n):
             vname = f"{name}[{i + 1}]"
-
-            def get(i=i):
-                return float(getattr(self, name)[i])
-
-            def put(v, i=i):
-                getattr(self, name)[i] = v
+            get, put = self._element(name, i)
 
             self._add(Real(vname, causality=Fmi2Causality.output, variability=Fmi2Variability.continuous,
                            initial=Fmi2Initial.calculated, description=f"{description} (element {i + 1})",
