@@ -246,7 +246,12 @@ def run_ecos(case: Case, ssp: Path, work: Path) -> np.ndarray:
            "--stepSize", repr(case.step), "--noParallel", "--logLevel", "warn"]
     if case.inputs:
         cmd += ["--parameterSet", "default"]
-    r = subprocess.run(cmd, cwd=work, env=bare_environment(), capture_output=True, text=True, timeout=600)
+    from aicosim.safety import private_dir
+
+    # ecos unpacks the SSP into $TMPDIR/ecos_ssp_<uuid> and never removes it: a private folder, removed
+    with private_dir("ecos") as tmp:
+        r = subprocess.run(cmd, cwd=work, env=dict(bare_environment(), TMPDIR=str(tmp)), capture_output=True,
+                           text=True, timeout=600)
     csvs = sorted(work.glob("*.csv"))
     if r.returncode != 0 or not csvs:
         raise RuntimeError(f"ecos exited with {r.returncode}: {(r.stdout + r.stderr)[-1500:]}")

@@ -19,11 +19,21 @@ from aicosim.cli import main
 
 @pytest.fixture(scope="module")
 def tree(tmp_path_factory, project_build):
+    import tempfile
+    from pathlib import Path
+
     out = tmp_path_factory.mktemp("xc") / "vendor"
+    tmp = Path(tempfile.gettempdir())
+    before = set(tmp.glob("ecos_ssp_*"))
     code = main(["crosscheck", "-o", str(out)])
     from aicosim.crosscheck import NOT_CROSSCHECKED
 
+    # ecos never removes the SSP it unpacks into TMPDIR; the crosscheck gives it a private one
+    TREE_LEFT_BEHIND[:] = sorted(str(p) for p in set(tmp.glob("ecos_ssp_*")) - before)
     return out, code, sorted(n for n in project_build.fmus if n not in NOT_CROSSCHECKED)
+
+
+TREE_LEFT_BEHIND: list[str] = []
 
 
 def test_every_importer_passes_and_the_tree_validates(tree):
@@ -31,6 +41,7 @@ def test_every_importer_passes_and_the_tree_validates(tree):
 
     out, code, FMUS = tree
     assert code == 0
+    assert TREE_LEFT_BEHIND == []               # nothing of ecos's left in the temp folder
     fmu_count, result_count, problems = validate_repo(str(out))
     assert problems == []
     assert (fmu_count, result_count) == (len(FMUS), 3 * len(FMUS))
