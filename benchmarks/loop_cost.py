@@ -37,6 +37,8 @@ sys.path.insert(0, str(ROOT / "tests"))
 
 from master_overhead import floor_calls, make_loop  # noqa: E402
 
+from aicosim.algorithms import make_algorithm  # noqa: E402
+
 
 def time_floor(calls, steps: int) -> float:
     t = time.perf_counter()
@@ -80,6 +82,13 @@ class Timed:
             inst.raw_set_real = wrap(inst.raw_set_real)
             inst.raw_get_real = wrap(inst.raw_get_real)
             inst.raw_do_step = wrap(inst.raw_do_step, is_step=True)
+        self._recompile()
+
+    def _recompile(self) -> None:
+        # the algorithm binds each instance's raw functions when it compiles its step function
+        a = self.ex.algorithm
+        self.ex.algorithm = make_algorithm(a.name, self.ex.system, self.ex._plans, self.ex.bus,
+                                           slow_outputs=a.slow_outputs)
 
     def per_step(self) -> dict[str, float]:
         return {n: self.spent[n] / self.steps[n] * 1e6 for n in self.spent if self.steps[n]}
@@ -88,6 +97,7 @@ class Timed:
         for name, attrs in self.saved.items():
             for a, f in attrs.items():
                 setattr(self.ex.instances[name], a, f)
+        self._recompile()
 
 
 def main() -> None:
