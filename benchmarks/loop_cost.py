@@ -105,6 +105,8 @@ def main() -> None:
     ap.add_argument("--steps", type=int, default=2000, help="macro steps per measurement")
     ap.add_argument("--repeat", type=int, default=5, help="interleaved repeats (medians are printed)")
     ap.add_argument("--loops", default="", help="comma-separated loop names (default: every loop in ssp/)")
+    ap.add_argument("--doc", default="", help="also write the tables into this Markdown file's generated block "
+                    "(docs/performance.md)")
     args = ap.parse_args()
     from aicosim.building import build
     from aicosim.loading import load_system
@@ -117,7 +119,6 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
         sizes = set()
-        with_systems = {}
         for name in names:
             with load_system(b.ssps[name]) as s:
                 sizes.add(max(2, len(s.components)))
@@ -162,19 +163,62 @@ def main() -> None:
                     for c in system.components:
                         if call_t[c.name]:
                             comps.append((name, c.name, c.source.rsplit("/", 1)[-1].removesuffix(".fmu"),
-                                          ex.multiples[c.name], med(call_t[c.name]), med(own[c.name])))
+                                          ex.multiples[c.name], h, med(call_t[c.name]), med(own[c.name])))
             print(f"  measured {name}", file=sys.stderr, flush=True)
-    print(f"loops, Gauss-Seidel, us per macro step (median of {reps} interleaved repeats of {steps} steps;"
-          " shared machine: compare within this run)")
-    print(f"  {'loop':24s} {'rate':>8s} {'FMUs':>4s} {'loop':>9s} {'floor':>8s} {'ratio':>6s}")
+    text = report(rows, comps, reps, steps)
+    print(text)
+    if args.doc:
+        from docblock import replace_block
+
+        replace_block(Path(args.doc), "loop_cost", text, "python benchmarks/loop_cost.py --doc " + args.doc)
+        print(f"wrote the tables into {args.doc}", file=sys.stderr)
+
+
+#: issue 18's targets for each model's own compute (us): per sample for the controllers, per 1 ms
+#: of simulated time for the RK4 plants
+TARGETS = {"LNTController": 5, "GDNNController": 5, "LinearAdaptiveFilterController": 5, "PIDController": 5,
+           "AdaptiveBacksteppingController": 5, "HONNUModelController": 20, "AdaptiveIMCController": 20,
+           "UModelLFFC": 20}
+RK4_PLANTS = {"SingleLinkArm": 5, "ScalarNonlinearPlant": 5, "CrouzetDCMotor": 5, "PumpFlow": 5,
+              "TwoLinkArm": 5, "MA3000Arm": 5}
+#: the loop/floor target of the 1 kHz loops
+RATIO_TARGET = 1.5
+
+
+def report(rows, comps, reps: int, steps: int) -> str:
+    """The three tables (loops, models, components) as text, the models' figures against their targets."""
+    out = [f"loops, Gauss-Seidel, us per macro step (median of {reps} interleaved repeats of {steps} steps;"
+           " shared machine: compare within this run)",
+           f"  {'loop':24s} {'rate':>8s} {'FMUs':>4s} {'loop':>9s} {'floor':>8s} {'ratio':>6s}  target"]
     for name, rate, n, lt, ft in rows:
         r = f"{rate / 1000:g} kHz" if rate >= 1000 else f"{rate:g} Hz"
-        print(f"  {name:24s} {r:>8s} {n:4d} {lt:9.1f} {ft:8.1f} {lt / ft:6.2f}")
-    print("components: us per own step in the loop (its FMI calls, timed) and own compute beyond a trivial FMU")
-    print(f"  {'loop':24s} {'component':12s} {'FMU':32s} {'every':>5s} {'calls':>8s} {'own':>8s}")
-    for loop, c, fmu, m, ct, oc in comps:
-        print(f"  {loop:24s} {c:12s} {fmu:32s} {m:5d} {ct:8.1f} {oc:8.1f}")
-
+        goal = ("met" if lt / ft <= RATIO_TARGET else "missed") if rate >= 1000 else "-"
+        out.append(f"  {name:24s} {r:>8s} {n:4d} {lt:9.1f} {ft:8.1f} {lt / ft:6.2f}  {goal}")
+    out.append("models: own compute per own step (median over the loops and components that use the model, "
+               "its range) and per ms of simulated time")
+    out.append(f"  {'FMU':32s} {'uses':>4s} {'step':>8s} {'own':>7s} {'min':>7s} {'max':>7s} {'per ms':>7s}"
+               f" {'target':>7s}")
+    by_model: dict[str, list] = {}
+    for loop, c, fmu, m, h, ct, oc in comps:
+        by_model.setdefault(fmu, []).append((oc, h * m))
+    for fmu, xs in sorted(by_model.items()):
+        own = [x[0] for x in xs]
+        hm = statistics.median(x[1] for x in xs)
+        per_ms = statistics.median(o / (hh * 1e3) for o, hh in xs)
+        if fmu in TARGETS:
+            target, value = TARGETS[fmu], statistics.median(own)
+        elif fmu in RK4_PLANTS:
+            target, value = RK4_PLANTS[fmu], per_ms
+        else:
+            target = value = None
+        goal = "" if target is None else f"{target:4d} {'met' if value <= target else 'missed'}"
+        out.append(f"  {fmu:32s} {len(xs):4d} {hm * 1e3:6.3g}ms {statistics.median(own):7.1f} {min(own):7.1f}"
+                   f" {max(own):7.1f} {per_ms:7.2f} {goal}")
+    out.append("components: us per own step in the loop (its FMI calls, timed) and own compute beyond a trivial FMU")
+    out.append(f"  {'loop':24s} {'component':12s} {'FMU':32s} {'every':>5s} {'calls':>8s} {'own':>8s}")
+    for loop, c, fmu, m, h, ct, oc in comps:
+        out.append(f"  {loop:24s} {c:12s} {fmu:32s} {m:5d} {ct:8.1f} {oc:8.1f}")
+    return "\n".join(out)
 
 if __name__ == "__main__":
     main()
