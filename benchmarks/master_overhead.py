@@ -135,6 +135,8 @@ def main() -> None:
     ap.add_argument("--repeat", type=int, default=3)
     ap.add_argument("--sizes", default="2,4,8")
     ap.add_argument("--cpu", action="store_true", help="time with process CPU time (a shared machine)")
+    ap.add_argument("--doc", default="", help="also write the table into this Markdown file's generated block "
+                    "(docs/performance.md)")
     args = ap.parse_args()
     global CLOCK
     CLOCK = time.process_time if args.cpu else time.perf_counter
@@ -158,14 +160,19 @@ def main() -> None:
             py = best(lambda: bench_python(n, args.steps))
             lc = best(lambda: bench_libcosim(ssp, max(2000, args.steps // 5)))
             rows.append((n, gs, jac, floor, py, lc))
-    print(f"master overhead, us per macro step ({args.steps} steps, best of {args.repeat}, "
-          f"{'CPU' if args.cpu else 'wall'} time)")
-    print(f"{'FMUs':>4} {'GS':>8} {'Jacobi':>8} {'floor':>8} {'python':>8} {'libcosim':>9}"
-          f" {'GS/floor':>9} {'J/floor':>8} {'lc/GS':>7} {'lc/J':>7}")
+    out = [f"master overhead, us per macro step ({args.steps} steps, best of {args.repeat}, "
+           f"{'CPU' if args.cpu else 'wall'} time)",
+           f"{'FMUs':>4} {'GS':>8} {'Jacobi':>8} {'floor':>8} {'python':>8} {'libcosim':>9}"
+           f" {'GS/floor':>9} {'J/floor':>8} {'lc/GS':>7} {'lc/J':>7}"]
     for n, gs, jac, floor, py, lc in rows:
-        print(f"{n:>4} {gs:8.2f} {jac:8.2f} {floor:8.2f} {py:8.2f} {lc:9.2f}"
-              f" {gs / floor:9.2f} {jac / floor:8.2f} {lc / gs:7.1f} {lc / jac:7.1f}")
+        out.append(f"{n:>4} {gs:8.2f} {jac:8.2f} {floor:8.2f} {py:8.2f} {lc:9.2f}"
+                   f" {gs / floor:9.2f} {jac / floor:8.2f} {lc / gs:7.1f} {lc / jac:7.1f}")
+    print("\n".join(out))
+    if args.doc:
+        from docblock import replace_block
 
+        cmd = "python benchmarks/master_overhead.py" + (" --cpu" if args.cpu else "") + f" --doc {args.doc}"
+        replace_block(Path(args.doc), "master_overhead", "\n".join(out), cmd)
 
 if __name__ == "__main__":
     main()

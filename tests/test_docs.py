@@ -271,3 +271,38 @@ def test_every_loop_that_uses_a_plant_fmu_is_named_in_its_models_md_section():
                 missing.append(f"{loop} uses {fmu}, not named in its section")
     assert not missing, "\n".join(missing)
     assert pairs >= 100, pairs            # (loop, plant FMU) pairs: 105 today
+
+
+def test_every_benchmark_the_docs_name_exists_and_every_generated_block_has_its_writer():
+    docs = [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))]
+    named = {m for p in docs for m in re.findall(r"benchmarks/(\w+)\.py", p.read_text())}
+    named |= {m for m in re.findall(r"`(\w+_cost)\.py`", (ROOT / "docs" / "performance.md").read_text())}
+    missing = sorted(n for n in named if not (ROOT / "benchmarks" / f"{n}.py").is_file())
+    assert named and not missing, f"benchmarks named in the docs but not in benchmarks/: {missing}"
+    blocks = re.findall(r"<!-- begin generated: (\w+) -->", (ROOT / "docs" / "performance.md").read_text())
+    writers = {m for p in (ROOT / "benchmarks").glob("*.py")
+               for m in re.findall(r'replace_block\([^,]+, "(\w+)"', p.read_text())}
+    assert blocks and set(blocks) <= writers, f"generated blocks without a benchmark writing them: {set(blocks) - writers}"
+
+
+def test_compare_results_tells_a_one_ulp_change_from_an_identical_run(tmp_path):
+    import math
+    import sys
+
+    sys.path.insert(0, str(ROOT / "benchmarks"))
+    try:
+        from compare_results import difference
+    finally:
+        sys.path.remove(str(ROOT / "benchmarks"))
+    rows = [(0.0, 1.0, -2.0), (0.001, 0.3, 4.5), (0.002, 0.7, 1e-3)]
+    text = lambda rs: '"time","a.y","b.u"\n' + "".join(",".join(repr(v) for v in r) + "\n" for r in rs)  # noqa: E731
+    before, same, nudged, short = (tmp_path / f"{n}.csv" for n in ("before", "same", "nudged", "short"))
+    before.write_text(text(rows))
+    same.write_text(text(rows))
+    nudged.write_text(text([rows[0], (0.001, math.nextafter(0.3, 1.0), 4.5), rows[2]]))
+    short.write_text(text(rows[:2]))
+    assert difference(before, same, prefix=False) == "identical"
+    d = difference(before, nudged, prefix=False)
+    assert "max abs 5.55e-17" in d and "a.y" in d and "first difference at t = 0.001" in d, d
+    assert difference(before, short, prefix=True) == "identical"
+    assert "rows 3 before, 2 after" in difference(before, short, prefix=False)
