@@ -88,6 +88,12 @@ class TwoLinkArm(Core):
         self._b = pr.m2 * pr.L1 * pr.Lc2
         self._d = pr.m2 * pr.Lc2 ** 2 + pr.I2
         self._limits = pr.theta_stop
+        self._stop_text = tuple(f"joint {i + 1} reached its stop at {sign * math.degrees(pr.theta_stop[i]):g} deg"
+                                for i in range(2) for sign in (1.0, -1.0))
+        # the parameters as plain floats, gathered once (for _derivatives)
+        self._rhs_constants = (self._a, self._b, self._d, pr.Jm[0], pr.Jm[1], pr.Ke[0], pr.Ke[1], pr.R[0],
+                               pr.R[1], pr.F[0], pr.F[1], pr.k[0], pr.k[1], pr.k3[0], pr.k3[1])
+        self._Ke, self._R = pr.Ke, pr.R
         self.current = [0.0, 0.0]
 
     def inertia(self, th2: float) -> np.ndarray:
@@ -98,72 +104,95 @@ class TwoLinkArm(Core):
         return np.array([[m11, m12], [m12, m22]])
 
     def rhs(self, x, v, load: float):
-        """Time derivative of the state ``[th1, th2, w1, w2]`` (plain floats, for speed)."""
-        try:
-            a, b, d, Jm0, Jm1, Ke0, Ke1, R0, R1, F0, F1, k0, k1, k30, k31 = self._rhs_constants
-        except AttributeError:              # the parameters as plain floats, gathered once
-            p = self.p
-            self._rhs_constants = (self._a, self._b, self._d, p.Jm[0], p.Jm[1], p.Ke[0], p.Ke[1], p.R[0],
-                                   p.R[1], p.F[0], p.F[1], p.k[0], p.k[1], p.k3[0], p.k3[1])
-            return self.rhs(x, v, load)
-        th1, th2, w1, w2 = x
-        c, s = math.cos(th2), math.sin(th2)
-        m11 = a + 2.0 * b * c + Jm0
-        m12 = d + b * c
-        m22 = d + Jm1
-        h = b * s
-        # motor torques (output side)
-        t1 = Ke0 * (v[0] - Ke0 * w1) / R0
-        t2 = Ke1 * (v[1] - Ke1 * w2) / R1
-        # Coriolis/centrifugal C th', friction, springs
-        c1 = -h * w2 * w1 - h * (w1 + w2) * w2
-        c2 = h * w1 * w1
-        b1 = t1 - c1 - F0 * w1 - load * (k0 * th1 + k30 * th1 ** 3)
-        b2 = t2 - c2 - F1 * w2 - load * (k1 * th2 + k31 * th2 ** 3)
-        det = m11 * m22 - m12 * m12
-        a1 = (m22 * b1 - m12 * b2) / det
-        a2 = (m11 * b2 - m12 * b1) / det
-        return (w1, w2, a1, a2)
+        """Time derivative of the state ``[th1, th2, w1, w2]`` ([A10] eqs 42-43; see :meth:`_derivatives`)."""
+        return self._derivatives(v[0], v[1], load)(x[0], x[1], x[2], x[3])
 
-    def _stop(self, x):
-        th = [x[0], x[1]]
-        w = [x[2], x[3]]
-        for i in range(2):
-            lim = self._limits[i]
-            if th[i] > lim:
-                th[i] = lim
-                if w[i] > 0.0:
-                    w[i] = 0.0
-                self.warn_once(f"stop{i + 1}", f"joint {i + 1} reached its stop at {math.degrees(lim):g} deg")
-            elif th[i] < -lim:
-                th[i] = -lim
-                if w[i] < 0.0:
-                    w[i] = 0.0
-                self.warn_once(f"stop{i + 1}", f"joint {i + 1} reached its stop at {-math.degrees(lim):g} deg")
-        return [th[0], th[1], w[0], w[1]]
+    def _derivatives(self, v1, v2, load: float):
+        """``f(th1, th2, w1, w2) -> (w1, w2, w1', w2')`` for the held voltages and load ([A10] eqs 42-43).
+
+        ``M(th) th'' = tau_m - C(th, th') th' - F th' - load tau_s(th)`` solved for ``th''`` by
+        Cramer's rule, with the motor torques ``tau_m,i = Ke_i (v_i - Ke_i w_i) / R_i`` and the
+        string torques ``tau_s,i = k_i th_i + k3_i th_i^3`` (module docstring).  Plain floats with
+        the parameters bound once per step: this is the inner loop of the RK4 (four calls per
+        substep), where numpy on two-element vectors would cost several times the arithmetic.
+        """
+        a, b, d, Jm0, Jm1, Ke0, Ke1, R0, R1, F0, F1, k0, k1, k30, k31 = self._rhs_constants
+        cos, sin = math.cos, math.sin
+        two_b = 2.0 * b                     # the constant factors of M, as in inertia()
+        m22 = d + Jm1
+
+        def f(th1, th2, w1, w2):
+            c, s = cos(th2), sin(th2)
+            m11 = a + two_b * c + Jm0
+            m12 = d + b * c
+            h = b * s
+            # motor torques (output side)
+            t1 = Ke0 * (v1 - Ke0 * w1) / R0
+            t2 = Ke1 * (v2 - Ke1 * w2) / R1
+            # Coriolis/centrifugal C th', friction, springs
+            c1 = -h * w2 * w1 - h * (w1 + w2) * w2
+            c2 = h * w1 * w1
+            b1 = t1 - c1 - F0 * w1 - load * (k0 * th1 + k30 * th1 ** 3)
+            b2 = t2 - c2 - F1 * w2 - load * (k1 * th2 + k31 * th2 ** 3)
+            det = m11 * m22 - m12 * m12
+            return (w1, w2, (m22 * b1 - m12 * b2) / det, (m11 * b2 - m12 * b1) / det)
+
+        return f
+
+    def _stop(self, th1, th2, w1, w2):
+        """The hard joint stops: an angle beyond ``+-theta_stop`` is held there and its velocity into the stop zeroed."""
+        lim1, lim2 = self._limits
+        if th1 > lim1:
+            th1 = lim1
+            if w1 > 0.0:
+                w1 = 0.0
+            self.warn_once("stop1", self._stop_text[0])
+        elif th1 < -lim1:
+            th1 = -lim1
+            if w1 < 0.0:
+                w1 = 0.0
+            self.warn_once("stop1", self._stop_text[1])
+        if th2 > lim2:
+            th2 = lim2
+            if w2 > 0.0:
+                w2 = 0.0
+            self.warn_once("stop2", self._stop_text[2])
+        elif th2 < -lim2:
+            th2 = -lim2
+            if w2 < 0.0:
+                w2 = 0.0
+            self.warn_once("stop2", self._stop_text[3])
+        return th1, th2, w1, w2
 
     def step(self, v, h: float, load: float = 0.0):
-        v = (float(v[0]), float(v[1]))
-        x = self.x
+        """Classical RK4 over ``h`` in ``substeps`` substeps, ``v`` held, the stops applied after each substep.
+
+        Written out per state on plain floats (the operations of :func:`aicosim.core.rk4_substeps`,
+        element by element, so the same rounding).
+        """
+        v1, v2 = float(v[0]), float(v[1])
+        f = self._derivatives(v1, v2, load)
+        x0, x1, x2, x3 = self.x
         dt = h / self.substeps
         half = 0.5 * dt
-        f = self.rhs
         sixth = dt / 6.0
-        for _ in range(self.substeps):      # classical RK4, written out per state (plain floats)
-            x0, x1, x2, x3 = x
-            a0, a1, a2, a3 = f(x, v, load)
-            b0, b1, b2, b3 = f([x0 + half * a0, x1 + half * a1, x2 + half * a2, x3 + half * a3], v, load)
-            c0, c1, c2, c3 = f([x0 + half * b0, x1 + half * b1, x2 + half * b2, x3 + half * b3], v, load)
-            d0, d1, d2, d3 = f([x0 + dt * c0, x1 + dt * c1, x2 + dt * c2, x3 + dt * c3], v, load)
-            x = self._stop([x0 + sixth * (a0 + 2.0 * b0 + 2.0 * c0 + d0),
-                            x1 + sixth * (a1 + 2.0 * b1 + 2.0 * c1 + d1),
-                            x2 + sixth * (a2 + 2.0 * b2 + 2.0 * c2 + d2),
-                            x3 + sixth * (a3 + 2.0 * b3 + 2.0 * c3 + d3)])
+        lim1, lim2 = self._limits
+        for _ in range(self.substeps):
+            a0, a1, a2, a3 = f(x0, x1, x2, x3)
+            b0, b1, b2, b3 = f(x0 + half * a0, x1 + half * a1, x2 + half * a2, x3 + half * a3)
+            c0, c1, c2, c3 = f(x0 + half * b0, x1 + half * b1, x2 + half * b2, x3 + half * b3)
+            d0, d1, d2, d3 = f(x0 + dt * c0, x1 + dt * c1, x2 + dt * c2, x3 + dt * c3)
+            x0 = x0 + sixth * (a0 + 2.0 * b0 + 2.0 * c0 + d0)
+            x1 = x1 + sixth * (a1 + 2.0 * b1 + 2.0 * c1 + d1)
+            x2 = x2 + sixth * (a2 + 2.0 * b2 + 2.0 * c2 + d2)
+            x3 = x3 + sixth * (a3 + 2.0 * b3 + 2.0 * c3 + d3)
+            if not (-lim1 <= x0 <= lim1 and -lim2 <= x1 <= lim2):     # at a stop (or NaN)
+                x0, x1, x2, x3 = self._stop(x0, x1, x2, x3)
+        x = [x0, x1, x2, x3]
         if not all(math.isfinite(a) for a in x):
             raise ModelError(f"two-link arm state became non-finite: {x}")
         self.x = x
-        p = self.p
-        self.current = [(v[0] - p.Ke[0] * x[2]) / p.R[0], (v[1] - p.Ke[1] * x[3]) / p.R[1]]
+        self.current = [(v1 - self._Ke[0] * x2) / self._R[0], (v2 - self._Ke[1] * x3) / self._R[1]]
         return x
 
 

@@ -25,6 +25,10 @@ from aicosim.plants.lffc_arm import ArmParameters, forward_kinematics, inverse_k
 from aicosim.plants.lffc_arm import TwoLinkArm as ArmCore
 from aicosim.plants.lffc_heatex import HeatExchanger, ReachableSetpoints, nonlinearity
 
+# names of the elements of the two-link arm's signal vectors, formed once
+_V, _THETA, _OMEGA, _CURRENT, _TAU_S, _THETA_D = (
+    (f"{name}[1]", f"{name}[2]") for name in ("v", "theta", "omega", "current", "tau_s", "theta_d"))
+
 
 class _HeatExchangerBase(AicoSlave):
     abstract = True
@@ -150,12 +154,16 @@ class TwoLinkArm(AicoSlave):
         self.parameter("load_on_time", 0.0, "s", "strings attached from this time (negative: never)")
         self.parameter("load_off_time", -1.0, "s", "strings detached from this time (negative: never)")
         self.parameters_of(ArmCore, "substeps")
-        self.input_vector("v", 2, "V", "armature voltage of motor i")
+        # the signal vectors are scalar variables v[1], v[2], ... (plain attributes of those names, the
+        # same variables as input_vector/output_vector would register): one dictionary access each per step
+        for i, name in enumerate(_V):
+            self.input(name, 0.0, "V", f"armature voltage of motor i (channel {i + 1})")
         self.input("load", 1.0, "1", "scale of the string torque (1: as parametrised)")
-        self.output_vector("theta", 2, "rad", "joint angle theta_i", depends=())
-        self.output_vector("omega", 2, "rad/s", "joint velocity", depends=())
-        self.output_vector("current", 2, "A", "armature current at the end of the step", depends=())
-        self.output_vector("tau_s", 2, "N.m", "string torque on joint i", depends=())
+        for names, unit, text in ((_THETA, "rad", "joint angle theta_i"), (_OMEGA, "rad/s", "joint velocity"),
+                                  (_CURRENT, "A", "armature current at the end of the step"),
+                                  (_TAU_S, "N.m", "string torque on joint i")):
+            for i, name in enumerate(names):
+                self.output(name, unit, f"{text} (element {i + 1})", depends=())
         self.output("load_active", "1", "1 while the strings are attached", depends=())
 
     def validate(self):
@@ -172,12 +180,14 @@ class TwoLinkArm(AicoSlave):
         return (1.0 if on else 0.0)
 
     def _publish(self, lam):
-        x = self.model.x
-        self.theta[:] = x[:2]
-        self.omega[:] = x[2:]
-        self.current[:] = self.model.current
-        p = self.model.p
-        self.tau_s[:] = [lam * self.load * (p.k[i] * x[i] + p.k3[i] * x[i] ** 3) for i in range(2)]
+        model, d = self.model, self.__dict__
+        x = model.x
+        d[_THETA[0]], d[_THETA[1]], d[_OMEGA[0]], d[_OMEGA[1]] = x
+        d[_CURRENT[0]], d[_CURRENT[1]] = model.current
+        k, k3 = model.p.k, model.p.k3
+        scale = lam * self.load
+        d[_TAU_S[0]] = scale * (k[0] * x[0] + k3[0] * x[0] ** 3)
+        d[_TAU_S[1]] = scale * (k[1] * x[1] + k3[1] * x[1] ** 3)
         self.load_active = lam
 
     def setup(self):
@@ -189,7 +199,8 @@ class TwoLinkArm(AicoSlave):
         lam = self._load_factor(t)
         # h rounded to 1e-12 s: importers counting time in ns pass it as a difference of double
         # time points, which varies in its last bits (see controllers.lffc_controllers_fmu.nominal)
-        self.model.step(self.v, round(h, 12), lam * self.load)
+        d = self.__dict__
+        self.model.step((d[_V[0]], d[_V[1]]), round(h, 12), lam * self.load)
         self._publish(self._load_factor(t + h))
 
 
@@ -215,16 +226,19 @@ class Kinematics(AicoSlave):
                        high=180.0)
         self.input("x_d", 0.35, "m", "end-effector target x")
         self.input("y_d", -0.1, "m", "end-effector target y")
-        self.input_vector("theta", 2, "rad", "joint angle")
-        self.output_vector("theta_d", 2, "rad", "joint set-point for the target", depends=("x_d", "y_d"))
+        for i, name in enumerate(_THETA):    # scalar variables theta[1], theta[2] as in TwoLinkArm
+            self.input(name, 0.0, "rad", f"joint angle (channel {i + 1})")
+        for i, name in enumerate(_THETA_D):
+            self.output(name, "rad", f"joint set-point for the target (element {i + 1})", depends=("x_d", "y_d"))
         self.output("x_eff", "m", "end-effector x of the joint angles", depends=("theta[1]", "theta[2]"))
         self.output("y_eff", "m", "end-effector y of the joint angles", depends=("theta[1]", "theta[2]"))
 
     def _compute(self):
         th = inverse_kinematics(self.x_d, self.y_d, self.L1, self.L2, math.radians(self.theta1_max),
                                 math.radians(self.theta2_max))
-        self.theta_d[:] = th
-        self.x_eff, self.y_eff = forward_kinematics(self.theta[0], self.theta[1], self.L1, self.L2)
+        d = self.__dict__
+        d[_THETA_D[0]], d[_THETA_D[1]] = th
+        self.x_eff, self.y_eff = forward_kinematics(d[_THETA[0]], d[_THETA[1]], self.L1, self.L2)
 
     def setup(self):
         self.model = None

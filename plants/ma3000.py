@@ -215,92 +215,115 @@ class MA3000Arm(Core):
         evaluated once and M's structure (waist decoupled from the shoulder/elbow 2x2 block, since
         M12 = M13 = 0) is solved in closed form; a test checks that the two agree.
         """
-        return np.array(self._rhs(np.asarray(x, dtype=float).tolist(), v))
+        return np.array(self._derivatives(v)(np.asarray(x, dtype=float).tolist()))
 
-    def _rhs(self, x: list, v) -> tuple:
-        """:meth:`rhs` on plain floats: a list of the 9 states in, a tuple of their derivatives out."""
-        q1, q2, q3, w1, w2, w3, i1, i2, i3 = x
+    def _derivatives(self, v):
+        """``f(x) -> dx/dt`` on plain floats (a list of the 9 states in, a tuple out) for the held voltages ``v``.
+
+        The model of the module docstring: armature ``L di/dt = v_a - R i - K_e N omega``, joint
+        torques ``eta N K_t i - N^2 B_m omega - tau_f tanh(omega/omega_s) + tau_stop - tau_g - h``
+        and ``M(theta) domega/dt = tau`` (:meth:`mass_matrix`, :meth:`coriolis`, :meth:`gravity`).
+        The parameters and their constant products are bound once per step (grouped as the
+        left-to-right evaluation of the written formulas groups them, so the rounding is that of
+        the formulas): this is the inner loop of the RK4, four calls per substep.
+        """
+        v1, v2, v3 = v
         N1, N2, N3 = self.N
         Ke, R, L = self.K_e, self.R, self.L
         kt = self.eta * self.K_t
-        Bv = self.Bv
-        tf = self.tau_f
+        ktN1, ktN2, ktN3 = kt * N1, kt * N2, kt * N3
+        KeN1, KeN2, KeN3 = Ke * N1, Ke * N2, Ke * N3
+        Bv1, Bv2, Bv3 = self.Bv
+        tf1, tf2, tf3 = self.tau_f
         ws = self.omega_s
-        tanh = math.tanh
-        tau1 = kt * N1 * i1 - Bv[0] * w1 - tf[0] * tanh(w1 / ws)
-        tau2 = kt * N2 * i2 - Bv[1] * w2 - tf[1] * tanh(w2 / ws)
-        tau3 = kt * N3 * i3 - Bv[2] * w3 - tf[2] * tanh(w3 / ws)
-        t0, lim = self.theta0, self.lim
-        if abs(q1 - t0[0]) > lim:
-            tau1 += self._stop(0, q1, w1)
-        if abs(q2 - t0[1]) > lim:
-            tau2 += self._stop(1, q2, w2)
-        if abs(q3 - t0[2]) > lim:
-            tau3 += self._stop(2, q3, w3)
-        m3lc3g = G * self.m3 * self.lc3
+        t01, t02, t03 = self.theta0
+        lim = self.lim
+        stop = self._stop
+        tanh, sin, cos = math.tanh, math.sin, math.cos
+        m2, l2, lc2, I2, m3, lc3, I3 = self.m2, self.l2, self.lc2, self.I2, self.m3, self.lc3, self.I3
+        m3lc3g = G * m3 * lc3
+        g2 = G * (m2 * lc2 + m3 * l2)                   # gravity: tau_g2 = g2 cos q2 + m3lc3g cos q23
         if self.coupling:
-            m2, l2, lc2, I2, m3, lc3, I3 = self.m2, self.l2, self.lc2, self.I2, self.m3, self.lc3, self.I3
-            s2, c2 = math.sin(q2), math.cos(q2)
-            s23, c23 = math.sin(q2 + q3), math.cos(q2 + q3)
-            s3, c3 = math.sin(q3), math.cos(q3)
-            r3 = l2 * c2 + lc3 * c23
             A2 = m2 * lc2 * lc2 + I2
-            # gravity
-            tau2 -= G * (m2 * lc2 + m3 * l2) * c2 + m3lc3g * c23
-            tau3 -= m3lc3g * c23
-            # Coriolis / centrifugal (see coriolis())
-            a = -2.0 * A2 * c2 * s2 - 2.0 * m3 * r3 * (l2 * s2 + lc3 * s23) - 2.0 * I3 * c23 * s23
-            b = -2.0 * m3 * r3 * lc3 * s23 - 2.0 * I3 * c23 * s23
-            d23 = -m3 * l2 * lc3 * s3
-            d22 = 2.0 * d23
-            tau1 -= (a * w2 + b * w3) * w1
-            tau2 -= d22 * w2 * w3 + d23 * w3 * w3 - 0.5 * a * w1 * w1
-            tau3 -= -0.5 * b * w1 * w1 - 0.5 * d22 * w2 * w2
-            # mass matrix (see mass_matrix())
-            M11 = self.Iw + A2 * c2 * c2 + m3 * r3 * r3 + I3 * c23 * c23 + self.Jr[0]
-            M22 = A2 + m3 * (l2 * l2 + lc3 * lc3 + 2.0 * l2 * lc3 * c3) + I3 + self.Jr[1]
-            M23 = m3 * (lc3 * lc3 + l2 * lc3 * c3) + I3
-            M33 = m3 * lc3 * lc3 + I3 + self.Jr[2]
-            det = M22 * M33 - M23 * M23
-            a1 = tau1 / M11
-            a2 = (M33 * tau2 - M23 * tau3) / det
-            a3 = (M22 * tau3 - M23 * tau2) / det
+            nA2x2, m3x2, I3x2, nm3x2 = -2.0 * A2, 2.0 * m3, 2.0 * I3, -2.0 * m3
+            nm3l2lc3 = -m3 * l2 * lc3                   # d23 = -m3 l2 lc3 sin q3
+            Iw, Jr1, Jr2, Jr3 = self.Iw, self.Jr[0], self.Jr[1], self.Jr[2]
+            l2sq_lc3sq, l2lc3x2, lc3sq, l2lc3 = l2 * l2 + lc3 * lc3, 2.0 * l2 * lc3, lc3 * lc3, l2 * lc3
+            M33 = m3 * lc3 * lc3 + I3 + Jr3
         else:
-            tau2 -= (G * (self.m2 * self.lc2 + self.m3 * self.l2) * math.cos(q2)
-                     + m3lc3g * math.cos(q2 + t0[2]))
-            tau3 -= m3lc3g * math.cos(t0[1] + q3)
-            d = self.Mdiag0
-            a1, a2, a3 = tau1 / d[0], tau2 / d[1], tau3 / d[2]
-        return (w1, w2, w3, a1, a2, a3,
-                (v[0] - R * i1 - Ke * N1 * w1) / L,
-                (v[1] - R * i2 - Ke * N2 * w2) / L,
-                (v[2] - R * i3 - Ke * N3 * w3) / L)
+            D1, D2, D3 = self.Mdiag0              # the constant diagonal of the decoupled model
+
+        def f(x):
+            q1, q2, q3, w1, w2, w3, i1, i2, i3 = x
+            tau1 = ktN1 * i1 - Bv1 * w1 - tf1 * tanh(w1 / ws)
+            tau2 = ktN2 * i2 - Bv2 * w2 - tf2 * tanh(w2 / ws)
+            tau3 = ktN3 * i3 - Bv3 * w3 - tf3 * tanh(w3 / ws)
+            if abs(q1 - t01) > lim:
+                tau1 += stop(0, q1, w1)
+            if abs(q2 - t02) > lim:
+                tau2 += stop(1, q2, w2)
+            if abs(q3 - t03) > lim:
+                tau3 += stop(2, q3, w3)
+            if coupled:
+                q23 = q2 + q3
+                s2, c2 = sin(q2), cos(q2)
+                s23, c23 = sin(q23), cos(q23)
+                s3, c3 = sin(q3), cos(q3)
+                r3 = l2 * c2 + lc3 * c23
+                # gravity
+                tau2 -= g2 * c2 + m3lc3g * c23
+                tau3 -= m3lc3g * c23
+                # Coriolis / centrifugal (see coriolis())
+                a = nA2x2 * c2 * s2 - m3x2 * r3 * (l2 * s2 + lc3 * s23) - I3x2 * c23 * s23
+                b = nm3x2 * r3 * lc3 * s23 - I3x2 * c23 * s23
+                d23 = nm3l2lc3 * s3
+                d22 = 2.0 * d23
+                tau1 -= (a * w2 + b * w3) * w1
+                tau2 -= d22 * w2 * w3 + d23 * w3 * w3 - 0.5 * a * w1 * w1
+                tau3 -= -0.5 * b * w1 * w1 - 0.5 * d22 * w2 * w2
+                # mass matrix (see mass_matrix())
+                M11 = Iw + A2 * c2 * c2 + m3 * r3 * r3 + I3 * c23 * c23 + Jr1
+                M22 = A2 + m3 * (l2sq_lc3sq + l2lc3x2 * c3) + I3 + Jr2
+                M23 = m3 * (lc3sq + l2lc3 * c3) + I3
+                det = M22 * M33 - M23 * M23
+                a1 = tau1 / M11
+                a2 = (M33 * tau2 - M23 * tau3) / det
+                a3 = (M22 * tau3 - M23 * tau2) / det
+            else:
+                tau2 -= g2 * cos(q2) + m3lc3g * cos(q2 + t03)
+                tau3 -= m3lc3g * cos(t02 + q3)
+                a1, a2, a3 = tau1 / D1, tau2 / D2, tau3 / D3
+            return (w1, w2, w3, a1, a2, a3,
+                    (v1 - R * i1 - KeN1 * w1) / L,
+                    (v2 - R * i2 - KeN2 * w2) / L,
+                    (v3 - R * i3 - KeN3 * w3) / L)
+
+        coupled = bool(self.coupling)
+        return f
 
     # ------------------------------------------------------------- stepping
     def step(self, v, h: float) -> None:
         """Integrate over [t, t+h] with the armature voltages ``v`` (waist, shoulder, elbow) held."""
-        v = [float(v[0]), float(v[1]), float(v[2])]
         # aicosim.core.rk4_substeps written out on plain floats: the same operations, element by
         # element, as its numpy form (elementwise IEEE arithmetic rounds alike), without the array
         # overhead that costs more than the nine-state right-hand side
-        f = self._rhs
+        f = self._derivatives((float(v[0]), float(v[1]), float(v[2])))
         dt = h / self.substeps
         half = 0.5 * dt
         sixth = dt / 6.0
         x = self.x.tolist()
         for _ in range(self.substeps):
-            k1 = f(x, v)
-            k2 = f([a + half * b for a, b in zip(x, k1)], v)
-            k3 = f([a + half * b for a, b in zip(x, k2)], v)
-            k4 = f([a + dt * b for a, b in zip(x, k3)], v)
+            k1 = f(x)
+            k2 = f([a + half * b for a, b in zip(x, k1)])
+            k3 = f([a + half * b for a, b in zip(x, k2)])
+            k4 = f([a + dt * b for a, b in zip(x, k3)])
             x = [a + sixth * (p + 2.0 * q + 2.0 * r + s) for a, p, q, r, s in zip(x, k1, k2, k3, k4)]
-        x = np.array(x)
-        if not np.all(np.isfinite(x)):
-            raise ModelError(f"MA3000 state became non-finite ({x.tolist()}); reduce the step or add "
-                             "substeps")
-        self.x = x
-        for j in range(3):
-            if abs(x[j] - self.theta0[j]) > self.lim + math.radians(5.0):
+        if not all(map(math.isfinite, x)):
+            raise ModelError(f"MA3000 state became non-finite ({x}); reduce the step or add substeps")
+        self.x = np.array(x)
+        far = self.lim + math.radians(5.0)
+        for j, t0 in enumerate(self.theta0):
+            if abs(x[j] - t0) > far:
                 self.warn_once(f"stop{j}", f"the {JOINTS[j]} is {math.degrees(x[j]):.1f} deg, more than 5 deg "
                                            "past its end stop (command too large for the stop model)")
 

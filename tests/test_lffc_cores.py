@@ -20,7 +20,7 @@ import pytest
 from scipy.integrate import solve_ivp
 from scipy.signal import lfilter
 
-from aicosim.core import ModelError
+from aicosim.core import ModelError, rk4_substeps
 from aicosim.controllers.lffc_pid import ANTI_WINDUP, PID, AdaptivePD, NonlinearPID, fal
 from aicosim.controllers.lffc_umodel import NewtonRaphsonInverse, RBFNetwork, UModel, UModelLFFC
 from aicosim.plants.lffc_arm import (ArmParameters, TwoLinkArm, WorkspaceError, forward_kinematics,
@@ -259,6 +259,29 @@ def test_arm_mass_matrix_and_motor_model():
     assert par.Ke[0] * 12 / par.R[0] == pytest.approx(0.456, abs=0.01)
     assert par.Ke[1] * 12 / par.R[1] == pytest.approx(0.268, abs=0.01)
     assert 12 / par.Ke[0] == pytest.approx(21.0, abs=0.1) and 12 / par.Ke[1] == pytest.approx(6.3, abs=0.05)
+
+
+def test_arm_rhs_on_plain_floats_equals_the_matrix_form_and_its_rk4_is_rk4_substeps():
+    """rhs() (plain floats, Cramer's rule) against M(th) th'' = tau_m - C th' - F th' - load tau_s assembled
+    with numpy from inertia(); step() (RK4 written out per state) bit-equal to core.rk4_substeps on arrays."""
+    par = ArmParameters()
+    arm = TwoLinkArm(par=par, substeps=7)
+    rng = np.random.default_rng(3)
+    for _ in range(50):
+        th1, th2, w1, w2 = rng.uniform(-1.0, 1.0, 2).tolist() + rng.uniform(-5.0, 5.0, 2).tolist()
+        v, load = rng.uniform(-12.0, 12.0, 2), rng.uniform(0.0, 2.0)
+        h = par.m2 * par.L1 * par.Lc2 * math.sin(th2)
+        C = np.array([[-h * w2, -h * (w1 + w2)], [h * w1, 0.0]])
+        w = np.array([w1, w2])
+        th = np.array([th1, th2])
+        tau_m = np.array(par.Ke) * (v - np.array(par.Ke) * w) / np.array(par.R)
+        tau_s = np.array(par.k) * th + np.array(par.k3) * th ** 3
+        acc = np.linalg.solve(arm.inertia(th2), tau_m - C @ w - np.array(par.F) * w - load * tau_s)
+        np.testing.assert_allclose(arm.rhs([th1, th2, w1, w2], v, load), [w1, w2, *acc], rtol=1e-12, atol=1e-12)
+        x0 = [th1 / 4.0, th2 / 4.0, w1 / 10.0, w2 / 10.0]       # away from the stops over the step
+        arm.x = list(x0)
+        ref = rk4_substeps(lambda x, u: np.array(arm.rhs(x, u, load)), np.array(x0), v, 0.01, 7)
+        assert arm.step(v, 0.01, load) == ref.tolist()
 
 
 def test_arm_primary_link_stops_at_60_degrees():

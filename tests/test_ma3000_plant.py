@@ -19,6 +19,7 @@ from scipy.integrate import solve_ivp
 
 from aicosim.experiments.ma3000 import plant_coupling, step_figures
 from aicosim.experiments.ma3000 import slew as ma3000_slew
+from aicosim.core import rk4_substeps
 from aicosim.plants.ma3000 import JOINTS, MA3000Arm
 
 START = (10.0, 170.0, -20.0)
@@ -119,6 +120,20 @@ def test_fused_rhs_equals_the_assembled_equations(coupling):
         x = np.concatenate([rng.uniform(-3.0, 6.0, 3), rng.uniform(-1.0, 1.0, 3), rng.uniform(-10.0, 10.0, 3)])
         v = rng.uniform(-24.0, 24.0, 3)
         np.testing.assert_allclose(arm.rhs(x, v), arm.rhs_reference(x, v), rtol=1e-12, atol=1e-12)
+
+
+@pytest.mark.parametrize("coupling", [0, 1])
+def test_step_on_plain_floats_is_rk4_substeps_bit_for_bit(coupling):
+    """step() (RK4 written out on lists) gives exactly core.rk4_substeps on numpy arrays of the same rhs."""
+    arm = MA3000Arm(coupling=coupling, substeps=3)
+    rng = np.random.default_rng(4)
+    for _ in range(20):
+        x0 = np.concatenate([np.radians([0.0, 180.0, 0.0]) + rng.uniform(-2.0, 2.0, 3),
+                             rng.uniform(-0.5, 0.5, 3), rng.uniform(-5.0, 5.0, 3)])
+        v = rng.uniform(-24.0, 24.0, 3)
+        arm.x = x0.copy()
+        arm.step(v, 1e-3)
+        assert np.array_equal(arm.x, rk4_substeps(arm.rhs, x0, v, 1e-3, 3))
 
 
 def test_coupling_is_real_in_the_plant():
