@@ -55,29 +55,33 @@ class Converter(Core):
         super().__init__()
         self.bits, self.vmin, self.vmax, self.channels = int(bits), float(vmin), float(vmax), int(channels)
         self.lsb = (self.vmax - self.vmin) / (1 << self.bits)
+        self.top = float((1 << self.bits) - 1)          # the highest code
 
-    def convert(self, v: np.ndarray) -> np.ndarray:
-        """The first ``channels`` of ``v`` through :func:`quantise`; the other channels read 0.
+    def convert(self, v) -> list:
+        """The first ``channels`` of ``v`` (a sequence) through :func:`quantise`; the other channels read 0.
 
         Computed on plain floats, channel by channel, with the operations of :func:`quantise`
         (``round`` is round-half-even, as ``numpy.rint``; a NaN stays NaN and an infinite
         value saturates), so the values are the same; numpy calls on eight channels cost
-        several times the arithmetic.
+        several times the arithmetic.  Returns a list as long as ``v``.
         """
-        vmin, vmax, n = self.vmin, self.vmax, self.channels
-        x = v.tolist()
-        if any(a < vmin or a > vmax for a in x[:n]):
-            self.warn_once("saturation", f"a channel left the range [{vmin:g}, {vmax:g}] V "
-                                         "and was clipped")
-        levels = 1 << self.bits
-        lsb = (vmax - vmin) / levels
-        top = float(levels - 1)
-        out = [0.0] * len(x)
-        for i, a in enumerate(x[:n]):
+        vmin, vmax, lsb, top, isfinite = self.vmin, self.vmax, self.lsb, self.top, math.isfinite
+        out = [0.0] * len(v)
+        clipped = False
+        for i in range(min(self.channels, len(out))):
+            a = v[i]
+            if a < vmin or a > vmax:
+                clipped = True
             q = (a - vmin) / lsb
-            code = float(round(q)) if math.isfinite(q) else q
-            out[i] = vmin + min(max(code, 0.0), top) * lsb
-        return np.array(out)
+            code = float(round(q)) if isfinite(q) else q
+            if code < 0.0:                                      # clip to the codes 0 .. top (a NaN stays)
+                code = 0.0
+            elif code > top:
+                code = top
+            out[i] = vmin + code * lsb
+        if clipped:
+            self.warn_once("saturation", f"a channel left the range [{vmin:g}, {vmax:g}] V and was clipped")
+        return out
 
 
 class DAQ(Core):
@@ -108,7 +112,8 @@ class DAQ(Core):
         for k, n in conv.counts.items():
             self.counts[f"{kind} {k}"] = n
 
-    def convert(self, ao_in: np.ndarray, ai_in: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def convert(self, ao_in, ai_in) -> tuple[list, list]:
+        """Both directions (:meth:`Converter.convert`): the D/A outputs and the A/D readings, as lists."""
         ao, ai = self.ao.convert(ao_in), self.ai.convert(ai_in)
         if self.ao.warnings or self.ai.warnings:
             self._collect(self.ao, "D/A")

@@ -126,6 +126,7 @@ class MA3000Arm(Core):
         # constant diagonal inertia of the decoupled model (at the nominal pose)
         M = self.mass_matrix(self.theta0, full=True)
         self.Mdiag0 = [M[0][0], M[1][1], M[2][2]]
+        self._constants = self._gather_constants()
         start = self.theta_start_deg
         self.x = np.zeros(9)
         self.x[:3] = np.radians(start)
@@ -228,30 +229,12 @@ class MA3000Arm(Core):
         the formulas): this is the inner loop of the RK4, four calls per substep.
         """
         v1, v2, v3 = v
-        N1, N2, N3 = self.N
-        Ke, R, L = self.K_e, self.R, self.L
-        kt = self.eta * self.K_t
-        ktN1, ktN2, ktN3 = kt * N1, kt * N2, kt * N3
-        KeN1, KeN2, KeN3 = Ke * N1, Ke * N2, Ke * N3
-        Bv1, Bv2, Bv3 = self.Bv
-        tf1, tf2, tf3 = self.tau_f
-        ws = self.omega_s
-        t01, t02, t03 = self.theta0
-        lim = self.lim
+        (ktN1, ktN2, ktN3, KeN1, KeN2, KeN3, Bv1, Bv2, Bv3, tf1, tf2, tf3, ws, t01, t02, t03, lim, R, L, l2, lc3,
+         I3, m3, m3lc3g, g2, A2, nA2x2, m3x2, I3x2, nm3x2, nm3l2lc3, Iw, Jr1, Jr2, l2sq_lc3sq, l2lc3x2, lc3sq,
+         l2lc3, M33, D1, D2, D3) = self._constants
+        coupled = bool(self.coupling)
         stop = self._stop
         tanh, sin, cos = math.tanh, math.sin, math.cos
-        m2, l2, lc2, I2, m3, lc3, I3 = self.m2, self.l2, self.lc2, self.I2, self.m3, self.lc3, self.I3
-        m3lc3g = G * m3 * lc3
-        g2 = G * (m2 * lc2 + m3 * l2)                   # gravity: tau_g2 = g2 cos q2 + m3lc3g cos q23
-        if self.coupling:
-            A2 = m2 * lc2 * lc2 + I2
-            nA2x2, m3x2, I3x2, nm3x2 = -2.0 * A2, 2.0 * m3, 2.0 * I3, -2.0 * m3
-            nm3l2lc3 = -m3 * l2 * lc3                   # d23 = -m3 l2 lc3 sin q3
-            Iw, Jr1, Jr2, Jr3 = self.Iw, self.Jr[0], self.Jr[1], self.Jr[2]
-            l2sq_lc3sq, l2lc3x2, lc3sq, l2lc3 = l2 * l2 + lc3 * lc3, 2.0 * l2 * lc3, lc3 * lc3, l2 * lc3
-            M33 = m3 * lc3 * lc3 + I3 + Jr3
-        else:
-            D1, D2, D3 = self.Mdiag0              # the constant diagonal of the decoupled model
 
         def f(x):
             q1, q2, q3, w1, w2, w3, i1, i2, i3 = x
@@ -298,8 +281,29 @@ class MA3000Arm(Core):
                     (v2 - R * i2 - KeN2 * w2) / L,
                     (v3 - R * i3 - KeN3 * w3) / L)
 
-        coupled = bool(self.coupling)
         return f
+
+    def _gather_constants(self) -> tuple:
+        """The parameters of :meth:`_derivatives` and their constant products, as plain floats (in ``__init__``).
+
+        Each product is grouped as the left-to-right evaluation of the written formula groups it
+        (``-2.0 * A2 * c2 * s2`` is ``((-2.0 * A2) * c2) * s2``), so the rounding is the formula's.
+        """
+        N1, N2, N3 = self.N
+        Ke = self.K_e
+        kt = self.eta * self.K_t
+        m2, l2, lc2, I2, m3, lc3, I3 = self.m2, self.l2, self.lc2, self.I2, self.m3, self.lc3, self.I3
+        A2 = m2 * lc2 * lc2 + I2
+        Jr1, Jr2, Jr3 = self.Jr
+        return (kt * N1, kt * N2, kt * N3, Ke * N1, Ke * N2, Ke * N3, *self.Bv, *self.tau_f, self.omega_s,
+                *self.theta0, self.lim, self.R, self.L, l2, lc3, I3, m3,
+                G * m3 * lc3,                           # m3lc3g: tau_g3 = m3lc3g cos q23
+                G * (m2 * lc2 + m3 * l2),               # g2: tau_g2 = g2 cos q2 + m3lc3g cos q23
+                A2, -2.0 * A2, 2.0 * m3, 2.0 * I3, -2.0 * m3,
+                -m3 * l2 * lc3,                         # d23 = -m3 l2 lc3 sin q3
+                self.Iw, Jr1, Jr2, l2 * l2 + lc3 * lc3, 2.0 * l2 * lc3, lc3 * lc3, l2 * lc3,
+                m3 * lc3 * lc3 + I3 + Jr3,              # M33
+                *self.Mdiag0)                           # D1..D3: the constant diagonal of the decoupled model
 
     # ------------------------------------------------------------- stepping
     def step(self, v, h: float) -> None:
