@@ -49,11 +49,18 @@ def quantise(v: np.ndarray, bits: int, vmin: float, vmax: float) -> np.ndarray:
 
 
 class Converter(Core):
-    """A bank of identical A/D or D/A channels."""
+    """A bank of identical A/D or D/A channels.
 
-    def __init__(self, bits: int, vmin: float, vmax: float, channels: int):
+    Saturation is reported (once, then counted) by ``owner`` (default: the converter itself) under
+    ``"<kind> saturation"``, its text prefixed with ``"<kind>: "``: the DAQ card says which bank.
+    """
+
+    def __init__(self, bits: int, vmin: float, vmax: float, channels: int, owner: Core | None = None,
+                 kind: str = ""):
         super().__init__()
         self.bits, self.vmin, self.vmax, self.channels = int(bits), float(vmin), float(vmax), int(channels)
+        self.owner = self if owner is None else owner
+        self._key, self._prefix = (f"{kind} saturation", f"{kind}: ") if kind else ("saturation", "")
         self.lsb = (self.vmax - self.vmin) / (1 << self.bits)
         self.top = float((1 << self.bits) - 1)          # the highest code
 
@@ -80,7 +87,8 @@ class Converter(Core):
                 code = top
             out[i] = vmin + code * lsb
         if clipped:
-            self.warn_once("saturation", f"a channel left the range [{vmin:g}, {vmax:g}] V and was clipped")
+            self.owner.warn_once(self._key, f"{self._prefix}a channel left the range [{vmin:g}, {vmax:g}] V "
+                                            "and was clipped")
         return out
 
 
@@ -102,23 +110,16 @@ class DAQ(Core):
             lo, hi = getattr(self, side + "_min"), getattr(self, side + "_max")
             if not hi > lo:
                 raise ValueError(f"DAQ: {side}_max = {hi} must be > {side}_min = {lo}")
-        self.ao = Converter(bits=self.ao_bits, vmin=self.ao_min, vmax=self.ao_max, channels=self.ao_channels)
-        self.ai = Converter(bits=self.ai_bits, vmin=self.ai_min, vmax=self.ai_max, channels=self.ai_channels)
-
-    def _collect(self, conv: Converter, kind: str) -> None:
-        for text in conv.warnings:
-            self.warnings.append(f"{kind}: {text}")
-        conv.warnings.clear()
-        for k, n in conv.counts.items():
-            self.counts[f"{kind} {k}"] = n
+        # the converters report saturation on the card ("D/A saturation", "A/D saturation"): every
+        # occurrence is counted in its counts, which the facade reports at termination
+        self.ao = Converter(bits=self.ao_bits, vmin=self.ao_min, vmax=self.ao_max, channels=self.ao_channels,
+                            owner=self, kind="D/A")
+        self.ai = Converter(bits=self.ai_bits, vmin=self.ai_min, vmax=self.ai_max, channels=self.ai_channels,
+                            owner=self, kind="A/D")
 
     def convert(self, ao_in, ai_in) -> tuple[list, list]:
         """Both directions (:meth:`Converter.convert`): the D/A outputs and the A/D readings, as lists."""
-        ao, ai = self.ao.convert(ao_in), self.ai.convert(ai_in)
-        if self.ao.warnings or self.ai.warnings:
-            self._collect(self.ao, "D/A")
-            self._collect(self.ai, "A/D")
-        return ao, ai
+        return self.ao.convert(ao_in), self.ai.convert(ai_in)
 
 
 class ServoAmplifier(Core):

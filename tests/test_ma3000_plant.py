@@ -331,3 +331,17 @@ def test_daq_converter_on_plain_floats_equals_vectorised_quantise():
         ref[:6] = quantise(v[:6], 12, -10.0, 10.0)
         out = c.convert(v)
         assert np.array_equal(out, ref, equal_nan=True) and np.array_equal(np.signbit(out), np.signbit(ref))
+
+
+def test_daq_counts_every_saturated_conversion_per_direction():
+    """Each conversion with a clipped channel counts once under its bank; the first is reported, prefixed with it."""
+    from aicosim.plants.hardware import DAQ
+
+    daq = DAQ(ao_channels=2, ai_channels=1)
+    commands = [([11.0, 0.0], [0.0]), ([0.0, -12.0], [10.5]), ([1.0, 2.0], [3.0]), ([20.0, 20.0], [-11.0]),
+                ([0.0, 0.0], [0.0, 99.0])]             # the A/D's second channel is not in use: not clipped
+    for ao, ai in commands:
+        daq.convert(ao, ai)
+    assert daq.counts == {"D/A saturation": 3, "A/D saturation": 2}
+    assert daq.warnings == [f"{kind}: a channel left the range [-10, 10] V and was clipped (reported once; further "
+                            "occurrences are counted)" for kind in ("D/A", "A/D")]
