@@ -141,28 +141,23 @@ class TwoLinkArm(Core):
 
     def _stop(self, th1, th2, w1, w2):
         """The hard joint stops: an angle beyond ``+-theta_stop`` is held there and its velocity into the stop zeroed."""
-        lim1, lim2 = self._limits
-        if th1 > lim1:
-            th1 = lim1
-            if w1 > 0.0:
-                w1 = 0.0
-            self.warn_once("stop1", self._stop_text[0])
-        elif th1 < -lim1:
-            th1 = -lim1
-            if w1 < 0.0:
-                w1 = 0.0
-            self.warn_once("stop1", self._stop_text[1])
-        if th2 > lim2:
-            th2 = lim2
-            if w2 > 0.0:
-                w2 = 0.0
-            self.warn_once("stop2", self._stop_text[2])
-        elif th2 < -lim2:
-            th2 = -lim2
-            if w2 < 0.0:
-                w2 = 0.0
-            self.warn_once("stop2", self._stop_text[3])
+        th1, w1 = self._stop_joint(0, th1, w1)
+        th2, w2 = self._stop_joint(1, th2, w2)
         return th1, th2, w1, w2
+
+    def _stop_joint(self, i: int, th: float, w: float):
+        lim = self._limits[i]
+        if th > lim:
+            th = lim
+            if w > 0.0:
+                w = 0.0
+            self.warn_once(f"stop{i + 1}", self._stop_text[2 * i])
+        elif th < -lim:
+            th = -lim
+            if w < 0.0:
+                w = 0.0
+            self.warn_once(f"stop{i + 1}", self._stop_text[2 * i + 1])
+        return th, w
 
     def step(self, v, h: float, load: float = 0.0):
         """Classical RK4 over ``h`` in ``substeps`` substeps, ``v`` held, the stops applied after each substep.
