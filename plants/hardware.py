@@ -49,35 +49,47 @@ def quantise(v: np.ndarray, bits: int, vmin: float, vmax: float) -> np.ndarray:
 
 
 class Converter(Core):
-    """A bank of identical A/D or D/A channels."""
+    """A bank of identical A/D or D/A channels.
 
-    def __init__(self, bits: int, vmin: float, vmax: float, channels: int):
+    Saturation is reported (once, then counted) by ``owner`` (default: the converter itself) under
+    ``"<kind> saturation"``, its text prefixed with ``"<kind>: "``: the DAQ card says which bank.
+    """
+
+    def __init__(self, bits: int, vmin: float, vmax: float, channels: int, owner: Core | None = None,
+                 kind: str = ""):
         super().__init__()
         self.bits, self.vmin, self.vmax, self.channels = int(bits), float(vmin), float(vmax), int(channels)
+        self.owner = self if owner is None else owner
+        self._key, self._prefix = (f"{kind} saturation", f"{kind}: ") if kind else ("saturation", "")
         self.lsb = (self.vmax - self.vmin) / (1 << self.bits)
+        self.top = float((1 << self.bits) - 1)          # the highest code
 
-    def convert(self, v: np.ndarray) -> np.ndarray:
-        """The first ``channels`` of ``v`` through :func:`quantise`; the other channels read 0.
+    def convert(self, v) -> list:
+        """The first ``channels`` of ``v`` (a sequence) through :func:`quantise`; the other channels read 0.
 
         Computed on plain floats, channel by channel, with the operations of :func:`quantise`
         (``round`` is round-half-even, as ``numpy.rint``; a NaN stays NaN and an infinite
         value saturates), so the values are the same; numpy calls on eight channels cost
-        several times the arithmetic.
+        several times the arithmetic.  Returns a list as long as ``v``.
         """
-        vmin, vmax, n = self.vmin, self.vmax, self.channels
-        x = v.tolist()
-        if any(a < vmin or a > vmax for a in x[:n]):
-            self.warn_once("saturation", f"a channel left the range [{vmin:g}, {vmax:g}] V "
-                                         "and was clipped")
-        levels = 1 << self.bits
-        lsb = (vmax - vmin) / levels
-        top = float(levels - 1)
-        out = [0.0] * len(x)
-        for i, a in enumerate(x[:n]):
+        vmin, vmax, lsb, top, isfinite = self.vmin, self.vmax, self.lsb, self.top, math.isfinite
+        out = [0.0] * len(v)
+        clipped = False
+        for i in range(min(self.channels, len(out))):
+            a = v[i]
+            if a < vmin or a > vmax:
+                clipped = True
             q = (a - vmin) / lsb
-            code = float(round(q)) if math.isfinite(q) else q
-            out[i] = vmin + min(max(code, 0.0), top) * lsb
-        return np.array(out)
+            code = float(round(q)) if isfinite(q) else q
+            if code < 0.0:                                      # clip to the codes 0 .. top (a NaN stays)
+                code = 0.0
+            elif code > top:
+                code = top
+            out[i] = vmin + code * lsb
+        if clipped:
+            self.owner.warn_once(self._key, f"{self._prefix}a channel left the range [{vmin:g}, {vmax:g}] V "
+                                            "and was clipped")
+        return out
 
 
 class DAQ(Core):
@@ -98,22 +110,16 @@ class DAQ(Core):
             lo, hi = getattr(self, side + "_min"), getattr(self, side + "_max")
             if not hi > lo:
                 raise ValueError(f"DAQ: {side}_max = {hi} must be > {side}_min = {lo}")
-        self.ao = Converter(bits=self.ao_bits, vmin=self.ao_min, vmax=self.ao_max, channels=self.ao_channels)
-        self.ai = Converter(bits=self.ai_bits, vmin=self.ai_min, vmax=self.ai_max, channels=self.ai_channels)
+        # the converters report saturation on the card ("D/A saturation", "A/D saturation"): every
+        # occurrence is counted in its counts, which the facade reports at termination
+        self.ao = Converter(bits=self.ao_bits, vmin=self.ao_min, vmax=self.ao_max, channels=self.ao_channels,
+                            owner=self, kind="D/A")
+        self.ai = Converter(bits=self.ai_bits, vmin=self.ai_min, vmax=self.ai_max, channels=self.ai_channels,
+                            owner=self, kind="A/D")
 
-    def _collect(self, conv: Converter, kind: str) -> None:
-        for text in conv.warnings:
-            self.warnings.append(f"{kind}: {text}")
-        conv.warnings.clear()
-        for k, n in conv.counts.items():
-            self.counts[f"{kind} {k}"] = n
-
-    def convert(self, ao_in: np.ndarray, ai_in: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        ao, ai = self.ao.convert(ao_in), self.ai.convert(ai_in)
-        if self.ao.warnings or self.ai.warnings:
-            self._collect(self.ao, "D/A")
-            self._collect(self.ai, "A/D")
-        return ao, ai
+    def convert(self, ao_in, ai_in) -> tuple[list, list]:
+        """Both directions (:meth:`Converter.convert`): the D/A outputs and the A/D readings, as lists."""
+        return self.ao.convert(ao_in), self.ai.convert(ai_in)
 
 
 class ServoAmplifier(Core):
