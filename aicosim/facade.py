@@ -152,7 +152,8 @@ class AicoSlave(Fmi2Slave):
 
     #: instance attributes that are bookkeeping, never FMU state (besides pythonfmu's own)
     _BOOKKEEPING = frozenset({"_units", "_specs", "_depends", "_inputs", "_exposed", "default_experiment",
-                              "get_real", "_refs_donated", "_bookkeeping", "_computed", "_rget", "_rtab"})
+                              "get_real", "_refs_donated", "_bookkeeping", "_computed", "_rget", "_rtab",
+                              "_elements"})
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
@@ -165,6 +166,7 @@ class AicoSlave(Fmi2Slave):
         self._inputs: list[str] = []
         self._exposed: dict[type, dict[str, str]] = {}
         self._computed: set[str] = set()        # outputs evaluated when read (``compute=``)
+        self._elements: dict[str, tuple[str, int]] = {}   # vector element name -> (array attribute, index)
         self._time = 0.0
         self.default_experiment = DefaultExperiment(
             start_time=0.0, stop_time=self.default_stop_time, step_size=self.default_step_size)
@@ -290,7 +292,9 @@ class AicoSlave(Fmi2Slave):
 
     def _element(self, name: str, i: int):
         """The getter and setter of element ``i`` of the array ``self.<name>`` (looked up at each
-        call, so a restored state's array is the one read)."""
+        call, so a restored state's array is the one read); the element is also noted for the
+        per-call fast paths (:meth:`_real_tables`)."""
+        self._elements[f"{name}[{i + 1}]"] = (name, i)
         def get():
             return float(getattr(self, name)[i])
 
@@ -373,23 +377,31 @@ class AicoSlave(Fmi2Slave):
         (without ``compute``, and without a dot in its name, which ``attrgetter`` would follow:
         the loop FMU's ``component.parameter``) is the instance attribute of its name: the entry is that name,
         read from and written to ``self.__dict__`` directly (what its getter and setter do,
-        without two Python calls).  Every other Real (vector elements, computed outputs, an
-        attribute shadowed by a class descriptor) keeps its registered getter and setter.
+        without two Python calls).  An element of a vector registered by ``*_vector`` is the pair
+        ``(array attribute, index)``, indexed in ``self.__dict__`` directly (what its getter and
+        setter do).  Every other Real (computed outputs, an attribute shadowed by a class
+        descriptor) keeps its registered getter and setter.
         """
         try:
             return self._rtab
         except AttributeError:
             pass
         d, cls = self.__dict__, type(self)
+        plain_attr = lambda n: n in d and not hasattr(type(getattr(cls, n, None)), "__set__")  # noqa: E731
         get, put = {}, {}
         for vr, var in self.vars.items():
             if not isinstance(var, Real):
                 continue
             name = var.name
-            plain = (name not in self._computed and name in d and "." not in name   # attrgetter: a.b nests
-                     and not hasattr(type(getattr(cls, name, None)), "__set__"))
-            get[vr] = name if plain else var.getter
-            put[vr] = name if plain else var.setter
+            element = self._elements.get(name)
+            if name in self._computed:
+                entry = None
+            elif element is not None:
+                entry = element if plain_attr(element[0]) else None
+            else:
+                entry = name if plain_attr(name) and "." not in name else None   # attrgetter: a.b nests
+            get[vr] = var.getter if entry is None else entry
+            put[vr] = var.setter if entry is None else entry
         self._rtab = get, put
         return get, put
 
@@ -398,7 +410,7 @@ class AicoSlave(Fmi2Slave):
 
         The readers are cached per requested list of value references (a master asks
         for the same list every step): an ``operator.attrgetter`` of the names when
-        every variable is a plain attribute, else the registered getters.
+        every variable is a plain attribute, else a function compiled for the list.
         """
         key = tuple(vrs)
         try:
@@ -427,13 +439,13 @@ class AicoSlave(Fmi2Slave):
             else:
                 read = list
         else:
-            d = self.__dict__
-            read = lambda: [float(d[e]) if e.__class__ is str else float(e()) for e in entries]  # noqa: E731
+            read = _compiled_reader(self.__dict__, entries)
         cache[key] = read
         return read
 
     def set_real(self, vrs, values):
-        """``fmi2SetReal`` (what pythonfmu's does, with one dictionary store per plain variable)."""
+        """``fmi2SetReal`` (what pythonfmu's does, with one dictionary store per plain variable
+        or vector element)."""
         try:
             table = self._rtab[1]
         except AttributeError:
@@ -444,6 +456,8 @@ class AicoSlave(Fmi2Slave):
                 e = table[vr]
                 if e.__class__ is str:
                     d[e] = v
+                elif e.__class__ is tuple:
+                    d[e[0]][e[1]] = v
                 else:
                     e(v)
         except KeyError:                        # not a Real: pythonfmu's own error
@@ -610,3 +624,38 @@ class _ArraySpec(ParameterSpec):
 
     def value_of(self, slave) -> float:
         return float(getattr(slave, self.array)[self.i])
+
+
+def _compiled_reader(d: dict, entries: list) -> Callable[[], list]:
+    """A function returning the values of ``entries`` read from the instance dictionary ``d``.
+
+    Each entry is an attribute name, an ``(array attribute, index)`` pair or a getter (see
+    :meth:`AicoSlave._real_tables`).  The function is written out for the list (each array
+    converted to a list once per call, elements indexed with literal indices) and compiled once:
+    a request for the 15 outputs of a controller is then one call instead of 15 closures.  The
+    source is built only from indices and from names passed as string constants (``repr``).
+    """
+    arrays: dict[str, str] = {}
+    getters: dict[str, Callable] = {}
+    items = []
+    for e in entries:
+        if e.__class__ is str:
+            items.append(f"float(d[{e!r}])")
+        elif e.__class__ is tuple:
+            a = arrays.setdefault(e[0], f"a{len(arrays)}")
+            items.append(f"float({a}[{int(e[1])}])")
+        else:
+            g = f"g{len(getters)}"
+            getters[g] = e
+            items.append(f"float({g}())")
+    lines = [f"def read(d=d, _list=_list{''.join(f', {g}={g}' for g in getters)}):"]
+    lines += [f"    {a} = _list(d[{name!r}])" for name, a in arrays.items()]
+    lines.append(f"    return [{', '.join(items)}]")
+    namespace = {"d": d, "_list": _as_list, **getters}
+    exec(compile("\n".join(lines), "<aicosim fmi2GetReal reader>", "exec"), namespace)  # noqa: S102 - our own source
+    return namespace["read"]
+
+
+def _as_list(a):
+    """An array's elements as Python numbers in one call (``tolist``); a list or tuple as it is."""
+    return a.tolist() if a.__class__ is np.ndarray else a
