@@ -160,9 +160,9 @@ class PIDController(AicoSlave):
         self.e[:p] = self.model.e
 
     def step(self, t, h):
-        p = self.p
-        self.u[:p] = self.model.step(self.r[:p], self.y[:p], nominal(h))
-        self.e[:p] = self.model.e
+        p, m = self.p, self.model
+        self.u[:p] = m.step(self.r.tolist(), self.y.tolist(), nominal(h))     # the core reads the first p
+        self.e[:p] = m.e
 
 
 class NonlinearPIDController(AicoSlave):

@@ -45,6 +45,7 @@ return the control ``u`` held over the next sample (discrete time, sample ``h``)
 """
 from __future__ import annotations
 
+import math
 
 import numpy as np
 
@@ -86,6 +87,15 @@ def _finite(r, y, what: str) -> tuple[np.ndarray, np.ndarray]:
     return r, y
 
 
+def _finite_floats(r, y, p: int, what: str) -> tuple[list, list]:
+    """The first ``p`` elements of ``r``, ``y`` as lists of floats; :class:`ModelError` naming ``what`` if one
+    is not finite (the plain-float form of :func:`_finite`)."""
+    r, y = list(map(float, r[:p])), list(map(float, y[:p]))
+    if not all(map(math.isfinite, r + y)):
+        raise ModelError(f"non-finite input to {what}: r={np.array(r)}, y={np.array(y)}")
+    return r, y
+
+
 class _Derivative:
     """Filtered derivative ``s / (1 + tf s)``, backward Euler; no kick on the first sample."""
 
@@ -104,12 +114,44 @@ class _Derivative:
         return self.d
 
 
+class _FloatDerivative:
+    """:class:`_Derivative` on lists of floats (``p`` <= 4: numpy's per-call cost would dominate), element by
+    element the same operations: ``d_k = (tf d_{k-1} + (v_k - v_{k-1})) / (tf + h)``."""
+
+    def __init__(self, p: int, tf):
+        self.tf = [float(v) for v in tf]
+        self.prev = [0.0] * p
+        self.d = [0.0] * p
+        self.started = False
+
+    def step(self, v: list, h: float) -> list:
+        if not self.started:
+            self.prev = list(v)
+            self.started = True
+        self.d = [(tf * d + (vi - pv)) / (tf + h) for tf, d, vi, pv in zip(self.tf, self.d, v, self.prev)]
+        self.prev = list(v)
+        return self.d
+
+
+def _diagonal(G: np.ndarray) -> list | None:
+    """The diagonal of ``G`` as floats if every other element is zero, else None."""
+    if np.count_nonzero(G - np.diag(np.diag(G))):
+        return None
+    return np.diag(G).tolist()
+
+
 class PID(Core):
     """Discrete PID on ``p`` channels with decoupling matrix, anti-windup and filtered derivative.
 
     Per-channel parameters are ``P_MAX``-vectors (a single value: every channel); ``G`` is the
     ``P_MAX x P_MAX`` row-major matrix whose upper-left ``p x p`` block is used (or ``p x p``
     elements).  The output is ``u0 + clip(v, u_min - u0, u_max - u0)``, ``v`` the PID law.
+
+    The law is computed on lists of floats, channel by channel (the module docstring's equations,
+    each element with the operations and order the vectorised form had).  ``G (r - y)`` stays a
+    numpy product when ``G`` has off-diagonal elements (its sums are BLAS's, fused multiply-adds
+    included); with a diagonal ``G`` (the identity by default) it is ``G_ii (r_i - y_i)``, which
+    is the same number.  State and results (``I``, ``e``, ``v``, ``u``) are lists.
     """
 
     p = Param(2, "1", "channels in use", low=1, high=P_MAX)
@@ -133,30 +175,49 @@ class PID(Core):
         if G.size not in (p * p, P_MAX * P_MAX):
             raise ValueError(f"PID G: {G.size} values, expected p*p = {p * p} or {P_MAX * P_MAX} (row-major)")
         self.G = G.reshape(p, p) if G.size == p * p else G.reshape(P_MAX, P_MAX)[:p, :p]
+        self._g = _diagonal(self.G)           # G's diagonal when it is diagonal: no numpy product needed
         self.lo, self.hi = self.u_min - self.u0, self.u_max - self.u0     # limits of the PID law v
         self.mode = ANTI_WINDUP[self.anti_windup]
-        self.I = np.zeros(p)
-        self.deriv = _Derivative(p, self.tf)
-        self.e = np.zeros(p)
-        self.v = np.zeros(p)
-        self.u = self.u0 + np.clip(np.zeros(p), self.lo, self.hi)
+        # per-channel constants as floats: (kp, ki h is formed per step as ki * h, kd, lo, hi, u0, tt)
+        self._chan = list(zip(*(a.tolist() for a in (self.kp, self.ki, self.kd, self.lo, self.hi, self.u0,
+                                                      self.tt))))
+        self.I = [0.0] * p
+        self.deriv = _FloatDerivative(p, self.tf)
+        self.e = [0.0] * p
+        self.v = [0.0] * p
+        self.u = [u0 + min(max(0.0, lo), hi) for lo, hi, u0 in zip(self.lo.tolist(), self.hi.tolist(),
+                                                                      self.u0.tolist())]
 
-    def step(self, r, y, h: float) -> np.ndarray:
-        r, y = _finite(r, y, "the PID")
-        e = self.G @ (r - y)
-        dsig = -(self.G @ y) if self.d_on_measurement else e
-        D = self.kd * self.deriv.step(dsig, h)
-        v = self.kp * e + self.I + D
-        u = np.clip(v, self.lo, self.hi)
-        if self.mode == "back":
-            self.I = self.I + self.ki * h * e + (h / self.tt) * (u - v)
-        elif self.mode == "clamp":
-            pushing = ((v > self.hi) & (e * self.ki > 0)) | ((v < self.lo) & (e * self.ki < 0))
-            self.I = np.where(pushing, self.I, self.I + self.ki * h * e)
+    def _times_G(self, v: list) -> list:
+        """``G v`` (see the class docstring for why both forms give the same number)."""
+        g = self._g
+        if g is not None:
+            return [gi * vi for gi, vi in zip(g, v)]
+        return (self.G @ np.array(v)).tolist()
+
+    def step(self, r, y, h: float) -> list:
+        r, y = _finite_floats(r, y, self.p, "the PID")
+        g = self._g
+        if g is None:
+            e = (self.G @ np.array([ri - yi for ri, yi in zip(r, y)])).tolist()
         else:
-            self.I = self.I + self.ki * h * e
-        self.e, self.v, self.u = e, v, self.u0 + u
-        return self.u
+            e = [gi * (ri - yi) for gi, ri, yi in zip(g, r, y)]
+        dsig = [-v for v in self._times_G(y)] if self.d_on_measurement else e
+        dd = self.deriv.step(dsig, h)
+        back, clamp = self.mode == "back", self.mode == "clamp"
+        I_new, vs, us = [], [], []
+        for (kp, ki, kd, lo, hi, u0, tt), ei, Ii, di in zip(self._chan, e, self.I, dd):
+            v = kp * ei + Ii + kd * di
+            u = hi if v > hi else (lo if v < lo else v)            # clip(v, lo, hi)
+            if back:
+                Ii = Ii + ki * h * ei + (h / tt) * (u - v)
+            elif not clamp or not ((v > hi and ei * ki > 0) or (v < lo and ei * ki < 0)):
+                Ii = Ii + ki * h * ei                               # (clamp: hold while pushing)
+            I_new.append(Ii)
+            vs.append(v)
+            us.append(u0 + u)
+        self.I, self.e, self.v, self.u = I_new, e, vs, us
+        return us
 
 
 class NonlinearPID(Core):

@@ -352,10 +352,10 @@ def test_adaptive_pd_without_adaptation_is_the_pd_law():
 def test_pid_uses_the_first_p_channels_and_its_bias_shifts_the_law_not_the_limits():
     """Per-channel parameters are P_MAX-vectors of which the first p count; u = u0 + clip(v, u_min - u0, u_max - u0)."""
     pid = PID(p=2, kp=(2.0, 3.0, 99.0, 99.0), u0=(0.5, -0.5, 7.0, 7.0), u_min=-1.0, u_max=1.0, anti_windup=0)
-    assert pid.kp.tolist() == [2.0, 3.0] and pid.u.tolist() == [0.5, -0.5]       # the bias before any sample
+    assert pid.kp.tolist() == [2.0, 3.0] and list(pid.u) == [0.5, -0.5]           # the bias before any sample
     u = pid.step([0.1, 0.1], [0.0, 0.0], 0.01)
-    assert u.tolist() == [0.5 + 2.0 * 0.1, -0.5 + 3.0 * 0.1]
+    assert list(u) == [0.5 + 2.0 * 0.1, -0.5 + 3.0 * 0.1]
     u = pid.step([5.0, -5.0], [0.0, 0.0], 0.01)
-    assert u.tolist() == [1.0, -1.0]                                               # the limits hold with the bias
+    assert list(u) == [1.0, -1.0]                                               # the limits hold with the bias
     with pytest.raises(ValueError, match="PID kp: 3 values for 4 channels"):
         PID(p=4, kp=(1.0, 2.0, 3.0))
