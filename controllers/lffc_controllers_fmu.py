@@ -118,8 +118,7 @@ class UModelLFFC(AicoSlave):
         self._publish()
 
     def step(self, t, h):
-        p = self.p
-        self.model.step(self.r[:p], self.y[:p], self.u_fb[:p])
+        self.model.step(self.r.tolist(), self.y.tolist(), self.u_fb.tolist())     # the core reads the first p
         self._publish()
 
 

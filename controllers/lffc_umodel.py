@@ -135,7 +135,14 @@ class RBFNetwork:
 
 
 class UModel:
-    """MIMO U-model ``F(U) = W Phi(x) + L x + sum_j A_j U^j`` ([A10] eqs 4-6) with nLMS (eqs 7-8)."""
+    """MIMO U-model ``F(U) = W Phi(x) + L x + sum_j A_j U^j`` ([A10] eqs 4-6) with nLMS (eqs 7-8).
+
+    The parameters are kept as nested lists of floats (``[i][k]`` for ``W`` and ``L``,
+    ``[j][i][k]`` for ``A``: the per-sample work of :class:`UModelLFFC` reads and updates them
+    element by element); ``W``, ``L`` and ``A`` are numpy copies of them.  The methods below are
+    the vectorised form of the equations; :class:`UModelLFFC` computes the same numbers on floats
+    (``tests/test_lffc_cores.py`` checks that both agree bit for bit).
+    """
 
     def __init__(self, p: int, M: int, rbf: RBFNetwork, n_x: int, a0_linear: bool,
                  W: np.ndarray, L: np.ndarray, A: np.ndarray):
@@ -144,6 +151,13 @@ class UModel:
         self.L = np.array(L, dtype=float).reshape(p, n_x)
         self.A = np.array(A, dtype=float).reshape(M, p, p)
         self._j = np.arange(1, M + 1, dtype=float)
+
+    W = property(lambda self: np.array(self.Wl), lambda self, v: setattr(self, "Wl", np.asarray(v, float).tolist()),
+                 doc="RBF weights W (p x n_rbf), a numpy copy of ``Wl``")
+    L = property(lambda self: np.array(self.Ll), lambda self, v: setattr(self, "Ll", np.asarray(v, float).tolist()),
+                 doc="linear part L of A0 (p x n_x), a numpy copy of ``Ll``")
+    A = property(lambda self: np.array(self.Al), lambda self, v: setattr(self, "Al", np.asarray(v, float).tolist()),
+                 doc="A_1..A_M (M x p x p), a numpy copy of ``Al``")
 
     # ---------------------------------------------------------- evaluation
     def a0(self, x: np.ndarray, phi: np.ndarray | None = None) -> np.ndarray:
@@ -156,7 +170,7 @@ class UModel:
 
     def powers(self, U: np.ndarray) -> np.ndarray:
         """``[U, U^2, ..., U^M]`` as an ``(M, p)`` array."""
-        return U[None, :] ** self._j[:, None]
+        return np.asarray(U, float)[None, :] ** self._j[:, None]
 
     def poly(self, U: np.ndarray) -> np.ndarray:
         """``sum_j A_j U^j``."""
@@ -167,7 +181,7 @@ class UModel:
 
     def jacobian(self, U: np.ndarray) -> np.ndarray:
         """``dF/dU = sum_j j A_j diag(U^(j-1))`` ([A10] eqs 13, 37)."""
-        d = self._j[:, None] * U[None, :] ** (self._j[:, None] - 1.0)   # (M, p)
+        d = self._j[:, None] * np.asarray(U, float)[None, :] ** (self._j[:, None] - 1.0)   # (M, p)
         return np.einsum("jik,jk->ik", self.A, d)
 
     # ------------------------------------------------------------ learning
@@ -177,7 +191,7 @@ class UModel:
             phi = self.rbf.features(x)
         parts = [phi]
         if self.a0_linear:
-            parts.append(x)
+            parts.append(np.asarray(x, float))
         parts.append(self.powers(U).ravel())
         return np.concatenate(parts)
 
@@ -188,11 +202,11 @@ class UModel:
             return
         if phi is None:
             phi = self.rbf.features(x)
-        g = mu_raw * err
-        self.W += np.outer(g, phi)
+        g = mu_raw * np.asarray(err, float)
+        self.W = self.W + np.outer(g, phi)
         if self.a0_linear:
-            self.L += np.outer(g, x)
-        self.A += g[None, :, None] * self.powers(U)[:, None, :]
+            self.L = self.L + np.outer(g, x)
+        self.A = self.A + g[None, :, None] * self.powers(U)[:, None, :]
 
 
 def _solve_small(J, b):
@@ -255,6 +269,19 @@ def _singular_ratio(J) -> float:
     if not np.all(np.isfinite(s)):
         return math.nan
     return float(s[-1] / s[0]) if s[0] > 0.0 else 0.0
+
+
+try:      # the singular values alone, without np.linalg.svd's checks and error-state set-up (~3 us
+    # instead of ~9 us for 2 x 2; np.linalg.norm(J, 2) takes ~24 us); the same LAPACK call, the same numbers
+    from numpy.linalg import _umath_linalg
+
+    def _svd_values(a: np.ndarray) -> np.ndarray:
+        """Singular values of the finite matrix ``a``, largest first (``np.linalg.svd(a, compute_uv=False)``)."""
+        return _umath_linalg.svd(a, signature="d->d")
+except (ImportError, AttributeError):       # another numpy: the public function
+    def _svd_values(a: np.ndarray) -> np.ndarray:
+        """Singular values of the finite matrix ``a``, largest first."""
+        return np.linalg.svd(a, compute_uv=False)
 
 
 class NewtonRaphsonInverse(Core):
@@ -424,12 +451,16 @@ class NewtonRaphsonInverse(Core):
         return U, nres, it
 
     def solve(self, model: UModel, x: np.ndarray, R: np.ndarray, U0: np.ndarray):
-        a0 = model.a0(x).tolist()
-        A = model.A.tolist()
-        R = [float(v) for v in R]
+        U, ok, total, res = self.solve_floats(model.Al, model.a0(x).tolist(), [float(v) for v in R],
+                                              [float(v) for v in U0])
+        return np.array(U), ok, total, res
+
+    def solve_floats(self, A: list, a0: list, R: list, U0: list):
+        """:meth:`solve` for the model given as ``A`` (nested lists ``[j][i][k]``) and ``A0`` (``a0``, floats)
+        at the targets ``R`` from ``U0``; ``U`` is returned as a list."""
         best = None
         total = 0
-        for n, start in enumerate(self._starts([float(v) for v in U0])):
+        for n, start in enumerate(self._starts(U0)):
             budget = self.max_iter - total
             if n > 0:
                 if budget <= 0:
@@ -441,10 +472,10 @@ class NewtonRaphsonInverse(Core):
                 best = (U, nres)
             if nres <= self.tol:
                 self.last_iterations = total
-                return np.array(U), True, total, nres
+                return U, True, total, nres
         self.last_iterations = total
         self.counts["not converged"] = self.counts.get("not converged", 0) + 1
-        return np.array(best[0]), False, total, best[1]
+        return best[0], False, total, best[1]
 
 
 class UModelLFFC(Core):
@@ -510,17 +541,24 @@ class UModelLFFC(Core):
             self.u_min / self.u_scale, self.u_max / self.u_scale, tol=self.nr_tol, max_iter=self.nr_max_iter,
             remedy=REMEDIES[self.remedy], sing_tol=self.sing_tol, reg=self.reg, line_search=self.line_search,
             restarts=self.restarts, grid=self.grid)
-        # state
+        # fast path: the per-sample work on floats, with the sums in the order numpy's einsum uses
+        # for these shapes (p = 2; RBF inputs of at most 6 elements), see _step_floats
+        self.fast = p == 2 and n_x <= 6
+        self._centres = rbf.centres.tolist()
+        self._jcol = self.model._j[:, None]
+        # state (lists of floats)
         self.started = False
-        self.x = np.zeros(n_x)            # regressor of the last prediction: [Y(t-1); ...]
-        self.x_ff = np.zeros(n_x)         # desired-output history for the inverse: [R(t-1); ...]
-        self.u_prev = np.zeros(p)         # U(t-1) / u_scale, the (scaled) input applied last
-        self.u_ff = np.clip(np.zeros(p), self.u_min, self.u_max)
-        self.u = self.u_ff.copy()
+        self.x = [0.0] * n_x              # regressor of the last prediction: [Y(t-1); ...]
+        self.x_ff = [0.0] * n_x           # desired-output history for the inverse: [R(t-1); ...]
+        self.u_prev = [0.0] * p           # U(t-1) / u_scale, the (scaled) input applied last
+        self.u_ff = np.clip(np.zeros(p), self.u_min, self.u_max).tolist()
+        self.u = list(self.u_ff)
+        self._phi = None                  # Phi(x) and [U^j(t-1)] of the last prediction (y_next)
+        self._P = None
         # diagnostics of the last sample
-        self.y_m = np.zeros(p)
-        self.y_next = np.zeros(p)
-        self.err = np.zeros(p)
+        self.y_m = [0.0] * p
+        self.y_next = [0.0] * p
+        self.err = [0.0] * p
         self.mubar = 0.0
         self.mu_bound = math.inf
         self.dy = 0.0                      # |y'(tau)|, eq. (37)
@@ -534,54 +572,29 @@ class UModelLFFC(Core):
         """(mubar, bound 2/|y'|, |y'|, eta) for the regressor ``psi`` at input ``U`` (eqs 27, 37, 38)."""
         J = self.model.jacobian(U)
         dy = float(abs(J[0, 0])) if self.p == 1 else float(np.linalg.norm(J, 2))
+        return self._rate(dy, float(psi @ psi))
+
+    def _rate(self, dy: float, psi2: float) -> tuple[float, float, float, float]:
+        """:meth:`rate_for` from ``|y'|`` and ``|Psi|^2``."""
         bound = 2.0 / dy if dy > 0.0 else math.inf
-        eta = 1.0 / (self.eps + float(psi @ psi))
+        eta = 1.0 / (self.eps + psi2)
         if self.rate == 0:                  # constant
             mubar = self.mu
         else:
             mubar = min(self.fraction * bound, self.mu_max)
         return mubar, bound, dy, eta
 
-    def step(self, r: np.ndarray, y: np.ndarray, u_fb: np.ndarray) -> np.ndarray:
-        r = np.asarray(r, float)
-        y = np.asarray(y, float)
-        if not (np.all(np.isfinite(r)) and np.all(np.isfinite(y)) and np.all(np.isfinite(u_fb))):
-            raise ModelError(f"non-finite input to the LFFC: r={r}, y={y}, u_fb={u_fb}")
-        m = self.model
-        if not self.started:
-            self.started = True
-            self.x = np.tile(y, self.ny)          # the plant is taken to rest at the first sample
-            self.x_ff = self.x.copy()
-            self.y_m = y.copy()
-            self.err = np.zeros(self.p)
+    def step(self, r, y, u_fb) -> list:
+        """One sample ([A10] Sec. 3.3, see the class docstring); returns the applied input ``u``."""
+        p = self.p
+        r, y, u_fb = list(map(float, r[:p])), list(map(float, y[:p])), list(map(float, u_fb[:p]))
+        if not all(map(math.isfinite, r + y + u_fb)):
+            raise ModelError(f"non-finite input to the LFFC: r={np.array(r)}, y={np.array(y)}, u_fb={np.array(u_fb)}")
+        if self.fast:
+            self._step_floats(r, y, u_fb)
         else:
-            # 1-2: model output for this sample and the mismatch (a priori error)
-            phi = m.rbf.features(self.x)
-            self.y_m = m.a0(self.x, phi) + m.poly(self.u_prev)
-            self.err = y - self.y_m
-            # 3: nLMS update (eqs 7-8) at the rate of eq. (38) or the constant rate
-            psi = m.regressor(self.x, self.u_prev, phi)
-            self.mubar, self.mu_bound, self.dy, self.eta = self.rate_for(self.u_prev, psi)
-            self.loop_gain = abs(1.0 - self.mubar * self.dy)
-            if self.learn:
-                m.update(self.err, self.mubar * self.eta, self.x, self.u_prev, phi)
-            if not (np.all(np.isfinite(m.A)) and np.all(np.isfinite(m.W)) and np.all(np.isfinite(m.L))):
-                raise ModelError("U-model parameters diverged (non-finite); lower the learning rate")
-            # new regressor: [Y(t); Y(t-1); ...]
-            self.x = np.concatenate([y, self.x[:-self.p]]) if self.ny > 1 else y.copy()
-        # 4: feedforward by Newton-Raphson on F(U) = R (eqs 10-16), warm-started; A0 from the
-        # desired output history (feedforward) or from the measured one (one-step-ahead inverse)
-        x_inv = self.x_ff if self.ff_from_reference else self.x
-        U, ok, it, res = self.inverse.solve(m, x_inv, r, self.u_ff / self.u_scale)
-        if self.ff_from_reference:
-            # desired output for the next sample is r(k): shift it into the desired history
-            self.x_ff = np.concatenate([r, self.x_ff[:-self.p]]) if self.ny > 1 else r.copy()
-        self.u_ff, self.converged, self.nr_iterations, self.nr_residual = U * self.u_scale, ok, it, res
-        self.u = np.clip(self.u_ff + u_fb, self.u_min, self.u_max)
-        self.u_prev = self.u / self.u_scale
-        # the model's prediction of the next output for the input just chosen
-        self.y_next = m.output(self.x, self.u_prev)
-        big = _maxabs(self.y_next.tolist())       # p floats; NaN gives inf
+            self._step_arrays(np.array(r), np.array(y), np.array(u_fb))
+        big = _maxabs(self.y_next)                # p floats; NaN gives inf
         if not big <= self.y_m_max:
             self.model_diverged("y_m", big, "y_m_max", self.y_m_max, "U-model prediction, largest |element|")
         if self.inverse.counts:
@@ -590,3 +603,167 @@ class UModelLFFC(Core):
                     self.warn(f"Newton-Raphson: {k} (first at this sample; totals at the end)")
                 self.counts[k] = n
         return self.u
+
+    def _step_arrays(self, r: np.ndarray, y: np.ndarray, u_fb: np.ndarray) -> None:
+        """One sample in the vectorised form of the equations (any ``p``; the reference of :meth:`_step_floats`)."""
+        m = self.model
+        if not self.started:
+            self.started = True
+            x = np.tile(y, self.ny)               # the plant is taken to rest at the first sample
+            self.x_ff = x.tolist()
+            self.y_m = y.tolist()
+            self.err = [0.0] * self.p
+        else:
+            x, U = np.array(self.x), np.array(self.u_prev)
+            # 1-2: model output for this sample and the mismatch (a priori error)
+            phi = m.rbf.features(x)
+            y_m = m.a0(x, phi) + m.poly(U)
+            err = y - y_m
+            # 3: nLMS update (eqs 7-8) at the rate of eq. (38) or the constant rate
+            psi = m.regressor(x, U, phi)
+            self.mubar, self.mu_bound, self.dy, self.eta = self.rate_for(U, psi)
+            self.loop_gain = abs(1.0 - self.mubar * self.dy)
+            if self.learn:
+                m.update(err, self.mubar * self.eta, x, U, phi)
+            if not (np.all(np.isfinite(m.A)) and np.all(np.isfinite(m.W)) and np.all(np.isfinite(m.L))):
+                raise ModelError("U-model parameters diverged (non-finite); lower the learning rate")
+            self.y_m, self.err = y_m.tolist(), err.tolist()
+            # new regressor: [Y(t); Y(t-1); ...]
+            x = np.concatenate([y, x[:-self.p]]) if self.ny > 1 else y.copy()
+        self.x = x.tolist()
+        # 4: feedforward by Newton-Raphson on F(U) = R (eqs 10-16), warm-started; A0 from the
+        # desired output history (feedforward) or from the measured one (one-step-ahead inverse)
+        x_inv = np.array(self.x_ff) if self.ff_from_reference else x
+        U, ok, it, res = self.inverse.solve(m, x_inv, r, np.array(self.u_ff) / self.u_scale)
+        if self.ff_from_reference:
+            # desired output for the next sample is r(k): shift it into the desired history
+            self.x_ff = (np.concatenate([r, x_inv[:-self.p]]) if self.ny > 1 else r.copy()).tolist()
+        u_ff = U * self.u_scale
+        u = np.clip(u_ff + u_fb, self.u_min, self.u_max)
+        self.u_ff, self.converged, self.nr_iterations, self.nr_residual = u_ff.tolist(), ok, it, res
+        self.u = u.tolist()
+        u_prev = u / self.u_scale
+        self.u_prev = u_prev.tolist()
+        # the model's prediction of the next output for the input just chosen
+        self.y_next = m.output(x, u_prev).tolist()
+
+    def _rbf_args(self, x: list) -> list:
+        """``-|x - c_i|^2 / (2 width^2)`` for each centre; the squares summed as numpy's einsum sums them for
+        up to 6 elements (two interleaved partial sums, even and odd indices, then added)."""
+        k = -self.model.rbf._k
+        out = []
+        for c in self._centres:
+            s0 = s1 = 0.0
+            for i, (ci, xi) in enumerate(zip(c, x)):
+                d = ci - xi
+                if i & 1:
+                    s1 += d * d
+                else:
+                    s0 += d * d
+            out.append(k * (s0 + s1))
+        return out
+
+    def _poly2(self, P: list) -> list:
+        """``sum_j A_j U^j`` for p = 2 from the powers ``P[j] = U^(j+1)``, in einsum's order (each row's
+        two products added, then summed over j)."""
+        o1 = o2 = 0.0
+        for (r1, r2), (q1, q2) in zip(self.model.Al, P):
+            o1 += r1[0] * q1 + r1[1] * q2
+            o2 += r2[0] * q1 + r2[1] * q2
+        return [o1, o2]
+
+    def _step_floats(self, r: list, y: list, u_fb: list) -> None:
+        """:meth:`_step_arrays` for p = 2 on floats: the same operations on the same numbers.
+
+        numpy is kept where its result is not that of plain float arithmetic: ``exp`` and
+        ``U**j`` (SIMD implementations that differ from ``math`` in the last bit), the products
+        ``W Phi``, ``L x`` and ``|Psi|^2`` (BLAS, with fused multiply-adds) and the spectral norm
+        (LAPACK's SVD).  ``Y_m(t)`` is the prediction ``y_next`` of the last sample (the same
+        model at the same ``x`` and ``U(t-1)``), with its ``Phi(x)`` and powers of ``U(t-1)``.
+        """
+        m = self.model
+        p, ny = 2, self.ny
+        if not self.started:
+            self.started = True
+            x = y * ny                            # the plant is taken to rest at the first sample
+            self.x_ff = list(x)
+            self.y_m = list(y)
+            self.err = [0.0, 0.0]
+        else:
+            x, U, phi, P = self.x, self.u_prev, self._phi, self._P
+            # 1-2: model output for this sample (the last prediction) and the a priori error
+            y_m = self.y_next
+            err = [y[0] - y_m[0], y[1] - y_m[1]]
+            # 3: nLMS update (eqs 7-8) at the rate of eq. (38) or the constant rate;
+            # Psi = [Phi; x (a0_linear); U; U^2; ...] (eq. 27), J = sum_j j A_j diag(U^(j-1)) (eq. 37)
+            psi = phi + x + [v for row in P for v in row] if m.a0_linear else phi + [v for row in P for v in row]
+            psi = np.array(psi)
+            d1, d2 = [1.0], [1.0]                 # j U^(j-1), U^0 = 1 and U^1 = U exactly as numpy's pow
+            for j in range(1, m.M):
+                q1, q2 = P[j - 1]
+                d1.append((j + 1.0) * q1)
+                d2.append((j + 1.0) * q2)
+            a = b = c = dd = 0.0
+            for (r1, r2), e1, e2 in zip(m.Al, d1, d2):
+                a += r1[0] * e1
+                b += r1[1] * e2
+                c += r2[0] * e1
+                dd += r2[1] * e2
+            dy = float(_svd_values(np.array([[a, b], [c, dd]]))[0])
+            self.mubar, self.mu_bound, self.dy, self.eta = self._rate(dy, float(psi @ psi))
+            self.loop_gain = abs(1.0 - self.mubar * self.dy)
+            mu_raw = self.mubar * self.eta
+            if self.learn and mu_raw != 0.0:
+                g1, g2 = mu_raw * err[0], mu_raw * err[1]
+                finite = True
+                for rows, v in ((m.Wl, phi), (m.Ll, x)) if m.a0_linear else ((m.Wl, phi),):
+                    w1, w2 = rows
+                    for k, vk in enumerate(v):
+                        w1[k] += g1 * vk
+                        w2[k] += g2 * vk
+                    finite = finite and all(map(math.isfinite, w1 + w2))
+                for (r1, r2), (q1, q2) in zip(m.Al, P):
+                    r1[0] += g1 * q1
+                    r1[1] += g1 * q2
+                    r2[0] += g2 * q1
+                    r2[1] += g2 * q2
+                if not (finite and all(math.isfinite(v) for Aj in m.Al for row in Aj for v in row)):
+                    raise ModelError("U-model parameters diverged (non-finite); lower the learning rate")
+            self.y_m, self.err = list(y_m), err
+            # new regressor: [Y(t); Y(t-1); ...]
+            x = y + x[:-p] if ny > 1 else list(y)
+        self.x = x
+        # 4: feedforward by Newton-Raphson on F(U) = R (eqs 10-16), warm-started; A0 from the
+        # desired output history (feedforward) or from the measured one (one-step-ahead inverse).
+        # Phi of the inverse's history and of the new regressor in one exp.
+        x_inv = self.x_ff if self.ff_from_reference else x
+        n = len(self._centres)
+        if self.ff_from_reference:
+            e = np.exp(self._rbf_args(x_inv) + self._rbf_args(x))
+            phi_inv, phi = e[:n].copy(), e[n:].copy()
+        else:
+            phi_inv = phi = np.exp(self._rbf_args(x))
+        W = np.array(m.Wl)
+        a0_inv, a0 = (W @ phi_inv).tolist(), (W @ phi).tolist()
+        if m.a0_linear:
+            L = np.array(m.Ll)
+            b_inv, b = (L @ np.array(x_inv)).tolist(), (L @ np.array(x)).tolist()
+            a0_inv = [a0_inv[0] + b_inv[0], a0_inv[1] + b_inv[1]]
+            a0 = [a0[0] + b[0], a0[1] + b[1]]
+        s = self.u_scale
+        U, ok, it, res = self.inverse.solve_floats(m.Al, a0_inv, r, [self.u_ff[0] / s, self.u_ff[1] / s])
+        if self.ff_from_reference:
+            # desired output for the next sample is r(k): shift it into the desired history
+            self.x_ff = r + x_inv[:-p] if ny > 1 else list(r)
+        u_ff = [U[0] * s, U[1] * s]
+        lo, hi = self.u_min, self.u_max
+        u = [min(max(u_ff[i] + u_fb[i], float(lo[i])), float(hi[i])) for i in range(p)]   # clip
+        self.u_ff, self.converged, self.nr_iterations, self.nr_residual = u_ff, ok, it, res
+        self.u = u
+        self.u_prev = [u[0] / s, u[1] / s]
+        # the model's prediction of the next output for the input just chosen, with what the next
+        # sample reuses (Phi(x), the powers of U(t-1))
+        self._P = P = (np.array(self.u_prev)[None, :] ** self._jcol).tolist()
+        self._phi = phi.tolist()
+        F = self._poly2(P)
+        self.y_next = [a0[0] + F[0], a0[1] + F[1]]

@@ -149,7 +149,7 @@ def test_one_nlms_step_is_eqs_7_and_8():
     W0, A0 = m.W.copy(), m.A.copy()
     y_first = np.array([0.2, -0.1])
     c.step(np.array([0.3, 0.1]), y_first, np.zeros(2))
-    x, U = c.x.copy(), c.u_prev.copy()
+    x, U = np.array(c.x), np.array(c.u_prev)                             # the state is kept as lists
     W1, A1 = m.W.copy(), m.A.copy()
     assert np.array_equal(W0, W1) and np.array_equal(A0, A1)          # no update at the first sample
     y = np.array([0.25, -0.05])
@@ -162,6 +162,32 @@ def test_one_nlms_step_is_eqs_7_and_8():
     np.testing.assert_allclose(m.W, W1 + mu * np.outer(err, phi), rtol=1e-13)
     for j in range(3):
         np.testing.assert_allclose(m.A[j], A1[j] + mu * np.outer(err, U ** (j + 1)), rtol=1e-13)
+
+
+@pytest.mark.parametrize("kw", [
+    dict(rate=0, mu=0.05, n_rbf=2),
+    dict(rate=1, fraction=0.95, n_rbf=3, M=4, u_scale=2.0),
+    dict(rate=0, ny=2, a0_linear=True, M=4, n_rbf=1, init_scale=0.05),
+    dict(rate=1, ny=3, ff_from_reference=False, n_rbf=4, remedy=2),
+])
+def test_float_sample_is_the_vectorised_sample_bit_for_bit(kw):
+    """UModelLFFC's per-sample work on floats (p = 2) gives the numbers of the vectorised equations
+    (_step_arrays) exactly, learning, Newton-Raphson and diagnostics included."""
+    kw = dict(p=2, seed=4, centre_low=[-1, -1], centre_high=[1, 1], u_min=-3.0, u_max=3.0) | kw
+    fast, ref = UModelLFFC(**kw), UModelLFFC(**kw)
+    ref.fast = False
+    assert fast.fast
+    rng = np.random.default_rng(5)
+    names = ("u", "u_ff", "y_next", "err", "mubar", "mu_bound", "dy", "loop_gain", "eta", "nr_iterations",
+             "nr_residual", "converged", "x", "x_ff")
+    for k in range(150):
+        r, y, fb = rng.uniform(-1, 1, 2), rng.uniform(-1, 1, 2), rng.normal(0, 0.1, 2)
+        fast.step(r, y, fb)
+        ref.step(r, y, fb)
+        for n in names:
+            assert np.array_equal(getattr(fast, n), getattr(ref, n)), (k, n)
+        assert np.array_equal(fast.model.W, ref.model.W) and np.array_equal(fast.model.A, ref.model.A)
+        assert np.array_equal(fast.model.L, ref.model.L)
 
 
 def test_true_umodel_reproduces_the_heat_exchanger_exactly():
