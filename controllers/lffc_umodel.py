@@ -455,18 +455,102 @@ class NewtonRaphsonInverse(Core):
                                               [float(v) for v in U0])
         return np.array(U), ok, total, res
 
+    def _newton2(self, A, a0, R, U, budget):
+        """:meth:`_newton` for p = 2 with the model evaluation, the Jacobian and a regular Newton step
+        written out on floats (the same operations in the same order as ``_poly``, ``_jac``,
+        ``_singular_ratio`` and ``_solve_small``); a singular Jacobian goes to :meth:`direction`."""
+        Af = [(r1[0], r1[1], r2[0], r2[1]) for r1, r2 in A]
+        lo1, lo2 = self.u_min
+        hi1, hi2 = self.u_max
+        c1, c2 = R[0] - a0[0], R[1] - a0[1]           # res = R - a0 - F, evaluated left to right
+        tol, sing_tol, line_search = self.tol, self.sing_tol, self.line_search
+        isfinite, sqrt = math.isfinite, math.sqrt
+
+        def residual(u1, u2):
+            p1, p2 = 1.0, 1.0
+            o1 = o2 = 0.0
+            for a11, a12, a21, a22 in Af:             # sum_j A_j U^j (eq. 4)
+                p1 *= u1
+                p2 *= u2
+                o1 += a11 * p1 + a12 * p2
+                o2 += a21 * p1 + a22 * p2
+            return c1 - o1, c2 - o2
+
+        u1, u2 = U
+        e1, e2 = residual(u1, u2)
+        merit = e1 * e1 + e2 * e2
+        nres = _maxabs((e1, e2))
+        it = 0
+        while nres > tol and it < budget:
+            it += 1
+            # J = sum_j j A_j diag(U^(j-1)) (eq. 13)
+            d1, d2 = 1.0, 1.0
+            a = b = c = d = 0.0
+            j = 0
+            for a11, a12, a21, a22 in Af:
+                j += 1
+                a += j * a11 * d1
+                b += j * a12 * d2
+                c += j * a21 * d1
+                d += j * a22 * d2
+                d1 *= u1
+                d2 *= u2
+            # H = J^-1 (R - F) (eqs 14-16) when J is regular (s_min/s_max > sing_tol, _singular_ratio)
+            fro2 = a * a + b * b + c * c + d * d
+            ratio = math.nan
+            if isfinite(fro2):
+                if fro2 == 0.0:
+                    ratio = 0.0
+                else:
+                    det = abs(a * d - b * c)
+                    disc = sqrt(max(0.0, fro2 * fro2 - 4.0 * det * det))
+                    s1 = sqrt(0.5 * (fro2 + disc))
+                    ratio = det / s1 / s1
+            if ratio > sing_tol:
+                self.J_prev = [[a, b], [c, d]]
+                det = a * d - b * c
+                h1, h2 = (d * e1 - b * e2) / det, (a * e2 - c * e1) / det
+            else:
+                h1, h2 = self.direction([[a, b], [c, d]], [e1, e2])
+            if not (isfinite(h1) and isfinite(h2)):
+                break
+            step = 1.0
+            while True:
+                n1 = u1 + step * h1                    # projected on [lo, hi] (min(max(., lo), hi))
+                n1 = lo1 if n1 < lo1 else (hi1 if n1 > hi1 else n1)
+                n2 = u2 + step * h2
+                n2 = lo2 if n2 < lo2 else (hi2 if n2 > hi2 else n2)
+                p1, p2 = 1.0, 1.0                      # residual(n1, n2), written out
+                o1 = o2 = 0.0
+                for a11, a12, a21, a22 in Af:
+                    p1 *= n1
+                    p2 *= n2
+                    o1 += a11 * p1 + a12 * p2
+                    o2 += a21 * p1 + a22 * p2
+                f1, f2 = c1 - o1, c2 - o2
+                mn = f1 * f1 + f2 * f2
+                if not line_search or mn < merit or step < 1e-4:
+                    break
+                step *= 0.5
+            if line_search and not mn < merit:
+                break                                  # this start has stalled (see _newton)
+            u1, u2, e1, e2, merit = n1, n2, f1, f2, mn
+            nres = _maxabs((e1, e2))
+        return [u1, u2], nres, it
+
     def solve_floats(self, A: list, a0: list, R: list, U0: list):
         """:meth:`solve` for the model given as ``A`` (nested lists ``[j][i][k]``) and ``A0`` (``a0``, floats)
         at the targets ``R`` from ``U0``; ``U`` is returned as a list."""
         best = None
         total = 0
+        newton = self._newton2 if len(U0) == 2 else self._newton
         for n, start in enumerate(self._starts(U0)):
             budget = self.max_iter - total
             if n > 0:
                 if budget <= 0:
                     break
                 self.counts["restarts"] = self.counts.get("restarts", 0) + 1
-            U, nres, it = self._newton(A, a0, R, start, max(budget, 0))
+            U, nres, it = newton(A, a0, R, start, max(budget, 0))
             total += it
             if best is None or nres < best[1]:
                 best = (U, nres)
