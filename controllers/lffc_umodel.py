@@ -799,19 +799,18 @@ class UModelLFFC(Core):
             mu_raw = self.mubar * self.eta
             if self.learn and mu_raw != 0.0:
                 g1, g2 = mu_raw * err[0], mu_raw * err[1]
-                finite = True
+                z = 0.0                           # sum of (v - v) over the new values: 0 iff all are finite
                 for rows, v in ((m.Wl, phi), (m.Ll, x)) if m.a0_linear else ((m.Wl, phi),):
                     w1, w2 = rows
                     for k, vk in enumerate(v):
-                        w1[k] += g1 * vk
-                        w2[k] += g2 * vk
-                    finite = finite and all(map(math.isfinite, w1 + w2))
+                        a, b = w1[k] + g1 * vk, w2[k] + g2 * vk
+                        w1[k], w2[k] = a, b
+                        z += (a - a) + (b - b)
                 for (r1, r2), (q1, q2) in zip(m.Al, P):
-                    r1[0] += g1 * q1
-                    r1[1] += g1 * q2
-                    r2[0] += g2 * q1
-                    r2[1] += g2 * q2
-                if not (finite and all(math.isfinite(v) for Aj in m.Al for row in Aj for v in row)):
+                    a, b, c, d = r1[0] + g1 * q1, r1[1] + g1 * q2, r2[0] + g2 * q1, r2[1] + g2 * q2
+                    r1[0], r1[1], r2[0], r2[1] = a, b, c, d
+                    z += (a - a) + (b - b) + (c - c) + (d - d)
+                if z != 0.0:
                     raise ModelError("U-model parameters diverged (non-finite); lower the learning rate")
             self.y_m, self.err = list(y_m), err
             # new regressor: [Y(t); Y(t-1); ...]
