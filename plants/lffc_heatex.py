@@ -40,6 +40,9 @@ A_COEF = np.array([[0.82, 0.75], [0.61, 0.53]])
 B_COEF = np.array([[0.81, 0.53], [0.62, 0.22]])
 
 
+_A = A_COEF.tolist()
+
+
 def nonlinearity(u, cubic_sign: float = 1.0):
     """Eq. (39), element-wise."""
     u = np.asarray(u, dtype=float)
@@ -48,13 +51,26 @@ def nonlinearity(u, cubic_sign: float = 1.0):
     return u * (c[0] + u * (c[1] + u * (c[2] + u * c[3])))
 
 
+def _nonlinearity2(u, c) -> list:
+    """Eq. (39) for two inputs on floats, with the coefficients ``c`` (cubic sign applied)."""
+    c0, c1, c2, c3 = c
+    return [v * (c0 + v * (c1 + v * (c2 + v * c3))) for v in u]
+
+
 class HeatExchanger(Core):
     """State: the last two outputs.  ``step(u)`` applies ``u`` and returns the next output.
 
     The recursion is the same for both timings; what differs is the time the new output is
     assigned to: ``y(t+1)`` (``delay = 1``, a state output of the FMU) or ``y(t)`` (``delay = 0``,
     a direct-feedthrough output).  The FMU facades make that choice.
+
+    The two channels are computed on floats (the numbers of the vectorised equations: eq. 39
+    element by element, the sum ``B x`` of eqs 40-41 as numpy's product, whose BLAS fuses a
+    multiply-add); ``x`` is the nonlinearity's output for the last input.  The noise is drawn
+    from ``rng`` in blocks of ``NOISE_BLOCK`` pairs (the same numbers as one pair per step).
     """
+
+    NOISE_BLOCK = 256
 
     cubic_sign = Param(1, "1", "sign of the 24.201 u^3 term of eq. 39",
                        choices={1: "+ (as printed in A10)", -1: "- (later literature, unverified)"})
@@ -68,30 +84,44 @@ class HeatExchanger(Core):
     def __init__(self, **values):
         super().__init__(**values)
         self.cubic_sign = float(self.cubic_sign)
-        self.y1 = self.y0.copy()                     # latest output
-        self.y2 = self.y0.copy()                     # the one before
-        self.sigma = self.signal_rms / 10.0 ** (self.snr_db / 20.0)
+        self.y1 = self.y0.tolist()                   # latest output
+        self.y2 = self.y0.tolist()                   # the one before
+        self.sigma = (self.signal_rms / 10.0 ** (self.snr_db / 20.0)).tolist()
         self.rng = np.random.default_rng(self.seed)
-        self.v = np.zeros(2)
-        self.u_last = np.zeros(2)                    # the input of the last step
+        self.v = [0.0, 0.0]
+        self.u_last = [0.0, 0.0]                     # the input of the last step
+        self._c = (float(X_COEF[0]), float(X_COEF[1]), float(X_COEF[2] * self.cubic_sign), float(X_COEF[3]))
+        self.x = _nonlinearity2(self.u_last, self._c)
         self.k = 0                                   # steps taken
+        self._noise = []                             # drawn and not yet used, last pair first
 
-    def _advance(self, u_eff: np.ndarray) -> np.ndarray:
-        x = nonlinearity(u_eff, self.cubic_sign)
-        y = -A_COEF[:, 0] * self.y1 - A_COEF[:, 1] * self.y2 + B_COEF @ x
+    def _advance(self, u_eff: list) -> list:
+        self.x = x = _nonlinearity2(u_eff, self._c)
+        bx = (B_COEF @ np.array(x)).tolist()
+        (a11, a12), (a21, a22) = _A
+        y1, y2 = self.y1, self.y2
+        y = [-a11 * y1[0] - a12 * y2[0] + bx[0], -a21 * y1[1] - a22 * y2[1] + bx[1]]   # eqs 40-41
         self.y2, self.y1 = self.y1, y
-        self.v = self.rng.standard_normal(2) * self.sigma if self.noise else np.zeros(2)
+        if self.noise:
+            if not self._noise:
+                block = (self.rng.standard_normal(2 * self.NOISE_BLOCK)).tolist()
+                self._noise = [block[i:i + 2] for i in range(0, len(block), 2)][::-1]
+            n1, n2 = self._noise.pop()
+            s1, s2 = self.sigma
+            self.v = [n1 * s1, n2 * s2]
+        else:
+            self.v = [0.0, 0.0]
         return y
 
-    def step(self, u) -> np.ndarray:
+    def step(self, u) -> list:
         """Apply ``u`` for one sample; return the new noise-free output."""
-        u = np.asarray(u, dtype=float)
-        self.u_last = u.copy()
+        u = [float(u[0]), float(u[1])]
+        self.u_last = list(u)
         self.k += 1
         return self._advance(u)
 
-    def measured(self) -> np.ndarray:
-        return self.y1 + self.v
+    def measured(self) -> list:
+        return [self.y1[0] + self.v[0], self.y1[1] + self.v[1]]
 
 
 class ReachableSetpoints(Core):
@@ -112,9 +142,13 @@ class ReachableSetpoints(Core):
         super().__init__(**values)
         self.levels = [RandomLevels(low=self.u_low, high=self.u_high, hold=self.hold, seed=self.seed + i,
                                     start_time=self.start_time) for i in (0, 1)]
+        self.G = B_COEF / (1.0 + A_COEF.sum(axis=1))[:, None]
+        self._last = None                            # (u_level, r) of the last pair of levels
 
-    def at(self, t: float) -> tuple[np.ndarray, np.ndarray]:
-        """``(u_level, r)`` at time ``t``."""
-        lv = np.array([self.levels[0].level(t), self.levels[1].level(t)])
-        G = B_COEF / (1.0 + A_COEF.sum(axis=1))[:, None]
-        return lv, G @ nonlinearity(lv, self.cubic_sign)
+    def at(self, t: float) -> tuple[list, list]:
+        """``(u_level, r)`` at time ``t`` (r computed once per pair of levels)."""
+        lv = [self.levels[0].level(t), self.levels[1].level(t)]
+        last = self._last
+        if last is None or last[0] != lv:
+            last = self._last = (lv, (self.G @ nonlinearity(np.array(lv), self.cubic_sign)).tolist())
+        return list(last[0]), list(last[1])

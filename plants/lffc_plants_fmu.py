@@ -23,7 +23,7 @@ from aicosim.core import ModelError
 from aicosim.facade import AicoSlave
 from aicosim.plants.lffc_arm import ArmParameters, forward_kinematics, inverse_kinematics
 from aicosim.plants.lffc_arm import TwoLinkArm as ArmCore
-from aicosim.plants.lffc_heatex import HeatExchanger, ReachableSetpoints, nonlinearity
+from aicosim.plants.lffc_heatex import HeatExchanger, ReachableSetpoints
 
 
 class _HeatExchangerBase(AicoSlave):
@@ -47,9 +47,10 @@ class _HeatExchangerBase(AicoSlave):
         self._publish()
 
     def _publish(self):
-        self.y[:] = self.model.measured()
-        self.y_true[:] = self.model.y1
-        self.x[:] = nonlinearity(self.u if self.feedthrough else self.model.u_last, self.cubic_sign)
+        m = self.model
+        self.y[:] = m.measured()
+        self.y_true[:] = m.y1
+        self.x[:] = m.x                              # eq. 39 of the input the model stepped with last
 
 
 class HeatExchangerHammerstein(_HeatExchangerBase):
@@ -63,7 +64,7 @@ class HeatExchangerHammerstein(_HeatExchangerBase):
     description = ("Heat exchanger, 2x2 Hammerstein (Ali et al. 2010 eqs 39-41, Eskinat et al. 1991): "
                    "x = f(u) eq. 39, y(t) from x(t-1); output noise at a given SNR")
     def step(self, t, h):
-        self.model.step(self.u)
+        self.model.step(self.u.tolist())
         self._publish()
 
 
@@ -84,9 +85,9 @@ class HeatExchangerHammersteinDirect(_HeatExchangerBase):
         if self.model.k == 1:
             # the first step re-evaluates y(t_0) with the input now set (the initial output,
             # the core's first step in setup, used the input of the initialisation)
-            self.model.y1 = np.array(self.y0, dtype=float)
-            self.model.y2 = np.array(self.y0, dtype=float)
-        self.model.step(self.u)
+            self.model.y1 = [float(v) for v in self.y0]
+            self.model.y2 = [float(v) for v in self.y0]
+        self.model.step(self.u.tolist())
         self._publish()
 
 

@@ -239,11 +239,27 @@ def test_heat_exchanger_noise_has_the_requested_snr_and_is_seeded():
     for _ in range(20000):
         a.step([0.5, 0.5])
         b.step([0.5, 0.5])
-        va.append(a.measured() - a.y1)
-        vb.append(b.measured() - b.y1)
+        va.append(np.subtract(a.measured(), a.y1))
+        vb.append(np.subtract(b.measured(), b.y1))
     va = np.array(va)
     assert np.array_equal(va, np.array(vb))
     np.testing.assert_allclose(va.std(axis=0), [1.0, 0.5], rtol=0.02)   # 10 / 10^(20/20)
+
+
+def test_heat_exchanger_noise_drawn_in_blocks_is_one_pair_per_step_and_the_plant_the_vectorised_equations():
+    """The noise block of the float core gives the numbers of one standard_normal(2) per step, and the
+    outputs those of eqs 39-41 in numpy, bit for bit, across several blocks."""
+    plant = HeatExchanger(noise=True, snr_db=20.0, signal_rms=(10.0, 5.0), seed=6)
+    rng = np.random.default_rng(6)
+    sigma = np.array([10.0, 5.0]) / 10.0
+    y1 = y2 = np.zeros(2)
+    u = np.random.default_rng(7).uniform(0.3, 1.0, (2 * HeatExchanger.NOISE_BLOCK + 10, 2))
+    for uk in u:
+        y = -A_COEF[:, 0] * y1 - A_COEF[:, 1] * y2 + B_COEF @ nonlinearity(uk)
+        y2, y1 = y1, y
+        assert plant.step(uk) == y.tolist()
+        assert plant.measured() == (y + rng.standard_normal(2) * sigma).tolist()
+        assert plant.x == nonlinearity(uk).tolist()
 
 
 # ---------------------------------------------------------------------------------- the robot
