@@ -191,8 +191,7 @@ class NonlinearPIDController(AicoSlave):
         self.u[:self.p] = self.model.u
 
     def step(self, t, h):
-        p = self.p
-        self.u[:p] = self.model.step(self.r[:p], self.y[:p], nominal(h))
+        self.u[:self.p] = self.model.step(self.r.tolist(), self.y.tolist(), nominal(h))   # the core reads the first p
 
 
 class AdaptivePDController(AicoSlave):
@@ -227,8 +226,8 @@ class AdaptivePDController(AicoSlave):
     def _publish(self):
         p, m = self.p, self.model
         self.u[:p], self.s[:p] = m.u, m.s
-        self.a_J[:p], self.a_b[:p], self.a_k[:p], self.a_d[:p] = m.a[:, 0], m.a[:, 1], m.a[:, 2], m.a[:, 3]
+        self.a_J[:p], self.a_b[:p], self.a_k[:p], self.a_d[:p] = zip(*m.a)     # per joint [J, b, k, d]
 
     def step(self, t, h):
-        self.model.step(self.r[:self.p], self.y[:self.p], nominal(h))
+        self.model.step(self.r.tolist(), self.y.tolist(), nominal(h))         # the core reads the first p
         self._publish()

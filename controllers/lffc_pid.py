@@ -239,22 +239,43 @@ class NonlinearPID(Core):
         super().__init__(**values)
         p = self.p
         _use_channels(self, "kp", "ki", "kd", "a_p", "a_i", "a_d", "delta", "tf", "u_min", "u_max")
-        self.E = np.zeros(p)
-        self.deriv = _Derivative(p, self.tf)
-        self.e = np.zeros(p)
-        self.u = np.clip(np.zeros(p), self.u_min, self.u_max)
+        # per channel as floats: gains, delta^(1 - a) of fal's linear zone (numpy's pow, as fal has it)
+        self._chan = list(zip(*(v.tolist() for v in (
+            self.kp, self.ki, self.kd, self.a_p, self.a_i, self.a_d, self.delta, self.u_min, self.u_max,
+            np.power(self.delta, 1.0 - self.a_p), np.power(self.delta, 1.0 - self.a_i),
+            np.power(self.delta, 1.0 - self.a_d)))))
+        self.E = [0.0] * p
+        self.deriv = _FloatDerivative(p, self.tf)
+        self.e = [0.0] * p
+        self.u = np.clip(np.zeros(p), self.u_min, self.u_max).tolist()
 
-    def step(self, r, y, h: float) -> np.ndarray:
-        r, y = _finite(r, y, "the nonlinear PID")
-        e = r - y
+    def step(self, r, y, h: float) -> list:
+        """``u = kp fal(e) + ki fal(E) + kd fal(e')`` per channel, on floats with the numbers of :func:`fal`:
+        ``x / delta^(1 - a)`` inside the linear zone, ``sign(x) |x|^a`` outside, the powers from one
+        numpy call (its pow is not ``math.pow`` in the last bit)."""
+        r, y = _finite_floats(r, y, self.p, "the nonlinear PID")
+        e = [ri - yi for ri, yi in zip(r, y)]
         de = self.deriv.step(e, h)
-        v = (self.kp * fal(e, self.a_p, self.delta) + self.ki * fal(self.E, self.a_i, self.delta)
-             + self.kd * fal(de, self.a_d, self.delta))
-        u = np.clip(v, self.u_min, self.u_max)
-        pushing = ((v > self.u_max) & (e > 0)) | ((v < self.u_min) & (e < 0))
-        self.E = np.where(pushing, self.E, self.E + h * e)
-        self.e, self.u = e, u
-        return u
+        chans = self._chan
+        args = []                                   # (value, its fal exponent, delta, delta^(1-a))
+        for (kp, ki, kd, ap, ai, ad, d, lo, hi, lp, li, ld), ei, Ei, di in zip(chans, e, self.E, de):
+            args += [(ei, ap, d, lp), (Ei, ai, d, li), (di, ad, d, ld)]
+        outside = [i for i, (x, a, d, _) in enumerate(args) if abs(x) > d]
+        f = [x / lin for x, _, _, lin in args]
+        if outside:
+            pw = np.power([abs(args[i][0]) for i in outside], [args[i][1] for i in outside]).tolist()
+            for i, v in zip(outside, pw):
+                f[i] = v if args[i][0] > 0 else -v  # |x|^a sign(x)
+        E_new, us = [], []
+        for c, (kp, ki, kd, ap, ai, ad, d, lo, hi, lp, li, ld) in enumerate(chans):
+            ei, Ei = e[c], self.E[c]
+            v = kp * f[3 * c] + ki * f[3 * c + 1] + kd * f[3 * c + 2]
+            u = hi if v > hi else (lo if v < lo else v)            # clip(v, u_min, u_max)
+            pushing = (v > hi and ei > 0) or (v < lo and ei < 0)
+            E_new.append(Ei if pushing else Ei + h * ei)
+            us.append(u)
+        self.E, self.e, self.u = E_new, e, us
+        return us
 
 
 class AdaptivePD(Core):
@@ -282,23 +303,37 @@ class AdaptivePD(Core):
         p = self.p
         _use_channels(self, "kD", "lam", "gamma_J", "gamma_b", "gamma_k", "gamma_d", "tf", "u_min", "u_max")
         self.gamma = np.stack([self.gamma_J, self.gamma_b, self.gamma_k, self.gamma_d], axis=1)
-        self.a = np.zeros((p, self.N_REG)) if a0 is None else np.array(a0, float).reshape(p, self.N_REG)
-        self.deriv = _Derivative(p, self.tf)
-        self.s = np.zeros(p)
-        self.e = np.zeros(p)
-        self.u = np.clip(np.zeros(p), self.u_min, self.u_max)
+        a = np.zeros((p, self.N_REG)) if a0 is None else np.array(a0, float).reshape(p, self.N_REG)
+        self.a = a.tolist()                 # estimates per joint [J, b, k, d], lists of floats
+        self._chan = list(zip(self.lam.tolist(), self.kD.tolist(), self.u_min.tolist(), self.u_max.tolist(),
+                              self.gamma.tolist()))
+        self.deriv = _FloatDerivative(p, self.tf)
+        self.s = [0.0] * p
+        self.e = [0.0] * p
+        self.u = np.clip(np.zeros(p), self.u_min, self.u_max).tolist()
 
-    def step(self, r, y, h: float) -> np.ndarray:
-        r, y = _finite(r, y, "the adaptive PD")
-        qd = self.deriv.step(y, h)
-        qt = y - r
-        s = qd + self.lam * qt
-        Y = np.stack([-self.lam * qd, -self.lam * qt, y, np.ones(self.p)], axis=1)   # (p, 4)
-        v = np.einsum("ij,ij->i", Y, self.a) - self.kD * s
-        u = np.clip(v, self.u_min, self.u_max)
-        free = (u == v)[:, None]
-        self.a = np.where(free, self.a - h * self.gamma * Y * s[:, None], self.a)
-        if not np.all(np.isfinite(self.a)):
+    def step(self, r, y, h: float) -> list:
+        """The law of the module docstring per joint on floats, with the numbers of its vectorised form
+        (``Y a^`` summed as numpy's einsum sums four products: even and odd terms apart, then added)."""
+        r, y = _finite_floats(r, y, self.p, "the adaptive PD")
+        qd_all = self.deriv.step(y, h)
+        a_new, ss, us, es = [], [], [], []
+        z = 0.0                                  # sum of (v - v) over the new estimates: 0 iff all finite
+        for (lam, kD, lo, hi, gam), ri, yi, qd, ai in zip(self._chan, r, y, qd_all, self.a):
+            qt = yi - ri
+            s = qd + lam * qt
+            Y = (-lam * qd, -lam * qt, yi, 1.0)              # [q_r'', q_r', q, 1]
+            v = (Y[0] * ai[0] + Y[2] * ai[2]) + (Y[1] * ai[1] + Y[3] * ai[3]) - kD * s
+            u = hi if v > hi else (lo if v < lo else v)      # clip(v, u_min, u_max)
+            if u == v:                                       # adaptation stops while saturated
+                ai = [ak - h * gk * Yk * s for ak, gk, Yk in zip(ai, gam, Y)]
+                for ak in ai:
+                    z += ak - ak
+            a_new.append(ai)
+            ss.append(s)
+            us.append(u)
+            es.append(ri - yi)
+        if z != 0.0:
             raise ModelError("adaptive PD estimates became non-finite; lower gamma")
-        self.s, self.e, self.u = s, r - y, u
-        return u
+        self.a, self.s, self.e, self.u = a_new, ss, es, us
+        return us

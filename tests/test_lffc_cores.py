@@ -401,3 +401,62 @@ def test_pid_uses_the_first_p_channels_and_its_bias_shifts_the_law_not_the_limit
     assert list(u) == [1.0, -1.0]                                               # the limits hold with the bias
     with pytest.raises(ValueError, match="PID kp: 3 values for 4 channels"):
         PID(p=4, kp=(1.0, 2.0, 3.0))
+
+
+def _vectorised_feedback(kind, c, r, y, h, st):
+    """One sample of the PID, nonlinear PID or adaptive PD in numpy (the vectorised equations of
+    aicosim.controllers.lffc_pid); ``st`` holds its state."""
+    if "prev" not in st:
+        st.update(prev=(y if kind == "apd" else None), d=np.zeros(c.p), I=np.zeros(c.p), a=np.zeros((c.p, 4)))
+    tf = np.array(c.deriv.tf)
+
+    def deriv(v):
+        if st["prev"] is None:
+            st["prev"] = v
+        st["d"] = (tf * st["d"] + (v - st["prev"])) / (tf + h)
+        st["prev"] = v
+        return st["d"]
+
+    if kind == "pid":
+        e = c.G @ (r - y)
+        v = c.kp * e + st["I"] + c.kd * deriv(e)
+        u = np.clip(v, c.lo, c.hi)
+        if c.mode == "back":
+            st["I"] = st["I"] + c.ki * h * e + (h / c.tt) * (u - v)
+        else:
+            pushing = ((v > c.hi) & (e * c.ki > 0)) | ((v < c.lo) & (e * c.ki < 0))
+            st["I"] = np.where(pushing, st["I"], st["I"] + c.ki * h * e)
+        return c.u0 + u
+    if kind == "npid":
+        e = r - y
+        v = (c.kp * fal(e, c.a_p, c.delta) + c.ki * fal(st["I"], c.a_i, c.delta)
+             + c.kd * fal(deriv(e), c.a_d, c.delta))
+        u = np.clip(v, c.u_min, c.u_max)
+        pushing = ((v > c.u_max) & (e > 0)) | ((v < c.u_min) & (e < 0))
+        st["I"] = np.where(pushing, st["I"], st["I"] + h * e)
+        return u
+    qd = deriv(y)
+    qt = y - r
+    s = qd + c.lam * qt
+    Y = np.stack([-c.lam * qd, -c.lam * qt, y, np.ones(c.p)], axis=1)
+    v = np.einsum("ij,ij->i", Y, st["a"]) - c.kD * s
+    u = np.clip(v, c.u_min, c.u_max)
+    st["a"] = np.where((u == v)[:, None], st["a"] - h * c.gamma * Y * s[:, None], st["a"])
+    return u
+
+
+@pytest.mark.parametrize("kind, core", [
+    ("pid", lambda: PID(p=2, kp=[2.0, 0.5], ki=[4.0, 9.0], kd=[0.1, 0.02], u_min=-1.0, u_max=1.0, anti_windup=2,
+                         G=[0.3, -0.7, 1.1, 0.4])),
+    ("pid", lambda: PID(p=3, kp=1.5, ki=6.0, kd=0.05, u_min=-1.0, u_max=1.0, anti_windup=1)),
+    ("npid", lambda: NonlinearPID(p=2, kp=[3.0, 2.0], ki=[1.0, 2.0], kd=[0.2, 0.1], delta=[0.05, 0.1],
+                                  u_min=-2.0, u_max=2.0)),
+    ("apd", lambda: AdaptivePD(p=2, kD=[1.0, 2.0], lam=[8.0, 12.0], gamma_J=0.01, gamma_b=0.2, gamma_k=0.5,
+                               gamma_d=1.0, u_min=-3.0, u_max=3.0)),
+])
+def test_float_feedback_laws_are_their_vectorised_equations_bit_for_bit(kind, core):
+    c, st, h = core(), {}, 0.01
+    rng = np.random.default_rng(11)
+    for _ in range(400):
+        r, y = rng.uniform(-1, 1, c.p), rng.uniform(-1, 1, c.p)
+        assert c.step(r, y, h) == _vectorised_feedback(kind, c, r, y, h, st).tolist()
