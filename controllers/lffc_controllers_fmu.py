@@ -84,10 +84,13 @@ class UModelLFFC(AicoSlave):
         self.output_vector("y_m", P_MAX, "1", "U-model prediction of the next output, F(u)", depends=deps_all)
         self.output_vector("err", P_MAX, "1", "a-priori model error Err(t) = Y(t) - Y_m(t)", depends=deps_ry)
         self.output("mu_t", "1", "normalised learning rate mu(t) in use", depends=())
-        self.output("mu_bound", "1", "eq. 38 bound 2/|y'| on the normalised rate", depends=())
-        self.output("dy", "1", "|y'(tau)| of eq. 37 (spectral norm of the U-model Jacobian)", depends=())
-        self.output("loop_gain", "1", "|1 - mu |y'||: loop gain of Fig. 3 (its maximum is (N), eq. 35)",
-                    depends=())
+        # |y'| and what follows from it: formed when read (with the constant rate an SVD that nothing else needs)
+        self.output("mu_bound", "1", "eq. 38 bound 2/|y'| on the normalised rate (evaluated when read)", depends=(),
+                    compute=lambda: min(self.model.mu_bound, 1e300))
+        self.output("dy", "1", "|y'(tau)| of eq. 37 (spectral norm of the U-model Jacobian; evaluated when read)",
+                    depends=(), compute=lambda: self.model.dy)
+        self.output("loop_gain", "1", "|1 - mu |y'||: loop gain of Fig. 3 (its maximum is (N), eq. 35; evaluated "
+                    "when read)", depends=(), compute=lambda: self.model.loop_gain)
         self.output("eta", "1", "eta(t) = 1/(eps + |Psi|^2), eq. 27", depends=())
         self.output("nr_iterations", "1", "Newton-Raphson iterations this sample", depends=deps_ry)
         self.output("nr_residual", "1", "max|R - F(U_ff)| after Newton-Raphson", depends=deps_ry)
@@ -107,8 +110,7 @@ class UModelLFFC(AicoSlave):
         self.u[:p], self.u_ff[:p] = m.u, m.u_ff
         self.y_m[:p] = m.y_next
         self.err[:p] = m.err
-        self.mu_t, self.mu_bound, self.dy = m.mubar, min(m.mu_bound, 1e300), m.dy
-        self.loop_gain, self.eta = m.loop_gain, m.eta
+        self.mu_t, self.eta = m.mubar, m.eta
         self.nr_iterations, self.nr_residual = float(m.nr_iterations), m.nr_residual
         self.nr_converged = 1.0 if m.converged else 0.0
         self.singular_count = float(m.inverse.singular_events)

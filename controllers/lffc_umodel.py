@@ -644,13 +644,39 @@ class UModelLFFC(Core):
         self.y_next = [0.0] * p
         self.err = [0.0] * p
         self.mubar = 0.0
-        self.mu_bound = math.inf
-        self.dy = 0.0                      # |y'(tau)|, eq. (37)
-        self.loop_gain = 0.0               # |1 - mubar |y'||, eq. (35)
+        self._dy = 0.0                     # |y'(tau)|, eq. (37); None: to be formed from _J when read
+        self._J = None                     # the Jacobian of eq. (37) at U(t-1), (a, b, c, d) row-major
+        self._rated = False                # a learning sample has been made (loop_gain defined)
         self.eta = 0.0
         self.nr_iterations = 0
         self.nr_residual = 0.0
         self.converged = True
+
+    # |y'| and what follows from it.  With the constant rate they are diagnostics only, and the spectral
+    # norm (an SVD, the costliest piece of a sample after Newton-Raphson) is taken only when one of them is
+    # read (an importer that records them reads them every sample, and gets the same numbers).
+    @property
+    def dy(self) -> float:
+        """``|y'(tau)|`` of eq. (37) at ``U(t-1)``: the spectral norm of the U-model Jacobian (p > 1)."""
+        if self._dy is None:
+            a, b, c, d = self._J
+            self._dy = float(_svd_values(np.array([[a, b], [c, d]]))[0])
+        return self._dy
+
+    @dy.setter
+    def dy(self, value: float) -> None:
+        self._dy = value
+
+    @property
+    def mu_bound(self) -> float:
+        """The eq. (38) bound ``2/|y'|`` on the normalised rate (inf for ``y' = 0``)."""
+        dy = self.dy
+        return 2.0 / dy if dy > 0.0 else math.inf
+
+    @property
+    def loop_gain(self) -> float:
+        """``|1 - mubar |y'||``, the loop gain of [A10] Fig. 3 (0 before the first learning sample)."""
+        return abs(1.0 - self.mubar * self.dy) if self._rated else 0.0
 
     def rate_for(self, U: np.ndarray, psi: np.ndarray) -> tuple[float, float, float, float]:
         """(mubar, bound 2/|y'|, |y'|, eta) for the regressor ``psi`` at input ``U`` (eqs 27, 37, 38)."""
@@ -705,8 +731,8 @@ class UModelLFFC(Core):
             err = y - y_m
             # 3: nLMS update (eqs 7-8) at the rate of eq. (38) or the constant rate
             psi = m.regressor(x, U, phi)
-            self.mubar, self.mu_bound, self.dy, self.eta = self.rate_for(U, psi)
-            self.loop_gain = abs(1.0 - self.mubar * self.dy)
+            self.mubar, _, self.dy, self.eta = self.rate_for(U, psi)
+            self._rated = True
             if self.learn:
                 m.update(err, self.mubar * self.eta, x, U, phi)
             if not (np.all(np.isfinite(m.A)) and np.all(np.isfinite(m.W)) and np.all(np.isfinite(m.L))):
@@ -793,9 +819,14 @@ class UModelLFFC(Core):
                 b += r1[1] * e2
                 c += r2[0] * e1
                 dd += r2[1] * e2
-            dy = float(_svd_values(np.array([[a, b], [c, dd]]))[0])
-            self.mubar, self.mu_bound, self.dy, self.eta = self._rate(dy, float(psi @ psi))
-            self.loop_gain = abs(1.0 - self.mubar * self.dy)
+            if self.rate == 0:                    # |y'| only for the diagnostics: formed when read
+                self._J, self._dy = (a, b, c, dd), None
+                self.mubar = self.mu
+                self.eta = 1.0 / (self.eps + float(psi @ psi))
+            else:
+                dy = float(_svd_values(np.array([[a, b], [c, dd]]))[0])
+                self.mubar, _, self.dy, self.eta = self._rate(dy, float(psi @ psi))
+            self._rated = True
             mu_raw = self.mubar * self.eta
             if self.learn and mu_raw != 0.0:
                 g1, g2 = mu_raw * err[0], mu_raw * err[1]
