@@ -63,7 +63,8 @@ class UModelLFFC(AicoSlave):
     output, ``F(u)`` with the updated model, so that it lines up with the plant output recorded
     in the same row), ``err`` (a-priori model error of this sample), ``mu_t`` (normalised learning
     rate in use), ``mu_bound`` (``2/|y'|``, eq. 38 in normalised form), ``dy`` (``|y'(tau)|``,
-    eq. 37), ``loop_gain`` (``|1 - mu |y'||``, whose maximum over a run is (N) of eq. 35), ``eta``
+    eq. 37), ``loop_gain`` (``|1 - mu |y'||``, whose maximum over a run is (N) of eq. 35; these three
+    are evaluated when read, for the sample just made), ``eta``
     (eq. 27), ``nr_iterations``, ``nr_residual``, ``nr_converged``, ``singular_count``.
     """
 

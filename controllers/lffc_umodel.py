@@ -42,7 +42,14 @@ whole regressor.  ``mubar`` is the normalised rate reported as "the learning rat
   for ``y' -> 0``, where eq. (38) allows any rate; it is not in the paper.
 
 The quantity ``Delta(t) = |1 - mubar(t) |y'(tau)||`` (the loop gain of [A10] Fig. 3, whose
-maximum over the run is (N) of eq. 35) is reported every sample.
+maximum over the run is (N) of eq. 35) is reported every sample.  ``|y'|`` (an SVD for ``p > 1``),
+the bound ``2/|y'|`` and ``Delta`` are evaluated when read: with the constant rate they are
+diagnostics only (the Jacobian of the sample is kept, so the value read is that sample's).
+
+Cost: for ``p = 2`` (every loop) :class:`UModelLFFC` computes a sample on Python floats with the
+operations and summation order of the vectorised equations (:meth:`UModelLFFC._step_arrays`,
+which stays as the reference and serves other ``p``), numpy kept where its numbers are not those
+of float arithmetic; Newton-Raphson for ``p = 2`` is written out likewise.
 
 Control ([A10] eqs 9-16, Fig. 2)
 --------------------------------
