@@ -87,11 +87,11 @@ class UModelLFFC(AicoSlave):
         self.output("mu_t", "1", "normalised learning rate mu(t) in use", depends=())
         # |y'| and what follows from it: formed when read (with the constant rate an SVD that nothing else needs)
         self.output("mu_bound", "1", "eq. 38 bound 2/|y'| on the normalised rate (evaluated when read)", depends=(),
-                    compute=lambda: min(self.model.mu_bound, 1e300))
+                    compute=lambda: min(self._diagnostic("mu_bound"), 1e300))
         self.output("dy", "1", "|y'(tau)| of eq. 37 (spectral norm of the U-model Jacobian; evaluated when read)",
-                    depends=(), compute=lambda: self.model.dy)
+                    depends=(), compute=lambda: self._diagnostic("dy"))
         self.output("loop_gain", "1", "|1 - mu |y'||: loop gain of Fig. 3 (its maximum is (N), eq. 35; evaluated "
-                    "when read)", depends=(), compute=lambda: self.model.loop_gain)
+                    "when read)", depends=(), compute=lambda: self._diagnostic("loop_gain"))
         self.output("eta", "1", "eta(t) = 1/(eps + |Psi|^2), eq. 27", depends=())
         self.output("nr_iterations", "1", "Newton-Raphson iterations this sample", depends=deps_ry)
         self.output("nr_residual", "1", "max|R - F(U_ff)| after Newton-Raphson", depends=deps_ry)
@@ -105,6 +105,10 @@ class UModelLFFC(AicoSlave):
         except ValueError as e:
             problems.append(f"invalid parameter {e}")
         return problems
+
+    def _diagnostic(self, name: str) -> float:
+        """The core's diagnostic ``name`` (0, the start value, before a core exists: invalid parameters)."""
+        return 0.0 if self.model is None else getattr(self.model, name)
 
     def _publish(self):
         m, p = self.model, self.p
