@@ -184,6 +184,7 @@ def test_float_sample_is_the_vectorised_sample_bit_for_bit(kw):
         r, y, fb = rng.uniform(-1, 1, 2), rng.uniform(-1, 1, 2), rng.normal(0, 0.1, 2)
         fast.step(r, y, fb)
         ref.step(r, y, fb)
+        assert (fast._dy is None) == (kw["rate"] == 0 and k > 0)      # constant rate: |y'| formed when read
         for n in names:
             assert np.array_equal(getattr(fast, n), getattr(ref, n)), (k, n)
         assert np.array_equal(fast.model.W, ref.model.W) and np.array_equal(fast.model.A, ref.model.A)
