@@ -166,9 +166,10 @@ class PIDController(AicoSlave):
         self.e[:p] = self.model.e
 
     def step(self, t, h):
-        p, m = self.p, self.model
-        self.u[:p] = m.step(self.r.tolist(), self.y.tolist(), nominal(h))     # the core reads the first p
-        self.e[:p] = m.e
+        m, u, e = self.model, self.u, self.e
+        us = m.step(self.r.tolist(), self.y.tolist(), nominal(h))             # the core reads the first p
+        for i, ei in enumerate(m.e):           # element by element: cheaper than a slice from a list
+            u[i], e[i] = us[i], ei
 
 
 class NonlinearPIDController(AicoSlave):
