@@ -63,7 +63,8 @@ class UModelLFFC(AicoSlave):
     output, ``F(u)`` with the updated model, so that it lines up with the plant output recorded
     in the same row), ``err`` (a-priori model error of this sample), ``mu_t`` (normalised learning
     rate in use), ``mu_bound`` (``2/|y'|``, eq. 38 in normalised form), ``dy`` (``|y'(tau)|``,
-    eq. 37), ``loop_gain`` (``|1 - mu |y'||``, whose maximum over a run is (N) of eq. 35), ``eta``
+    eq. 37), ``loop_gain`` (``|1 - mu |y'||``, whose maximum over a run is (N) of eq. 35; these three
+    are evaluated when read, for the sample just made), ``eta``
     (eq. 27), ``nr_iterations``, ``nr_residual``, ``nr_converged``, ``singular_count``.
     """
 
@@ -84,10 +85,13 @@ class UModelLFFC(AicoSlave):
         self.output_vector("y_m", P_MAX, "1", "U-model prediction of the next output, F(u)", depends=deps_all)
         self.output_vector("err", P_MAX, "1", "a-priori model error Err(t) = Y(t) - Y_m(t)", depends=deps_ry)
         self.output("mu_t", "1", "normalised learning rate mu(t) in use", depends=())
-        self.output("mu_bound", "1", "eq. 38 bound 2/|y'| on the normalised rate", depends=())
-        self.output("dy", "1", "|y'(tau)| of eq. 37 (spectral norm of the U-model Jacobian)", depends=())
-        self.output("loop_gain", "1", "|1 - mu |y'||: loop gain of Fig. 3 (its maximum is (N), eq. 35)",
-                    depends=())
+        # |y'| and what follows from it: formed when read (with the constant rate an SVD that nothing else needs)
+        self.output("mu_bound", "1", "eq. 38 bound 2/|y'| on the normalised rate (evaluated when read)", depends=(),
+                    compute=lambda: min(self._diagnostic("mu_bound"), 1e300))
+        self.output("dy", "1", "|y'(tau)| of eq. 37 (spectral norm of the U-model Jacobian; evaluated when read)",
+                    depends=(), compute=lambda: self._diagnostic("dy"))
+        self.output("loop_gain", "1", "|1 - mu |y'||: loop gain of Fig. 3 (its maximum is (N), eq. 35; evaluated "
+                    "when read)", depends=(), compute=lambda: self._diagnostic("loop_gain"))
         self.output("eta", "1", "eta(t) = 1/(eps + |Psi|^2), eq. 27", depends=())
         self.output("nr_iterations", "1", "Newton-Raphson iterations this sample", depends=deps_ry)
         self.output("nr_residual", "1", "max|R - F(U_ff)| after Newton-Raphson", depends=deps_ry)
@@ -102,13 +106,16 @@ class UModelLFFC(AicoSlave):
             problems.append(f"invalid parameter {e}")
         return problems
 
+    def _diagnostic(self, name: str) -> float:
+        """The core's diagnostic ``name`` (0, the start value, before a core exists: invalid parameters)."""
+        return 0.0 if self.model is None else getattr(self.model, name)
+
     def _publish(self):
         m, p = self.model, self.p
         self.u[:p], self.u_ff[:p] = m.u, m.u_ff
         self.y_m[:p] = m.y_next
         self.err[:p] = m.err
-        self.mu_t, self.mu_bound, self.dy = m.mubar, min(m.mu_bound, 1e300), m.dy
-        self.loop_gain, self.eta = m.loop_gain, m.eta
+        self.mu_t, self.eta = m.mubar, m.eta
         self.nr_iterations, self.nr_residual = float(m.nr_iterations), m.nr_residual
         self.nr_converged = 1.0 if m.converged else 0.0
         self.singular_count = float(m.inverse.singular_events)
@@ -118,8 +125,7 @@ class UModelLFFC(AicoSlave):
         self._publish()
 
     def step(self, t, h):
-        p = self.p
-        self.model.step(self.r[:p], self.y[:p], self.u_fb[:p])
+        self.model.step(self.r.tolist(), self.y.tolist(), self.u_fb.tolist())     # the core reads the first p
         self._publish()
 
 
@@ -160,9 +166,10 @@ class PIDController(AicoSlave):
         self.e[:p] = self.model.e
 
     def step(self, t, h):
-        p = self.p
-        self.u[:p] = self.model.step(self.r[:p], self.y[:p], nominal(h))
-        self.e[:p] = self.model.e
+        m, u, e = self.model, self.u, self.e
+        us = m.step(self.r.tolist(), self.y.tolist(), nominal(h))             # the core reads the first p
+        for i, ei in enumerate(m.e):           # element by element: cheaper than a slice from a list
+            u[i], e[i] = us[i], ei
 
 
 class NonlinearPIDController(AicoSlave):
@@ -192,8 +199,7 @@ class NonlinearPIDController(AicoSlave):
         self.u[:self.p] = self.model.u
 
     def step(self, t, h):
-        p = self.p
-        self.u[:p] = self.model.step(self.r[:p], self.y[:p], nominal(h))
+        self.u[:self.p] = self.model.step(self.r.tolist(), self.y.tolist(), nominal(h))   # the core reads the first p
 
 
 class AdaptivePDController(AicoSlave):
@@ -228,8 +234,8 @@ class AdaptivePDController(AicoSlave):
     def _publish(self):
         p, m = self.p, self.model
         self.u[:p], self.s[:p] = m.u, m.s
-        self.a_J[:p], self.a_b[:p], self.a_k[:p], self.a_d[:p] = m.a[:, 0], m.a[:, 1], m.a[:, 2], m.a[:, 3]
+        self.a_J[:p], self.a_b[:p], self.a_k[:p], self.a_d[:p] = zip(*m.a)     # per joint [J, b, k, d]
 
     def step(self, t, h):
-        self.model.step(self.r[:self.p], self.y[:self.p], nominal(h))
+        self.model.step(self.r.tolist(), self.y.tolist(), nominal(h))         # the core reads the first p
         self._publish()

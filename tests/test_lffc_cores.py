@@ -149,7 +149,7 @@ def test_one_nlms_step_is_eqs_7_and_8():
     W0, A0 = m.W.copy(), m.A.copy()
     y_first = np.array([0.2, -0.1])
     c.step(np.array([0.3, 0.1]), y_first, np.zeros(2))
-    x, U = c.x.copy(), c.u_prev.copy()
+    x, U = np.array(c.x), np.array(c.u_prev)                             # the state is kept as lists
     W1, A1 = m.W.copy(), m.A.copy()
     assert np.array_equal(W0, W1) and np.array_equal(A0, A1)          # no update at the first sample
     y = np.array([0.25, -0.05])
@@ -162,6 +162,33 @@ def test_one_nlms_step_is_eqs_7_and_8():
     np.testing.assert_allclose(m.W, W1 + mu * np.outer(err, phi), rtol=1e-13)
     for j in range(3):
         np.testing.assert_allclose(m.A[j], A1[j] + mu * np.outer(err, U ** (j + 1)), rtol=1e-13)
+
+
+@pytest.mark.parametrize("kw", [
+    dict(rate=0, mu=0.05, n_rbf=2),
+    dict(rate=1, fraction=0.95, n_rbf=3, M=4, u_scale=2.0),
+    dict(rate=0, ny=2, a0_linear=True, M=4, n_rbf=1, init_scale=0.05),
+    dict(rate=1, ny=3, ff_from_reference=False, n_rbf=4, remedy=2),
+])
+def test_float_sample_is_the_vectorised_sample_bit_for_bit(kw):
+    """UModelLFFC's per-sample work on floats (p = 2) gives the numbers of the vectorised equations
+    (_step_arrays) exactly, learning, Newton-Raphson and diagnostics included."""
+    kw = dict(p=2, seed=4, centre_low=[-1, -1], centre_high=[1, 1], u_min=-3.0, u_max=3.0) | kw
+    fast, ref = UModelLFFC(**kw), UModelLFFC(**kw)
+    ref.fast = False
+    assert fast.fast
+    rng = np.random.default_rng(5)
+    names = ("u", "u_ff", "y_next", "err", "mubar", "mu_bound", "dy", "loop_gain", "eta", "nr_iterations",
+             "nr_residual", "converged", "x", "x_ff")
+    for k in range(150):
+        r, y, fb = rng.uniform(-1, 1, 2), rng.uniform(-1, 1, 2), rng.normal(0, 0.1, 2)
+        fast.step(r, y, fb)
+        ref.step(r, y, fb)
+        assert (fast._dy is None) == (kw["rate"] == 0 and k > 0)      # constant rate: |y'| formed when read
+        for n in names:
+            assert np.array_equal(getattr(fast, n), getattr(ref, n)), (k, n)
+        assert np.array_equal(fast.model.W, ref.model.W) and np.array_equal(fast.model.A, ref.model.A)
+        assert np.array_equal(fast.model.L, ref.model.L)
 
 
 def test_true_umodel_reproduces_the_heat_exchanger_exactly():
@@ -213,11 +240,27 @@ def test_heat_exchanger_noise_has_the_requested_snr_and_is_seeded():
     for _ in range(20000):
         a.step([0.5, 0.5])
         b.step([0.5, 0.5])
-        va.append(a.measured() - a.y1)
-        vb.append(b.measured() - b.y1)
+        va.append(np.subtract(a.measured(), a.y1))
+        vb.append(np.subtract(b.measured(), b.y1))
     va = np.array(va)
     assert np.array_equal(va, np.array(vb))
     np.testing.assert_allclose(va.std(axis=0), [1.0, 0.5], rtol=0.02)   # 10 / 10^(20/20)
+
+
+def test_heat_exchanger_noise_drawn_in_blocks_is_one_pair_per_step_and_the_plant_the_vectorised_equations():
+    """The noise block of the float core gives the numbers of one standard_normal(2) per step, and the
+    outputs those of eqs 39-41 in numpy, bit for bit, across several blocks."""
+    plant = HeatExchanger(noise=True, snr_db=20.0, signal_rms=(10.0, 5.0), seed=6)
+    rng = np.random.default_rng(6)
+    sigma = np.array([10.0, 5.0]) / 10.0
+    y1 = y2 = np.zeros(2)
+    u = np.random.default_rng(7).uniform(0.3, 1.0, (2 * HeatExchanger.NOISE_BLOCK + 10, 2))
+    for uk in u:
+        y = -A_COEF[:, 0] * y1 - A_COEF[:, 1] * y2 + B_COEF @ nonlinearity(uk)
+        y2, y1 = y1, y
+        assert plant.step(uk) == y.tolist()
+        assert plant.measured() == (y + rng.standard_normal(2) * sigma).tolist()
+        assert plant.x == nonlinearity(uk).tolist()
 
 
 # ---------------------------------------------------------------------------------- the robot
@@ -375,10 +418,69 @@ def test_adaptive_pd_without_adaptation_is_the_pd_law():
 def test_pid_uses_the_first_p_channels_and_its_bias_shifts_the_law_not_the_limits():
     """Per-channel parameters are P_MAX-vectors of which the first p count; u = u0 + clip(v, u_min - u0, u_max - u0)."""
     pid = PID(p=2, kp=(2.0, 3.0, 99.0, 99.0), u0=(0.5, -0.5, 7.0, 7.0), u_min=-1.0, u_max=1.0, anti_windup=0)
-    assert pid.kp.tolist() == [2.0, 3.0] and pid.u.tolist() == [0.5, -0.5]       # the bias before any sample
+    assert pid.kp.tolist() == [2.0, 3.0] and list(pid.u) == [0.5, -0.5]           # the bias before any sample
     u = pid.step([0.1, 0.1], [0.0, 0.0], 0.01)
-    assert u.tolist() == [0.5 + 2.0 * 0.1, -0.5 + 3.0 * 0.1]
+    assert list(u) == [0.5 + 2.0 * 0.1, -0.5 + 3.0 * 0.1]
     u = pid.step([5.0, -5.0], [0.0, 0.0], 0.01)
-    assert u.tolist() == [1.0, -1.0]                                               # the limits hold with the bias
+    assert list(u) == [1.0, -1.0]                                               # the limits hold with the bias
     with pytest.raises(ValueError, match="PID kp: 3 values for 4 channels"):
         PID(p=4, kp=(1.0, 2.0, 3.0))
+
+
+def _vectorised_feedback(kind, c, r, y, h, st):
+    """One sample of the PID, nonlinear PID or adaptive PD in numpy (the vectorised equations of
+    aicosim.controllers.lffc_pid); ``st`` holds its state."""
+    if "prev" not in st:
+        st.update(prev=(y if kind == "apd" else None), d=np.zeros(c.p), I=np.zeros(c.p), a=np.zeros((c.p, 4)))
+    tf = np.array(c.deriv.tf)
+
+    def deriv(v):
+        if st["prev"] is None:
+            st["prev"] = v
+        st["d"] = (tf * st["d"] + (v - st["prev"])) / (tf + h)
+        st["prev"] = v
+        return st["d"]
+
+    if kind == "pid":
+        e = c.G @ (r - y)
+        v = c.kp * e + st["I"] + c.kd * deriv(e)
+        u = np.clip(v, c.lo, c.hi)
+        if c.mode == "back":
+            st["I"] = st["I"] + c.ki * h * e + (h / c.tt) * (u - v)
+        else:
+            pushing = ((v > c.hi) & (e * c.ki > 0)) | ((v < c.lo) & (e * c.ki < 0))
+            st["I"] = np.where(pushing, st["I"], st["I"] + c.ki * h * e)
+        return c.u0 + u
+    if kind == "npid":
+        e = r - y
+        v = (c.kp * fal(e, c.a_p, c.delta) + c.ki * fal(st["I"], c.a_i, c.delta)
+             + c.kd * fal(deriv(e), c.a_d, c.delta))
+        u = np.clip(v, c.u_min, c.u_max)
+        pushing = ((v > c.u_max) & (e > 0)) | ((v < c.u_min) & (e < 0))
+        st["I"] = np.where(pushing, st["I"], st["I"] + h * e)
+        return u
+    qd = deriv(y)
+    qt = y - r
+    s = qd + c.lam * qt
+    Y = np.stack([-c.lam * qd, -c.lam * qt, y, np.ones(c.p)], axis=1)
+    v = np.einsum("ij,ij->i", Y, st["a"]) - c.kD * s
+    u = np.clip(v, c.u_min, c.u_max)
+    st["a"] = np.where((u == v)[:, None], st["a"] - h * c.gamma * Y * s[:, None], st["a"])
+    return u
+
+
+@pytest.mark.parametrize("kind, core", [
+    ("pid", lambda: PID(p=2, kp=[2.0, 0.5], ki=[4.0, 9.0], kd=[0.1, 0.02], u_min=-1.0, u_max=1.0, anti_windup=2,
+                         G=[0.3, -0.7, 1.1, 0.4])),
+    ("pid", lambda: PID(p=3, kp=1.5, ki=6.0, kd=0.05, u_min=-1.0, u_max=1.0, anti_windup=1)),
+    ("npid", lambda: NonlinearPID(p=2, kp=[3.0, 2.0], ki=[1.0, 2.0], kd=[0.2, 0.1], delta=[0.05, 0.1],
+                                  u_min=-2.0, u_max=2.0)),
+    ("apd", lambda: AdaptivePD(p=2, kD=[1.0, 2.0], lam=[8.0, 12.0], gamma_J=0.01, gamma_b=0.2, gamma_k=0.5,
+                               gamma_d=1.0, u_min=-3.0, u_max=3.0)),
+])
+def test_float_feedback_laws_are_their_vectorised_equations_bit_for_bit(kind, core):
+    c, st, h = core(), {}, 0.01
+    rng = np.random.default_rng(11)
+    for _ in range(400):
+        r, y = rng.uniform(-1, 1, c.p), rng.uniform(-1, 1, c.p)
+        assert c.step(r, y, h) == _vectorised_feedback(kind, c, r, y, h, st).tolist()
