@@ -53,7 +53,9 @@ Readings of the garbled text (the dump drops Greek letters and minus signs):
 """
 from __future__ import annotations
 
+import cmath
 import math
+from functools import partial
 
 import numpy as np
 
@@ -81,20 +83,23 @@ class DisturbanceFilter:
         if self.F[0] != 1.0:
             raise ModelError(f"disturbance filter F must be monic, got f_0 = {self.F[0]}")
         self.identity = self.D.size == 1 and self.F.size == 1 and self.D[0] == 1.0
+        self.F1 = self.F[1:].copy()             # f_1, ..., f_nf
         self.x = np.zeros(self.D.size)          # x(k), x(k-1), ...
         self.xf = np.zeros(max(self.F.size - 1, 0))  # x_f(k-1), x_f(k-2), ...
 
     def __call__(self, value: float) -> float:
         if self.identity:
             return value
-        if self.x.size > 1:
-            self.x[1:] = self.x[:-1]
-        self.x[0] = value
-        out = float(self.D @ self.x)
-        if self.xf.size:
-            out -= float(self.F[1:] @ self.xf)
-            self.xf[1:] = self.xf[:-1]
-            self.xf[0] = out
+        x = self.x
+        if x.size > 1:
+            x[1:] = x[:-1]
+        x[0] = value
+        out = float(self.D.dot(x))              # ndarray.dot: the BLAS dot of ``@``, with less overhead
+        xf = self.xf
+        if xf.size:
+            out -= float(self.F1.dot(xf))
+            xf[1:] = xf[:-1]
+            xf[0] = out
         return out
 
 
@@ -129,30 +134,42 @@ class RobustRLS(Core):
         self.Gamma = self.delta * np.eye(npar)
         self.fu = DisturbanceFilter(filter_D, filter_F)
         self.fy = DisturbanceFilter(filter_D, filter_F)
-        self.yf = np.zeros(self.n)                    # y_f(k-1) .. y_f(k-n)
-        self.uf = np.zeros(self.d + self.m)           # u_f(k-1) .. u_f(k-d-m)
+        self.yf = [0.0] * self.n                      # y_f(k-1) .. y_f(k-n)
+        self.uf = [0.0] * (self.d + self.m)           # u_f(k-1) .. u_f(k-d-m)
         self.k = 0
         self.error = 0.0                              # last a-priori error E_f(k)
 
     def regressor(self) -> np.ndarray:
-        return np.concatenate((-self.yf, self.uf[self.d - 1:]))
+        """``X_f(k) = [-y_f(k-1) .. -y_f(k-n), u_f(k-d) .. u_f(k-d-m)]`` ([S05] eq. A3)."""
+        return np.array([-v for v in self.yf] + self.uf[self.d - 1:])
 
     def update(self, y: float, u_prev: float) -> np.ndarray:
-        """One sample: ``u_prev = u(k-1)`` (the control held over the last interval), ``y = y(k)``."""
-        uf = self.fu(u_prev)
-        if self.uf.size:
-            self.uf[1:] = self.uf[:-1]
-            self.uf[0] = uf
-        yf = self.fy(y)
-        X = self.regressor()
+        """One sample: ``u_prev = u(k-1)`` (the control held over the last interval), ``y = y(k)``.
+
+        Cost (issue 18): the state is small (n + m + 1 <= 9 parameters), so everything but the
+        matrix products is plain float arithmetic; the products stay numpy's (``ndarray.dot``:
+        the BLAS kernels of ``@``, whose fused multiply-adds plain Python cannot reproduce), so
+        the results are bit-identical to the vectorised form.
+        """
+        fu, fy = self.fu, self.fy
+        uf = self.uf
+        uf.insert(0, u_prev if fu.identity else fu(u_prev))     # u_f(k-1), eq. A1
+        uf.pop()
+        yf = y if fy.identity else fy(y)                         # y_f(k), eq. A2
+        X = self.regressor()                                      # eq. A3
         G = self.Gamma
-        GX = G @ X
-        xgx = float(X @ GX)
-        e = float(self.alpha @ X) - yf                                    # E_f(k), eq. A4
-        self.alpha = self.alpha - (self.mu / (1.0 + xgx)) * GX * e        # eq. A4
-        G = (G - np.outer(GX, GX) / (self.lam + xgx)) / self.lam         # eq. A4, Psi(k)
+        GX = G.dot(X)
+        xgx = float(X.dot(GX))
+        alpha = self.alpha
+        e = float(alpha.dot(X)) - yf                                      # E_f(k), eq. A4
+        step = self.mu / (1.0 + xgx)
+        new = [a - step * g * e for a, g in zip(alpha.tolist(), GX.tolist())]    # eq. A4
+        self.alpha = np.array(new)
+        # eq. A4, Psi(k); np.outer(GX, GX) is GX[:, None] * GX.  The symmetrisation of the robust
+        # RLS is kept: G is symmetric to the bit, so it changes nothing unless an entry overflows
+        G = (G - GX[:, None] * GX / (self.lam + xgx)) / self.lam
         G = 0.5 * (G + G.T)
-        tr = float(np.trace(G))
+        tr = float(G.trace())
         if not math.isfinite(tr):
             raise ModelError("RLS covariance became non-finite")
         if tr > self.cov_max:
@@ -163,11 +180,12 @@ class RobustRLS(Core):
             G = self.delta * np.eye(G.shape[0])
         self.Gamma = G
         if self.n:
-            self.yf[1:] = self.yf[:-1]
-            self.yf[0] = yf
+            self.yf.insert(0, yf)
+            self.yf.pop()
         self.error = e
-        if not np.all(np.isfinite(self.alpha)):
-            raise ModelError("RLS estimates became non-finite")
+        for a in new:
+            if not math.isfinite(a):
+                raise ModelError("RLS estimates became non-finite")
         return self.alpha
 
     @property
@@ -196,20 +214,32 @@ class NLMSInverse(Core):
             raise ModelError(f"w0 has {self.W.size} taps, expected p + 1 = {self.p + 1}")
         self.phi = np.zeros(self.p + 1)
         self.error = 0.0
-        self.largest = float(np.abs(self.W).max())    # max |q_i| after the last update
+        self.ww = float(self.W.dot(self.W))       # sum of q_i^2 after the last update
+
+    @property
+    def largest(self) -> float:
+        """``max |q_i|`` after the last update (NaN when a tap is)."""
+        return np.abs(self.W).max()
 
     def update(self, x: float, target: float) -> np.ndarray:
         """Push ``x(k)`` into phi and adapt towards ``target = u(k-L)``."""
         phi = self.phi
         phi[1:] = phi[:-1]
         phi[0] = x
-        e = target - float(self.W @ phi)                          # eps(k) = u(k-L) - y_1(k)
-        self.W = self.W + (self.mu / (self.epsilon + float(phi @ phi))) * e * phi   # eq. B1
+        W = self.W
+        e = target - float(W.dot(phi))                            # eps(k) = u(k-L) - y_1(k)
+        self.W = W = W + (self.mu / (self.epsilon + float(phi.dot(phi)))) * e * phi   # eq. B1
         self.error = e
-        self.largest = np.abs(self.W).max()       # max |q_i|; also NaN when a tap is
-        if not math.isfinite(self.largest):
+        # W^T W is one dot where max |q_i| is two array passes: while it is finite, every tap is
+        self.ww = ww = float(W.dot(W))
+        if not math.isfinite(ww) and not math.isfinite(self.largest):
             raise ModelError("NLMS inverse taps became non-finite")
-        return self.W
+        return W
+
+    def within(self, bound: float) -> bool:
+        """``max |q_i| <= bound``; ``W^T W <= bound^2 / 4`` decides it without the taps' maximum
+        (a sum of squares rounded by at most a few ulp cannot hide a tap beyond the bound)."""
+        return self.ww <= 0.25 * bound * bound or self.largest <= bound
 
 
 class AdaptiveIMC(Core):
@@ -286,7 +316,7 @@ class AdaptiveIMC(Core):
         self.v = np.zeros(self.p + 1)                       # v(k) .. v(k-p), v = r - y + yhat
         self.u = 0.0
         self.yhat = 0.0
-        self.rh = np.zeros(self.L)                          # r(k-1) .. r(k-L) as of the next sample
+        self.rh = [0.0] * self.L                           # r(k-1) .. r(k-L) as of the next sample
         self.r_delayed = 0.0                                # r(k+1-L): the target of the next y
         self.k = 0                                          # samples taken
         # closed-loop diagnosis ([S05] Sec. 4, eq. 7): the true plant (A, B, d) if known
@@ -297,51 +327,57 @@ class AdaptiveIMC(Core):
 
     def model_output(self) -> float:
         """``yhat(k) = -sum a_i yhat(k-i) + sum b_j u(k-d-j)`` ([S05] eq. 1, parallel model)."""
-        a, b = self.rls.a, self.rls.b
-        return float(-(a @ self.yh) + b @ self.uh[self.d - 1:self.d + self.m])
+        alpha, n, d = self.rls.alpha, self.n, self.d
+        return -float(alpha[:n].dot(self.yh)) + float(alpha[n:].dot(self.uh[d - 1:d + self.m]))
 
     def step(self, r: float, y: float) -> tuple[float, float]:
+        """One sample (steps 1-4 of the class docstring).
+
+        Cost (issue 18): plain floats and in-place shifts of the delay lines, numpy only for the
+        dot products (``ndarray.dot``, the BLAS kernels of ``@``: bit-identical results).
+        """
         if not (math.isfinite(r) and math.isfinite(y)):
             raise ModelError(f"non-finite input r = {r}, y = {y}")
-        u_prev = self.uh[0]
+        uh = self.uh
         if self.adapt_model:
-            self.rls.update(y, u_prev)
+            self.rls.update(y, float(uh[0]))
         yhat = self.model_output()
         if not math.isfinite(yhat) or abs(yhat) > 1e12:
             raise ModelError(f"internal model output diverged (yhat = {yhat:g}): estimated A(q) unstable?")
         if not abs(yhat) <= self.yhat_max:
             self.model_diverged("yhat", yhat, "yhat_max", self.yhat_max, "internal model output")
+        inv = self.inv
         if self.adapt_inverse:
-            self.inv.update(y if self.inverse_input == 0 else yhat, self.uh[self.L - 1])
-            if not self.inv.largest <= self.q_max:
-                self.model_diverged("q", self.inv.largest, "q_max", self.q_max, "largest |tap| of the inverse Q")
+            inv.update(y if self.inverse_input == 0 else yhat, float(uh[self.L - 1]))
+            if not inv.within(self.q_max):
+                self.model_diverged("q", inv.largest, "q_max", self.q_max, "largest |tap| of the inverse Q")
         v = self.v
         v[1:] = v[:-1]
         v[0] = r - y + yhat
-        u = float(self.inv.W @ v)
+        u = float(inv.W.dot(v))
         if u > self.u_max or u < self.u_min:
             self.counts["control limit"] = self.counts.get("control limit", 0) + 1
             u = min(self.u_max, max(self.u_min, u))
         if not math.isfinite(u):
             raise ModelError("control became non-finite")
         if self.n:
-            self.yh[1:] = self.yh[:-1]
-            self.yh[0] = yhat
-        self.uh[1:] = self.uh[:-1]
-        self.uh[0] = u
+            yh = self.yh
+            yh[1:] = yh[:-1]
+            yh[0] = yhat
+        uh[1:] = uh[:-1]
+        uh[0] = u
         self.u, self.yhat = u, yhat
         rh = self.rh
-        if rh.size > 1:
-            rh[1:] = rh[:-1]
-        rh[0] = r
+        rh.insert(0, float(r))
+        rh.pop()
         # after this sample the plant output is y(k+1), whose target is r(k+1-L) = rh[L-1]
-        self.r_delayed = float(rh[self.L - 1])
+        self.r_delayed = rh[-1]
         self.k += 1
         if self.diag_every > 0 and self.k % self.diag_every == 0:
             # the diagnosis of this sample is computed when it is read (see diagnose); RLS and
             # NLMS replace alpha and W by new arrays at every update, so these references
             # keep the estimates and taps of this sample
-            self._diagnosed = (self.rls.alpha, self.inv.W)
+            self._diagnosed = (self.rls.alpha, inv.W)
             self._diagnosis = None
         return u, yhat
 
@@ -385,13 +421,23 @@ class AdaptiveIMC(Core):
         alpha, W = self._diagnosed
         Ahat = np.concatenate(([1.0], alpha[:self.n]))
         Bhat = alpha[self.n:]
-        A, B, dp = self.plant if self.plant is not None else (Ahat, Bhat, self.d)
-        rho = max_root_modulus(closed_loop_polynomial(A, B, dp, Ahat, Bhat, self.d, W))
         rho_model = max_root_modulus(Ahat)
-        if dp == self.d:
-            margin7 = condition7_margin(A, B, dp, Ahat, Bhat, W)
+        if self.plant is None:
+            # the model in the plant's place: Ahat B - A Bhat is zero to the bit, so D(z) is
+            # A Ahat = Ahat^2 and the right side of eq. (7) is zero: what the general formulas give
+            AA = np.convolve(Ahat, Ahat)
+            rho = max_root_modulus(AA)
+            margin7 = float(np.min(np.abs(np.fft.rfft(AA, _N_FFT))))
         else:
-            margin7 = condition7_margin(A, _delayed(B, dp), 0, Ahat, _delayed(Bhat, self.d), W)
+            A, B, dp = self.plant
+            AA = np.convolve(A, Ahat)
+            diff = _add(np.convolve(Ahat, _delayed(B, dp)), -np.convolve(A, _delayed(Bhat, self.d)))
+            QD = np.convolve(W, diff)
+            rho = max_root_modulus(_add(AA, QD))                     # closed_loop_polynomial
+            if dp == self.d:                                          # condition7_margin
+                QD = np.convolve(W, _add(np.convolve(Ahat, B), -np.convolve(A, Bhat)))
+            # else eq. (7) compares z^-d B with z^-dhat Bhat: Q times the diff of D(z) itself
+            margin7 = float(np.min(np.abs(np.fft.rfft(AA, _N_FFT)) - np.abs(np.fft.rfft(QD, _N_FFT))))
         self._diagnosis = (rho, rho_model, margin7)
         return self._diagnosis
 
@@ -445,23 +491,57 @@ def max_root_modulus(coeffs_in_zinv) -> float:
     ``sum c_i z^-i = 0`` iff ``sum c_i z^(N-i) = 0``: the roots are the eigenvalues
     of the companion matrix of ``c`` (what ``numpy.roots`` computes, without its checks).
     """
-    c = np.asarray(coeffs_in_zinv, dtype=float)
-    nz = np.flatnonzero(c)
-    if nz.size == 0 or nz[-1] == 0:
+    c = np.asarray(coeffs_in_zinv, dtype=float).tolist()
+    while c and c[-1] == 0.0:                       # trailing zeros: lower degree
+        c.pop()
+    if len(c) <= 1:
         return 0.0
-    c = c[:nz[-1] + 1]
-    if c[0] == 0.0:
+    c0 = c[0]
+    if c0 == 0.0:
         raise ModelError("leading coefficient of the characteristic polynomial is zero")
-    N = c.size - 1
+    N = len(c) - 1
     if N == 1:
-        return abs(c[1] / c[0])
-    comp = np.zeros((N, N))
-    comp[0, :] = -c[1:] / c[0]
-    comp[np.arange(1, N), np.arange(N - 1)] = 1.0
-    return float(np.max(np.abs(np.linalg.eigvals(comp))))
+        return abs(c[1] / c0)
+    comp = _subdiagonal(N)
+    comp[0] = [-x / c0 for x in c[1:]]
+    return float(np.abs(_eigvals(comp)).max())
 
 
-def condition7_margin(A, B, d: int, Ahat, Bhat, Q, n_fft: int = 512) -> float:
+_N_FFT = 512                    # frequencies of condition7_margin: n_fft/2 + 1 in [0, pi]
+_SUBDIAGONAL: dict[int, np.ndarray] = {}
+
+
+def _subdiagonal(N: int) -> np.ndarray:
+    """A new N x N matrix with ones below the diagonal: the companion matrix without its first row."""
+    m = _SUBDIAGONAL.get(N)
+    if m is None:
+        m = _SUBDIAGONAL[N] = np.eye(N, k=-1)
+    return m.copy()
+
+
+try:        # numpy.linalg.eigvals without its checks and error-state context (a few us each)
+    from numpy.linalg import _umath_linalg
+
+    _raw_eigvals = partial(_umath_linalg.eigvals, signature="d->D")
+    _raw_eigvals(np.eye(2))
+except Exception:  # noqa: BLE001 - a numpy without the private module: the public function
+    _raw_eigvals = None
+
+
+def _eigvals(comp: np.ndarray) -> np.ndarray:
+    """``numpy.linalg.eigvals(comp)`` as complex numbers (the same LAPACK call, ``dgeev``).
+
+    The public function is used when the private one is missing, and whenever the matrix or
+    the result is not finite, so that its errors (``LinAlgError``) are raised as before.
+    """
+    if _raw_eigvals is not None and math.isfinite(float(comp[0].sum())):
+        w = _raw_eigvals(comp)
+        if cmath.isfinite(complex(w.sum())):
+            return w
+    return np.linalg.eigvals(comp)
+
+
+def condition7_margin(A, B, d: int, Ahat, Bhat, Q, n_fft: int = _N_FFT) -> float:
     """``min_w |A Ahat| - |z^-d Q (Ahat B - A Bhat)|`` on the unit circle ([S05] eq. 7).
 
     Evaluated at ``n_fft/2 + 1`` frequencies in ``[0, pi]`` (an FFT of the coefficients:

@@ -93,17 +93,18 @@ class AdaptiveIMCController(AicoSlave):
 
     def setup(self):
         self.model = self.make_core(AdaptiveIMC)
+        self.a[:] = 0.0                     # unused entries stay 0: step() copies the used ones only
+        self.b[:] = 0.0
+        self.q[:] = 0.0
         self._publish()
 
     def _publish(self):
         c = self.model
         self.u, self.yhat, self.r_delayed = c.u, c.yhat, c.r_delayed
         self.e_model, self.e_inv = c.rls.error, c.inv.error
-        self.a[:] = 0.0
-        self.b[:] = 0.0
-        self.q[:] = 0.0
-        self.a[:c.n] = c.rls.a
-        self.b[:c.m + 1] = c.rls.b
+        alpha, n = c.rls.alpha, c.n
+        self.a[:n] = alpha[:n]
+        self.b[:c.m + 1] = alpha[n:]
         self.q[:c.p + 1] = c.inv.W
 
     def step(self, t, h):
