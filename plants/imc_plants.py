@@ -306,22 +306,40 @@ class CrouzetDCMotor(Core):
         return dw, dv
 
     def step(self, v: float, h: float) -> None:
-        """Classical RK4, ``substeps`` per step, voltage held (scalar arithmetic: the state is tiny)."""
+        """Classical RK4, ``substeps`` per step, voltage held (scalar arithmetic: the state is tiny).
+
+        The right-hand side (:meth:`_f`, the equations of the class docstring) is written out in
+        the loop with the parameters in locals: the same operations in the same order as
+        :meth:`_f`, without a Python call per evaluation (issue 18: four per substep).
+        """
         if not math.isfinite(v):
             raise ModelError(f"non-finite armature voltage v = {v}")
         self.v = v = float(v)
         w, vt = float(self.x[0]), float(self.x[1])
-        dt = h / self.substeps
-        f = self._f
-        for _ in range(self.substeps):
-            k1w, k1v = f(w, vt, v)
-            k2w, k2v = f(w + 0.5 * dt * k1w, vt + 0.5 * dt * k1v, v)
-            k3w, k3v = f(w + 0.5 * dt * k2w, vt + 0.5 * dt * k2v, v)
-            k4w, k4v = f(w + dt * k3w, vt + dt * k3v, v)
-            w += dt / 6.0 * (k1w + 2.0 * k2w + 2.0 * k3w + k4w)
-            vt += dt / 6.0 * (k1v + 2.0 * k2v + 2.0 * k3v + k4v)
-        if self.tau_t <= 0:
-            vt = self.kt * w
+        n = self.substeps
+        dt = h / n
+        half, sixth = 0.5 * dt, dt / 6.0
+        Ke, R, B, Tc, w_c, T_load, J = self.Ke, self.R, self.B, self.Tc, self.w_c, self.T_load, self.J
+        kt, tau_t = self.kt, self.tau_t
+        lag = tau_t > 0
+        tanh = math.tanh
+        for _ in range(n):
+            # i = (v - Ke w)/R;  dw = (Ke i - B w - Tc tanh(w/w_c) - T_load)/J;  dv = (-v_t + k_t w)/tau_t
+            k1w = (Ke * ((v - Ke * w) / R) - B * w - Tc * tanh(w / w_c) - T_load) / J
+            k1v = (-vt + kt * w) / tau_t if lag else 0.0
+            w2, v2 = w + half * k1w, vt + half * k1v
+            k2w = (Ke * ((v - Ke * w2) / R) - B * w2 - Tc * tanh(w2 / w_c) - T_load) / J
+            k2v = (-v2 + kt * w2) / tau_t if lag else 0.0
+            w3, v3 = w + half * k2w, vt + half * k2v
+            k3w = (Ke * ((v - Ke * w3) / R) - B * w3 - Tc * tanh(w3 / w_c) - T_load) / J
+            k3v = (-v3 + kt * w3) / tau_t if lag else 0.0
+            w4, v4 = w + dt * k3w, vt + dt * k3v
+            k4w = (Ke * ((v - Ke * w4) / R) - B * w4 - Tc * tanh(w4 / w_c) - T_load) / J
+            k4v = (-v4 + kt * w4) / tau_t if lag else 0.0
+            w += sixth * (k1w + 2.0 * k2w + 2.0 * k3w + k4w)
+            vt += sixth * (k1v + 2.0 * k2v + 2.0 * k3v + k4v)
+        if not lag:
+            vt = kt * w
         if not (math.isfinite(w) and math.isfinite(vt)):
             raise ModelError("motor state became non-finite")
         self.x = np.array([w, vt])
@@ -388,23 +406,38 @@ class PumpFlow(Core):
         return (qss - Q) / self.tau_p, (sensed - y) / self.tau_fv, self.w_r * Q
 
     def step(self, v: float, h: float) -> None:
-        """Classical RK4 (scalar arithmetic), pieces split where the delayed input switches."""
+        """Classical RK4 (scalar arithmetic), pieces split where the delayed input switches.
+
+        The right-hand side (:meth:`_f`, the equations of the class docstring) is written out in
+        the loop with the parameters in locals: the same operations in the same order as
+        :meth:`_f`, without a Python call per evaluation (issue 18: four per substep).
+        """
         if not math.isfinite(v):
             raise ModelError(f"non-finite pump voltage v = {v}")
-        Q, y, ph = (float(c) for c in self.x)
-        f = self._f
+        Q, y, ph = self.x.tolist()
+        ripple, k_fv, Q_min, tau_p, tau_fv, w_r = self.ripple, self.k_fv, self.Q_min, self.tau_p, self.tau_fv, self.w_r
+        sin = math.sin
         for span, vd in self.delay.segments(v, h):
             qss = self.q_static(vd)
             n = max(1, int(math.ceil(self.substeps * span / h - 1e-9)))
             dt = span / n
+            half, sixth = 0.5 * dt, dt / 6.0
             for _ in range(n):
-                a1, b1, c1 = f(Q, y, ph, qss)
-                a2, b2, c2 = f(Q + 0.5 * dt * a1, y + 0.5 * dt * b1, ph + 0.5 * dt * c1, qss)
-                a3, b3, c3 = f(Q + 0.5 * dt * a2, y + 0.5 * dt * b2, ph + 0.5 * dt * c2, qss)
-                a4, b4, c4 = f(Q + dt * a3, y + dt * b3, ph + dt * c3, qss)
-                Q += dt / 6.0 * (a1 + 2.0 * a2 + 2.0 * a3 + a4)
-                y += dt / 6.0 * (b1 + 2.0 * b2 + 2.0 * b3 + b4)
-                ph += dt / 6.0 * (c1 + 2.0 * c2 + 2.0 * c3 + c4)
+                # Q_i = Q (1 + ripple sin phi); F/V input k_fv Q_i if Q_i >= Q_min else 0
+                Qi = Q * (1.0 + ripple * sin(ph))
+                a1, b1, c1 = (qss - Q) / tau_p, ((k_fv * Qi if Qi >= Q_min else 0.0) - y) / tau_fv, w_r * Q
+                Q2, y2, p2 = Q + half * a1, y + half * b1, ph + half * c1
+                Qi = Q2 * (1.0 + ripple * sin(p2))
+                a2, b2, c2 = (qss - Q2) / tau_p, ((k_fv * Qi if Qi >= Q_min else 0.0) - y2) / tau_fv, w_r * Q2
+                Q3, y3, p3 = Q + half * a2, y + half * b2, ph + half * c2
+                Qi = Q3 * (1.0 + ripple * sin(p3))
+                a3, b3, c3 = (qss - Q3) / tau_p, ((k_fv * Qi if Qi >= Q_min else 0.0) - y3) / tau_fv, w_r * Q3
+                Q4, y4, p4 = Q + dt * a3, y + dt * b3, ph + dt * c3
+                Qi = Q4 * (1.0 + ripple * sin(p4))
+                a4, b4, c4 = (qss - Q4) / tau_p, ((k_fv * Qi if Qi >= Q_min else 0.0) - y4) / tau_fv, w_r * Q4
+                Q += sixth * (a1 + 2.0 * a2 + 2.0 * a3 + a4)
+                y += sixth * (b1 + 2.0 * b2 + 2.0 * b3 + b4)
+                ph += sixth * (c1 + 2.0 * c2 + 2.0 * c3 + c4)
         if not (math.isfinite(Q) and math.isfinite(y) and math.isfinite(ph)):
             raise ModelError("pump state became non-finite")
         self.x = np.array([Q, y, ph])
