@@ -273,3 +273,73 @@ def test_arma_plant_is_lfilter_and_setpoints_cycle():
     s = Setpoints(levels=[1.0, -1.0, 3.0], n_levels=3, hold=2.0)
     assert [s.level(t) for t in (0.0, 1.999, 2.0, 4.0, 6.0 - 1e-12, 6.0)] == [1.0, 1.0, -1.0, 3.0, 1.0, 1.0]
     assert Setpoints(levels=[1.0, 2.0], n_levels=2, hold=1.0, repeat=False).level(10.0) == 2.0
+
+
+# ----------------------------------------------------- the plain-float forms (issue 18) against the vectorised ones
+def test_rls_nlms_and_diagnosis_equal_their_vectorised_equations_to_the_bit():
+    """The cores compute in plain floats around numpy's dot products; the results must be those of
+    eqs. A3-A4, B1 and Sec. 4 written with numpy arrays, bit for bit (so every loop's CSV is kept)."""
+    rng = np.random.default_rng(11)
+    for n, m, d, p in ((2, 1, 1, 10), (2, 2, 3, 9), (4, 4, 2, 30), (1, 0, 1, 0)):
+        npar = n + m + 1
+        rls = RobustRLS(n, m, d, lam=0.98, mu=0.7, delta=50.0, cov_max=1e3)
+        alpha, G = np.zeros(npar), 50.0 * np.eye(npar)
+        yf, uf = np.zeros(n), np.zeros(d + m)
+        c = AdaptiveIMC(n=n, m=m, d=d, p=p, L=p + 1 if p else 1, seed=2)
+        W, phi = c.inv.W.copy(), np.zeros(p + 1)
+        for _ in range(200):
+            y, u = rng.standard_normal(2)
+            uf = np.r_[u, uf[:-1]]
+            X = np.concatenate((-yf, uf[d - 1:]))                                     # eq. A3
+            GX = G @ X
+            e = alpha @ X - y
+            alpha = alpha - (0.7 / (1.0 + X @ GX)) * GX * e                          # eq. A4
+            G = (G - np.outer(GX, GX) / (0.98 + X @ GX)) / 0.98
+            G = 0.5 * (G + G.T)
+            if np.trace(G) > 1e3:
+                G *= 1e3 / np.trace(G)
+            yf = np.r_[y, yf[:-1]][:n]
+            assert np.array_equal(rls.update(y, u), alpha) and np.array_equal(rls.Gamma, G)
+            x, target = rng.standard_normal(2)
+            phi = np.r_[x, phi[:-1]]
+            W = W + (c.inv.mu / (c.inv.epsilon + phi @ phi)) * (target - W @ phi) * phi     # eq. B1
+            assert np.array_equal(c.inv.update(x, target), W)
+            assert c.inv.within(0.5) == (np.max(np.abs(W)) <= 0.5)
+    # the diagnosis with the model in the plant's place is the general formula with A, B = Ahat, Bhat
+    for plant in ({}, dict(plant_known=True, plant_a=(0.5, 0.1, 0.0, 0.0), plant_b=(1.0, 1.2, 0, 0, 0), plant_d=2)):
+        c = AdaptiveIMC(n=2, m=1, d=1, p=8, L=4, seed=5, **plant)
+        for k in range(60):
+            c.step(1.0 if k % 10 < 5 else -1.0, float(rng.standard_normal()))
+            Ah, Bh, Q = np.r_[1.0, c.rls.a], c.rls.b, c.inv.W
+            # the core's A = [1, plant_a] keeps plant_a's trailing zeros (they set convolve's order)
+            A, B, dp = (np.r_[1.0, 0.5, 0.1, 0.0, 0.0], np.array([1.0, 1.2]), 2) if plant else (Ah, Bh, 1)
+            Dz = np.trim_zeros(closed_loop_polynomial(A, B, dp, Ah, Bh, 1, Q), "b")
+            c7 = (condition7_margin(A, np.r_[0.0, 0.0, B], 0, Ah, np.r_[0.0, Bh], Q) if plant
+                  else condition7_margin(A, B, 1, Ah, Bh, Q))
+            comp = np.zeros((Dz.size - 1, Dz.size - 1))
+            comp[0] = -Dz[1:] / Dz[0]
+            comp[np.arange(1, Dz.size - 1), np.arange(Dz.size - 2)] = 1.0
+            assert c.diagnose() == (np.max(np.abs(np.linalg.eigvals(comp))), max_root_modulus(Ah), c7)
+
+
+def test_plain_float_rk4_of_motor_and_pump_is_rk4_substeps_of_their_right_hand_sides():
+    from aicosim.core import rk4_substeps
+
+    rng = np.random.default_rng(12)
+    for kw in ({}, {"tau_t": 0.0}):
+        m = CrouzetDCMotor(substeps=7, **kw)
+        x = m.x.copy()
+        for v in rng.uniform(-5.0, 24.0, 40):
+            m.step(v, 0.01)
+            x = rk4_substeps(m.rhs, x, v, 0.01, 7)
+            if not kw:
+                assert np.array_equal(m.x, x)
+            else:           # no tachometer lag: v_t = k_t w
+                assert m.x[0] == x[0] and m.x[1] == m.kt * x[0]
+    p = PumpFlow(substeps=9, theta=0.02)          # a delay of whole steps: one piece per step
+    x, held = p.x.copy(), [0.0, 0.0, 0.0]
+    for v in rng.uniform(0.0, 24.0, 40):
+        p.step(v, 0.01)
+        held = [float(v)] + held[:-1]
+        x = rk4_substeps(p.rhs, x, p.q_static(held[2]), 0.01, 9)
+        assert np.array_equal(p.x, x)
