@@ -165,10 +165,14 @@ class RobustRLS(Core):
         step = self.mu / (1.0 + xgx)
         new = [a - step * g * e for a, g in zip(alpha.tolist(), GX.tolist())]    # eq. A4
         self.alpha = np.array(new)
-        # eq. A4, Psi(k); np.outer(GX, GX) is GX[:, None] * GX.  The symmetrisation of the robust
-        # RLS is kept: G is symmetric to the bit, so it changes nothing unless an entry overflows
+        # eq. A4, Psi(k); np.outer(GX, GX) is GX[:, None] * GX
         G = (G - GX[:, None] * GX / (self.lam + xgx)) / self.lam
-        G = 0.5 * (G + G.T)
+        # robust RLS: G is symmetrised.  G is symmetric to the bit (so is every update of a
+        # symmetric G), so 0.5 (G + G^T) = G exactly unless 2 G_ij overflows: it is done only
+        # when the sum of squares of G is not finite (one dot instead of three array passes)
+        g = G.ravel()
+        if not math.isfinite(float(g.dot(g))):
+            G = 0.5 * (G + G.T)
         tr = float(G.trace())
         if not math.isfinite(tr):
             raise ModelError("RLS covariance became non-finite")
