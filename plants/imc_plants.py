@@ -28,7 +28,7 @@ import math
 
 import numpy as np
 
-from aicosim.core import Core, ModelError, Param, per_channel, rk4_substeps
+from aicosim.core import Core, ModelError, Param, per_channel
 
 __all__ = ["ARMAPlant", "DelayedHold", "HeatingProcess", "CrouzetDCMotor", "PumpFlow", "Setpoints",
            "pt326_discrete", "N_LEVELS"]
@@ -221,6 +221,30 @@ class HeatingProcess(Core):
         K, tau1 = self.gain_tau(x[0])
         return np.array([(-x[0] + K * u) / tau1, (-x[1] + x[0]) / self.tau2])
 
+    def _rk4_drift(self, x: np.ndarray, u: float, span: float, n: int) -> np.ndarray:
+        """``rk4_substeps(self.rhs, x, u, span, n)`` in plain floats (issue 18: the state has two
+        elements): :meth:`rhs` and :meth:`gain_tau` written out, the same operations in the same order."""
+        x1, x2 = x.tolist()
+        K, tau1, tau2, x_ref, dK, dtau = self.K, self.tau1, self.tau2, self.x_ref, self.drift_K, self.drift_tau
+        dt = span / n
+        half, sixth = 0.5 * dt, dt / 6.0
+        for _ in range(n):
+            # tau1(x1) x1' = -x1 + K(x1) u,  tau2 x2' = -x2 + x1,  K(x1) = K max(0.1, 1 + drift_K (x1 - x_ref)), ...
+            a1 = (-x1 + K * max(0.1, 1.0 + dK * (x1 - x_ref)) * u) / (tau1 * max(0.1, 1.0 + dtau * (x1 - x_ref)))
+            b1 = (-x2 + x1) / tau2
+            y1, y2 = x1 + half * a1, x2 + half * b1
+            a2 = (-y1 + K * max(0.1, 1.0 + dK * (y1 - x_ref)) * u) / (tau1 * max(0.1, 1.0 + dtau * (y1 - x_ref)))
+            b2 = (-y2 + y1) / tau2
+            y1, y2 = x1 + half * a2, x2 + half * b2
+            a3 = (-y1 + K * max(0.1, 1.0 + dK * (y1 - x_ref)) * u) / (tau1 * max(0.1, 1.0 + dtau * (y1 - x_ref)))
+            b3 = (-y2 + y1) / tau2
+            y1, y2 = x1 + dt * a3, x2 + dt * b3
+            a4 = (-y1 + K * max(0.1, 1.0 + dK * (y1 - x_ref)) * u) / (tau1 * max(0.1, 1.0 + dtau * (y1 - x_ref)))
+            b4 = (-y2 + y1) / tau2
+            x1 += sixth * (a1 + 2.0 * a2 + 2.0 * a3 + a4)
+            x2 += sixth * (b1 + 2.0 * b2 + 2.0 * b3 + b4)
+        return np.array([x1, x2])
+
     def _exact(self, dt: float):
         key = round(dt, 15)
         got = self._zoh.get(key)
@@ -246,7 +270,7 @@ class HeatingProcess(Core):
         for dt, ud in self.delay.segments(self.clip(u), h):
             if self.drift:
                 n = max(1, int(math.ceil(self.substeps * dt / h)))
-                x = rk4_substeps(self.rhs, x, ud, dt, n)
+                x = self._rk4_drift(x, ud, dt, n)
             else:
                 Ad, Bd = self._exact(dt)
                 x = Ad @ x + Bd * ud

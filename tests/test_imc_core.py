@@ -322,7 +322,7 @@ def test_rls_nlms_and_diagnosis_equal_their_vectorised_equations_to_the_bit():
             assert c.diagnose() == (np.max(np.abs(np.linalg.eigvals(comp))), max_root_modulus(Ah), c7)
 
 
-def test_plain_float_rk4_of_motor_and_pump_is_rk4_substeps_of_their_right_hand_sides():
+def test_plain_float_rk4_of_motor_pump_and_heater_is_rk4_substeps_of_their_right_hand_sides():
     from aicosim.core import rk4_substeps
 
     rng = np.random.default_rng(12)
@@ -343,3 +343,10 @@ def test_plain_float_rk4_of_motor_and_pump_is_rk4_substeps_of_their_right_hand_s
         held = [float(v)] + held[:-1]
         x = rk4_substeps(p.rhs, x, p.q_static(held[2]), 0.01, 9)
         assert np.array_equal(p.x, x)
+    hp = HeatingProcess(drift=True, substeps=6, theta=0.2, drift_K=0.2, drift_tau=-0.3)   # whole-step delay
+    x, held = hp.x.copy(), [0.0, 0.0, 0.0]
+    for u in rng.uniform(0.0, 10.0, 40):
+        hp.step(u, 0.1)
+        held = [float(u)] + held[:-1]
+        x = rk4_substeps(hp.rhs, x, held[2], 0.1, math.ceil(6 * 0.1 / 0.1))     # the step's count: 7
+        assert np.array_equal(hp.x, x)
