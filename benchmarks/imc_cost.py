@@ -9,7 +9,8 @@ Prints microseconds per controller sample for
 * the core alone (``aicosim.controllers.imc.AdaptiveIMC.step``: RLS + internal model + NLMS + control);
 * the closed-loop diagnosis alone (``D(z)`` roots and the eq. (7) margin);
 * the FMU through FMI (fmpy, raw ctypes calls with pre-allocated arrays: ``fmi2SetReal`` of r, y,
-  ``fmi2DoStep``, ``fmi2GetReal`` of u), with the diagnosis every sample and never, for p = 10 and 30;
+  ``fmi2DoStep``, ``fmi2GetReal`` of u), for p = 10 and 30, with the diagnosis never, and every sample
+  (then ``rho``, ``rho_model``, ``margin7`` are read too: they are computed only when read);
 * the whole NMP loop (``ssp/imc_nmp_sim``, three FMUs) in our master, per macro step.
 
 Times are CPU time of this process (``time.process_time``: everything runs in-process, and other load
@@ -61,12 +62,12 @@ def bench_diag(steps, p):
     return (time.process_time() - t) / steps * 1e6
 
 
-def bench_fmu(fmu_path, steps, params):
+def bench_fmu(fmu_path, steps, params, outputs=("u",)):
     with standalone_fmu(fmu_path, params, "imc") as (fmu, var):
         in_vr = (ctypes.c_uint * 2)(var["r"].valueReference, var["y"].valueReference)
-        out_vr = (ctypes.c_uint * 1)(var["u"].valueReference)
+        out_vr = (ctypes.c_uint * len(outputs))(*(var[o].valueReference for o in outputs))
         vin = (ctypes.c_double * 2)()
-        vout = (ctypes.c_double * 1)()
+        vout = (ctypes.c_double * len(outputs))()
         comp = fmu.component
         y = 0.0
         t0 = time.process_time()
@@ -75,7 +76,7 @@ def bench_fmu(fmu_path, steps, params):
             vin[1] = y
             fmu.fmi2SetReal(comp, in_vr, 2, vin)
             fmu.fmi2DoStep(comp, float(k), 1.0, 1)
-            fmu.fmi2GetReal(comp, out_vr, 1, vout)
+            fmu.fmi2GetReal(comp, out_vr, len(outputs), vout)
             y = 0.5 * y + vout[0]
         return (time.process_time() - t0) / steps * 1e6
 
@@ -108,7 +109,7 @@ def main():
         diag = best(lambda: bench_diag(n // 5, p), rep)
         params = {"p": p, "L": p // 2, "plant_known": True, "plant_a[1]": 0.5, "plant_a[2]": 0.1,
                   "plant_b[1]": 1.0, "plant_b[2]": 1.2}
-        f_diag = best(lambda: bench_fmu(fmu, n, {**params, "diag_every": 1}), rep)
+        f_diag = best(lambda: bench_fmu(fmu, n, {**params, "diag_every": 1}, ("u", "rho", "rho_model", "margin7")), rep)
         f_none = best(lambda: bench_fmu(fmu, n, {**params, "diag_every": 0}), rep)
         print(f"  p = {p:2d}: core step {core:7.1f} | D(z) roots + eq. 7 {diag:7.1f} | "
               f"FMU via FMI: diagnosis every sample {f_diag:7.1f}, no diagnosis {f_none:7.1f}")

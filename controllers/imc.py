@@ -53,7 +53,6 @@ Readings of the garbled text (the dump drops Greek letters and minus signs):
 """
 from __future__ import annotations
 
-import cmath
 import math
 from functools import partial
 
@@ -431,7 +430,7 @@ class AdaptiveIMC(Core):
             # A Ahat = Ahat^2 and the right side of eq. (7) is zero: what the general formulas give
             AA = np.convolve(Ahat, Ahat)
             rho = max_root_modulus(AA)
-            margin7 = float(np.min(np.abs(np.fft.rfft(AA, _N_FFT))))
+            margin7 = float(np.abs(np.fft.rfft(AA, _N_FFT)).min())
         else:
             A, B, dp = self.plant
             AA = np.convolve(A, Ahat)
@@ -441,7 +440,7 @@ class AdaptiveIMC(Core):
             if dp == self.d:                                          # condition7_margin
                 QD = np.convolve(W, _add(np.convolve(Ahat, B), -np.convolve(A, Bhat)))
             # else eq. (7) compares z^-d B with z^-dhat Bhat: Q times the diff of D(z) itself
-            margin7 = float(np.min(np.abs(np.fft.rfft(AA, _N_FFT)) - np.abs(np.fft.rfft(QD, _N_FFT))))
+            margin7 = float((np.abs(np.fft.rfft(AA, _N_FFT)) - np.abs(np.fft.rfft(QD, _N_FFT))).min())
         self._diagnosis = (rho, rho_model, margin7)
         return self._diagnosis
 
@@ -506,9 +505,20 @@ def max_root_modulus(coeffs_in_zinv) -> float:
     N = len(c) - 1
     if N == 1:
         return abs(c[1] / c0)
+    row = [-x / c0 for x in c[1:]]
     comp = _subdiagonal(N)
-    comp[0] = [-x / c0 for x in c[1:]]
-    return float(np.abs(_eigvals(comp)).max())
+    comp[0] = row
+    if _raw_eigvals is not None and math.isfinite(sum(row)):
+        # numpy.linalg.eigvals without its checks and error-state context (the same LAPACK dgeev),
+        # then what it returns: real roots when every imaginary part is 0, whose |z| is exact;
+        # numpy.abs of complex roots (its hypot, not Python's).  The public function, which
+        # raises numpy's errors, takes every matrix or result that is not finite
+        w = _raw_eigvals(comp)
+        roots = w.tolist()
+        mods = [abs(z.real) for z in roots] if all(z.imag == 0.0 for z in roots) else np.abs(w).tolist()
+        if math.isfinite(sum(mods)):
+            return max(mods)
+    return float(np.max(np.abs(np.linalg.eigvals(comp))))
 
 
 _N_FFT = 512                    # frequencies of condition7_margin: n_fft/2 + 1 in [0, pi]
@@ -523,26 +533,13 @@ def _subdiagonal(N: int) -> np.ndarray:
     return m.copy()
 
 
-try:        # numpy.linalg.eigvals without its checks and error-state context (a few us each)
+try:        # the ufunc behind numpy.linalg.eigvals (private: a numpy without it uses the public function)
     from numpy.linalg import _umath_linalg
 
     _raw_eigvals = partial(_umath_linalg.eigvals, signature="d->D")
     _raw_eigvals(np.eye(2))
-except Exception:  # noqa: BLE001 - a numpy without the private module: the public function
+except Exception:  # noqa: BLE001
     _raw_eigvals = None
-
-
-def _eigvals(comp: np.ndarray) -> np.ndarray:
-    """``numpy.linalg.eigvals(comp)`` as complex numbers (the same LAPACK call, ``dgeev``).
-
-    The public function is used when the private one is missing, and whenever the matrix or
-    the result is not finite, so that its errors (``LinAlgError``) are raised as before.
-    """
-    if _raw_eigvals is not None and math.isfinite(float(comp[0].sum())):
-        w = _raw_eigvals(comp)
-        if cmath.isfinite(complex(w.sum())):
-            return w
-    return np.linalg.eigvals(comp)
 
 
 def condition7_margin(A, B, d: int, Ahat, Bhat, Q, n_fft: int = _N_FFT) -> float:

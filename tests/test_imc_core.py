@@ -322,6 +322,23 @@ def test_rls_nlms_and_diagnosis_equal_their_vectorised_equations_to_the_bit():
             assert c.diagnose() == (np.max(np.abs(np.linalg.eigvals(comp))), max_root_modulus(Ah), c7)
 
 
+def test_max_root_modulus_is_numpys_eigenvalues_of_the_companion_matrix_to_the_bit():
+    # real and complex roots, degrees 1 to 16 (D(z) of the loops has degree 14), trailing zeros
+    rng = np.random.default_rng(13)
+    for k in range(400):
+        N = 1 + k % 16
+        c = np.r_[1.0, rng.uniform(-1.0, 1.0, N) * 0.8 ** np.arange(N), np.zeros(k % 3)]
+        if k % 4 == 0:          # real roots only
+            c = np.r_[np.poly(rng.uniform(-0.9, 0.9, N)), np.zeros(k % 3)]
+        comp = np.zeros((N, N))
+        comp[0] = -c[1:N + 1] / c[0]
+        comp[np.arange(1, N), np.arange(N - 1)] = 1.0
+        expected = np.max(np.abs(np.linalg.eigvals(comp)))
+        assert max_root_modulus(c) == expected
+    with pytest.raises(np.linalg.LinAlgError):      # numpy's error for a non-finite polynomial
+        max_root_modulus([1.0, np.nan, 0.5])
+
+
 def test_plain_float_rk4_of_motor_pump_and_heater_is_rk4_substeps_of_their_right_hand_sides():
     from aicosim.core import rk4_substeps
 
