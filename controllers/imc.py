@@ -414,10 +414,13 @@ class AdaptiveIMC(Core):
         is compared with ``z^-dhat Bhat``).
 
         The diagnosed samples are the construction and every ``diag_every``-th sample.  The
-        roots and the unit-circle scan cost four times the control law, so they are computed
-        only when read (the FMU's outputs ``rho``, ``rho_model``, ``margin7`` are evaluated when
-        an importer reads them), from the estimates and taps of the last diagnosed sample, and
-        kept until the next one: the values are those an evaluation at that sample gives.
+        roots (LAPACK's eigenvalues of the companion matrices: 14 x 14 for D(z) in
+        ``imc_nmp_sim``) and the two FFTs of the unit-circle scan cost several times the control
+        law (``python benchmarks/imc_cost.py``), so they are computed only when read (the FMU's
+        outputs ``rho``, ``rho_model``, ``margin7`` are evaluated when an importer reads them),
+        from the estimates and taps of the last diagnosed sample, and kept until the next one:
+        the values are those an evaluation at that sample gives.  A loop that records them pays
+        for them at every diagnosed sample (``docs/models.md#plant-models-inside-controllers``).
         """
         if self._diagnosis is not None:
             return self._diagnosis

@@ -33,7 +33,8 @@ class AdaptiveIMCController(AicoSlave):
       the pump, never leaves it when the random taps happen to give a small or negative gain);
     * diagnosis: ``plant_known`` with ``plant_a``, ``plant_b``, ``plant_d`` (the true plant,
       used only for the closed-loop polynomial ``D(z)`` of [S05] Sec. 4 and eq. 7;
-      never for control), ``diag_every`` (samples between evaluations, 0 = never).
+      never for control), ``diag_every`` (samples between evaluations, 0 = never; the diagnosis is
+      computed only when an importer reads ``rho``, ``rho_model`` or ``margin7``).
 
     Diagnostic outputs: ``a[i]`` = a_i, ``b[j+1]`` = b_j, ``q[i+1]`` = q_i (unused
     entries 0), ``rho`` = largest |root| of ``D(z)`` (with ``plant_known`` false,
