@@ -95,7 +95,9 @@ class ARMAPlant(Core):
             uh[1:] = uh[:-1]
         uh[0] = u                                                # now u(k), u(k-1), ...  (as of k+1: u(k+1-1)..)
         # y(k+1) = -sum a_i y(k+1-i) + sum b_j u(k+1-d-j)
-        y_new = float(-(self.a @ self.y_hist[:self.a.size]) + self.b @ uh[self.d - 1:self.d - 1 + self.b.size])
+        # ndarray.dot: the BLAS dot of ``@`` with less dispatch overhead (the same result)
+        d = self.d
+        y_new = -float(self.a.dot(self.y_hist[:self.a.size])) + float(self.b.dot(uh[d - 1:d - 1 + self.b.size]))
         if not math.isfinite(y_new) or abs(y_new) > 1e15:
             raise ModelError(f"plant output diverged (y = {y_new:g})")
         yh = self.y_hist
@@ -439,7 +441,8 @@ class PumpFlow(Core):
         if not math.isfinite(v):
             raise ModelError(f"non-finite pump voltage v = {v}")
         Q, y, ph = self.x.tolist()
-        ripple, k_fv, Q_min, tau_p, tau_fv, w_r = self.ripple, self.k_fv, self.Q_min, self.tau_p, self.tau_fv, self.w_r
+        ripple, k_fv, Q_min, w_r = self.ripple, self.k_fv, self.Q_min, self.w_r
+        tau_p, tau_fv = self.tau_p, self.tau_fv
         sin = math.sin
         for span, vd in self.delay.segments(v, h):
             qss = self.q_static(vd)
