@@ -172,7 +172,7 @@ class RobustRLS(Core):
         g = G.ravel()
         if not math.isfinite(float(g.dot(g))):
             G = 0.5 * (G + G.T)
-        tr = float(G.trace())
+        tr = _trace(G)
         if not math.isfinite(tr):
             raise ModelError("RLS covariance became non-finite")
         if tr > self.cov_max:
@@ -198,6 +198,12 @@ class RobustRLS(Core):
     @property
     def b(self) -> np.ndarray:
         return self.alpha[self.n:]
+
+
+def _trace(G: np.ndarray) -> float:
+    """``numpy.trace(G)``: numpy adds fewer than 8 numbers in order (its pairwise summation starts at
+    8), so below that a Python sum of the diagonal is the same number, at a fifth of the cost."""
+    return sum(G.diagonal().tolist()) if G.shape[0] < 8 else float(G.trace())
 
 
 class NLMSInverse(Core):

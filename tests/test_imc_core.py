@@ -18,7 +18,7 @@ import pytest
 from scipy.integrate import solve_ivp
 from scipy.signal import butter, cont2discrete, lfilter
 
-from aicosim.controllers.imc import (AdaptiveIMC, DisturbanceFilter, RobustRLS, closed_loop_polynomial,
+from aicosim.controllers.imc import (AdaptiveIMC, DisturbanceFilter, RobustRLS, _trace, closed_loop_polynomial,
                              condition7_margin, max_root_modulus, random_initial_estimates)
 from aicosim.experiments.imc import ls_tracking_floor
 from aicosim.plants.imc_plants import (ARMAPlant, CrouzetDCMotor, DelayedHold, HeatingProcess, PumpFlow, Setpoints,
@@ -282,7 +282,8 @@ def test_rls_nlms_and_diagnosis_equal_their_vectorised_equations_to_the_bit():
     rng = np.random.default_rng(11)
     for n, m, d, p in ((2, 1, 1, 10), (2, 2, 3, 9), (4, 4, 2, 30), (1, 0, 1, 0)):
         npar = n + m + 1
-        rls = RobustRLS(n, m, d, lam=0.98, mu=0.7, delta=50.0, cov_max=1e3)
+        cov = 20.0 * npar                          # well below trace(Gamma(0)): the bound acts
+        rls = RobustRLS(n, m, d, lam=0.98, mu=0.7, delta=50.0, cov_max=cov)
         alpha, G = np.zeros(npar), 50.0 * np.eye(npar)
         yf, uf = np.zeros(n), np.zeros(d + m)
         c = AdaptiveIMC(n=n, m=m, d=d, p=p, L=p + 1 if p else 1, seed=2)
@@ -296,8 +297,8 @@ def test_rls_nlms_and_diagnosis_equal_their_vectorised_equations_to_the_bit():
             alpha = alpha - (0.7 / (1.0 + X @ GX)) * GX * e                          # eq. A4
             G = (G - np.outer(GX, GX) / (0.98 + X @ GX)) / 0.98
             G = 0.5 * (G + G.T)
-            if np.trace(G) > 1e3:
-                G *= 1e3 / np.trace(G)
+            if np.trace(G) > cov:
+                G *= cov / np.trace(G)
             yf = np.r_[y, yf[:-1]][:n]
             assert np.array_equal(rls.update(y, u), alpha) and np.array_equal(rls.Gamma, G)
             x, target = rng.standard_normal(2)
@@ -305,6 +306,11 @@ def test_rls_nlms_and_diagnosis_equal_their_vectorised_equations_to_the_bit():
             W = W + (c.inv.mu / (c.inv.epsilon + phi @ phi)) * (target - W @ phi) * phi     # eq. B1
             assert np.array_equal(c.inv.update(x, target), W)
             assert c.inv.within(0.5) == (np.max(np.abs(W)) <= 0.5)
+        assert rls.counts["covariance bound"] > 0                      # the trace bound was exercised
+    for N in range(1, 10):                                              # the covariance's trace is numpy's
+        for _ in range(200):
+            G = rng.standard_normal((N, N)) * 10.0 ** rng.integers(-6, 6, (N, N))
+            assert _trace(G) == np.trace(G)
     # the diagnosis with the model in the plant's place is the general formula with A, B = Ahat, Bhat
     for plant in ({}, dict(plant_known=True, plant_a=(0.5, 0.1, 0.0, 0.0), plant_b=(1.0, 1.2, 0, 0, 0), plant_d=2)):
         c = AdaptiveIMC(n=2, m=1, d=1, p=8, L=4, seed=5, **plant)
