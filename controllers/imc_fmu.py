@@ -33,7 +33,8 @@ class AdaptiveIMCController(AicoSlave):
       the pump, never leaves it when the random taps happen to give a small or negative gain);
     * diagnosis: ``plant_known`` with ``plant_a``, ``plant_b``, ``plant_d`` (the true plant,
       used only for the closed-loop polynomial ``D(z)`` of [S05] Sec. 4 and eq. 7;
-      never for control), ``diag_every`` (samples between evaluations, 0 = never).
+      never for control), ``diag_every`` (samples between evaluations, 0 = never; the diagnosis is
+      computed only when an importer reads ``rho``, ``rho_model`` or ``margin7``).
 
     Diagnostic outputs: ``a[i]`` = a_i, ``b[j+1]`` = b_j, ``q[i+1]`` = q_i (unused
     entries 0), ``rho`` = largest |root| of ``D(z)`` (with ``plant_known`` false,
@@ -93,17 +94,18 @@ class AdaptiveIMCController(AicoSlave):
 
     def setup(self):
         self.model = self.make_core(AdaptiveIMC)
+        self.a[:] = 0.0                     # unused entries stay 0: step() copies the used ones only
+        self.b[:] = 0.0
+        self.q[:] = 0.0
         self._publish()
 
     def _publish(self):
         c = self.model
         self.u, self.yhat, self.r_delayed = c.u, c.yhat, c.r_delayed
         self.e_model, self.e_inv = c.rls.error, c.inv.error
-        self.a[:] = 0.0
-        self.b[:] = 0.0
-        self.q[:] = 0.0
-        self.a[:c.n] = c.rls.a
-        self.b[:c.m + 1] = c.rls.b
+        alpha, n = c.rls.alpha, c.n
+        self.a[:n] = alpha[:n]
+        self.b[:c.m + 1] = alpha[n:]
         self.q[:c.p + 1] = c.inv.W
 
     def step(self, t, h):

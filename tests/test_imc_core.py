@@ -18,7 +18,7 @@ import pytest
 from scipy.integrate import solve_ivp
 from scipy.signal import butter, cont2discrete, lfilter
 
-from aicosim.controllers.imc import (AdaptiveIMC, DisturbanceFilter, RobustRLS, closed_loop_polynomial,
+from aicosim.controllers.imc import (AdaptiveIMC, DisturbanceFilter, RobustRLS, _trace, closed_loop_polynomial,
                              condition7_margin, max_root_modulus, random_initial_estimates)
 from aicosim.experiments.imc import ls_tracking_floor
 from aicosim.plants.imc_plants import (ARMAPlant, CrouzetDCMotor, DelayedHold, HeatingProcess, PumpFlow, Setpoints,
@@ -273,3 +273,103 @@ def test_arma_plant_is_lfilter_and_setpoints_cycle():
     s = Setpoints(levels=[1.0, -1.0, 3.0], n_levels=3, hold=2.0)
     assert [s.level(t) for t in (0.0, 1.999, 2.0, 4.0, 6.0 - 1e-12, 6.0)] == [1.0, 1.0, -1.0, 3.0, 1.0, 1.0]
     assert Setpoints(levels=[1.0, 2.0], n_levels=2, hold=1.0, repeat=False).level(10.0) == 2.0
+
+
+# ----------------------------------------------------- the plain-float forms (issue 18) against the vectorised ones
+def test_rls_nlms_and_diagnosis_equal_their_vectorised_equations_to_the_bit():
+    """The cores compute in plain floats around numpy's dot products; the results must be those of
+    eqs. A3-A4, B1 and Sec. 4 written with numpy arrays, bit for bit (so every loop's CSV is kept)."""
+    rng = np.random.default_rng(11)
+    for n, m, d, p in ((2, 1, 1, 10), (2, 2, 3, 9), (4, 4, 2, 30), (1, 0, 1, 0)):
+        npar = n + m + 1
+        cov = 20.0 * npar                          # well below trace(Gamma(0)): the bound acts
+        rls = RobustRLS(n, m, d, lam=0.98, mu=0.7, delta=50.0, cov_max=cov)
+        alpha, G = np.zeros(npar), 50.0 * np.eye(npar)
+        yf, uf = np.zeros(n), np.zeros(d + m)
+        c = AdaptiveIMC(n=n, m=m, d=d, p=p, L=p + 1 if p else 1, seed=2)
+        W, phi = c.inv.W.copy(), np.zeros(p + 1)
+        for _ in range(200):
+            y, u = rng.standard_normal(2)
+            uf = np.r_[u, uf[:-1]]
+            X = np.concatenate((-yf, uf[d - 1:]))                                     # eq. A3
+            GX = G @ X
+            e = alpha @ X - y
+            alpha = alpha - (0.7 / (1.0 + X @ GX)) * GX * e                          # eq. A4
+            G = (G - np.outer(GX, GX) / (0.98 + X @ GX)) / 0.98
+            G = 0.5 * (G + G.T)
+            if np.trace(G) > cov:
+                G *= cov / np.trace(G)
+            yf = np.r_[y, yf[:-1]][:n]
+            assert np.array_equal(rls.update(y, u), alpha) and np.array_equal(rls.Gamma, G)
+            x, target = rng.standard_normal(2)
+            phi = np.r_[x, phi[:-1]]
+            W = W + (c.inv.mu / (c.inv.epsilon + phi @ phi)) * (target - W @ phi) * phi     # eq. B1
+            assert np.array_equal(c.inv.update(x, target), W)
+            assert c.inv.within(0.5) == (np.max(np.abs(W)) <= 0.5)
+        assert rls.counts["covariance bound"] > 0                      # the trace bound was exercised
+    for N in range(1, 10):                                              # the covariance's trace is numpy's
+        for _ in range(200):
+            G = rng.standard_normal((N, N)) * 10.0 ** rng.integers(-6, 6, (N, N))
+            assert _trace(G) == np.trace(G)
+    # the diagnosis with the model in the plant's place is the general formula with A, B = Ahat, Bhat
+    for plant in ({}, dict(plant_known=True, plant_a=(0.5, 0.1, 0.0, 0.0), plant_b=(1.0, 1.2, 0, 0, 0), plant_d=2)):
+        c = AdaptiveIMC(n=2, m=1, d=1, p=8, L=4, seed=5, **plant)
+        for k in range(60):
+            c.step(1.0 if k % 10 < 5 else -1.0, float(rng.standard_normal()))
+            Ah, Bh, Q = np.r_[1.0, c.rls.a], c.rls.b, c.inv.W
+            # the core's A = [1, plant_a] keeps plant_a's trailing zeros (they set convolve's order)
+            A, B, dp = (np.r_[1.0, 0.5, 0.1, 0.0, 0.0], np.array([1.0, 1.2]), 2) if plant else (Ah, Bh, 1)
+            Dz = np.trim_zeros(closed_loop_polynomial(A, B, dp, Ah, Bh, 1, Q), "b")
+            c7 = (condition7_margin(A, np.r_[0.0, 0.0, B], 0, Ah, np.r_[0.0, Bh], Q) if plant
+                  else condition7_margin(A, B, 1, Ah, Bh, Q))
+            comp = np.zeros((Dz.size - 1, Dz.size - 1))
+            comp[0] = -Dz[1:] / Dz[0]
+            comp[np.arange(1, Dz.size - 1), np.arange(Dz.size - 2)] = 1.0
+            assert c.diagnose() == (np.max(np.abs(np.linalg.eigvals(comp))), max_root_modulus(Ah), c7)
+
+
+def test_max_root_modulus_is_numpys_eigenvalues_of_the_companion_matrix_to_the_bit():
+    # real and complex roots, degrees 1 to 16 (D(z) of the loops has degree 14), trailing zeros
+    rng = np.random.default_rng(13)
+    for k in range(400):
+        N = 1 + k % 16
+        c = np.r_[1.0, rng.uniform(-1.0, 1.0, N) * 0.8 ** np.arange(N), np.zeros(k % 3)]
+        if k % 4 == 0:          # real roots only
+            c = np.r_[np.poly(rng.uniform(-0.9, 0.9, N)), np.zeros(k % 3)]
+        comp = np.zeros((N, N))
+        comp[0] = -c[1:N + 1] / c[0]
+        comp[np.arange(1, N), np.arange(N - 1)] = 1.0
+        expected = np.max(np.abs(np.linalg.eigvals(comp)))
+        assert max_root_modulus(c) == expected
+    with pytest.raises(np.linalg.LinAlgError):      # numpy's error for a non-finite polynomial
+        max_root_modulus([1.0, np.nan, 0.5])
+
+
+def test_plain_float_rk4_of_motor_pump_and_heater_is_rk4_substeps_of_their_right_hand_sides():
+    from aicosim.core import rk4_substeps
+
+    rng = np.random.default_rng(12)
+    for kw in ({}, {"tau_t": 0.0}):
+        m = CrouzetDCMotor(substeps=7, **kw)
+        x = m.x.copy()
+        for v in rng.uniform(-5.0, 24.0, 40):
+            m.step(v, 0.01)
+            x = rk4_substeps(m.rhs, x, v, 0.01, 7)
+            if not kw:
+                assert np.array_equal(m.x, x)
+            else:           # no tachometer lag: v_t = k_t w
+                assert m.x[0] == x[0] and m.x[1] == m.kt * x[0]
+    p = PumpFlow(substeps=9, theta=0.02)          # a delay of whole steps: one piece per step
+    x, held = p.x.copy(), [0.0, 0.0, 0.0]
+    for v in rng.uniform(0.0, 24.0, 40):
+        p.step(v, 0.01)
+        held = [float(v)] + held[:-1]
+        x = rk4_substeps(p.rhs, x, p.q_static(held[2]), 0.01, 9)
+        assert np.array_equal(p.x, x)
+    hp = HeatingProcess(drift=True, substeps=6, theta=0.2, drift_K=0.2, drift_tau=-0.3)   # whole-step delay
+    x, held = hp.x.copy(), [0.0, 0.0, 0.0]
+    for u in rng.uniform(0.0, 10.0, 40):
+        hp.step(u, 0.1)
+        held = [float(u)] + held[:-1]
+        x = rk4_substeps(hp.rhs, x, held[2], 0.1, math.ceil(6 * 0.1 / 0.1))     # the step's count: 7
+        assert np.array_equal(hp.x, x)
