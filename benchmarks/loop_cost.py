@@ -13,9 +13,16 @@ For every loop (its default parameters, Gauss-Seidel) it prints, in microseconds
 * ``ratio`` = loop / floor (the target of issue 18 is <= 1.5 for the 1 kHz paper loops).
 
 Then, for every component of every loop, the time of its own three FMI calls per step of its own
-(measured in the loop, with a timer around each call) and its **own compute**: that time minus
-the same timed calls on a trivial FMU, i.e. what the model (facade and core) costs beyond the
-calls every pythonfmu FMU pays.
+(measured in the loop, with a timer around each call) and its **own compute** two ways:
+
+* ``own*``: that time minus the same timed calls on a trivial FMU that set and read as many values
+  as the component (pythonfmu builds a Python list of the value references and values of every
+  call, so a controller whose 15 outputs are read pays for 15 values); this is what the model
+  (facade and core) costs beyond *its* FMI calls, the figure the issue's targets are checked against;
+* ``own``: that time minus a trivial FMU's calls with one value each way.
+
+Per model (the second table), own* is the median over the components that use it, and the RK4
+plants' figure is also given per millisecond of simulated time.
 
 The machine may be shared: every figure is the median of ``--repeat`` repeats, and the repeats
 are interleaved (loop, floor, timed loop, timed floor; then the next repeat), so that a slow
@@ -24,6 +31,7 @@ phase of the machine touches loop and floor alike.  Compare figures of one run o
 from __future__ import annotations
 
 import argparse
+import ctypes
 import statistics
 import sys
 import tempfile
@@ -54,6 +62,20 @@ def time_advance(ex, steps: int) -> float:
     return (time.perf_counter() - t) / steps * 1e6
 
 
+def _timed(f, spent: dict, key, steps: dict | None = None):
+    """``f`` with a timer around each call, its time added to ``spent[key]`` (and calls counted in ``steps``)."""
+    clock = time.perf_counter
+
+    def timed(*args):
+        t = clock()
+        st = f(*args)
+        spent[key] += clock() - t
+        if steps is not None:
+            steps[key] += 1
+        return st
+    return timed
+
+
 class Timed:
     """Put a timer around every raw FMI call of every instance of ``ex`` (undone by :meth:`undo`)."""
 
@@ -64,24 +86,11 @@ class Timed:
         self.spent = {n: 0.0 for n in ex.instances}
         self.steps = {n: 0 for n in ex.instances}
         self.saved = {}
-        clock = time.perf_counter
         for name, inst in ex.instances.items():
             self.saved[name] = {a: getattr(inst, a) for a in self.NAMES}
-            spent, steps = self.spent, self.steps
-
-            def wrap(f, name=name, is_step=False):
-                def timed(*args):
-                    t = clock()
-                    st = f(*args)
-                    spent[name] += clock() - t
-                    if is_step:
-                        steps[name] += 1
-                    return st
-                return timed
-
-            inst.raw_set_real = wrap(inst.raw_set_real)
-            inst.raw_get_real = wrap(inst.raw_get_real)
-            inst.raw_do_step = wrap(inst.raw_do_step, is_step=True)
+            inst.raw_set_real = _timed(inst.raw_set_real, self.spent, name)
+            inst.raw_get_real = _timed(inst.raw_get_real, self.spent, name)
+            inst.raw_do_step = _timed(inst.raw_do_step, self.spent, name, self.steps)
         self._recompile()
 
     def _recompile(self) -> None:
@@ -98,6 +107,29 @@ class Timed:
             for a, f in attrs.items():
                 setattr(self.ex.instances[name], a, f)
         self._recompile()
+
+
+def same_calls(cx, n_in: int, n_out: int, h: float, steps: int) -> float:
+    """us per step of the three timed calls on a trivial FMU (the chain's first gain) with ``n_in``
+    values set and ``n_out`` read (its one input and output, repeated): the FMI calls of a component
+    with that many connected values, without its model."""
+    p = cx._plans["g1"]
+    comp, inst = p.inst.component, p.inst
+    vin = (ctypes.c_uint * max(1, n_in))(*[p.in_vr[0]] * max(1, n_in))
+    vout = (ctypes.c_uint * max(1, n_out))(*[p.out_vr[0]] * max(1, n_out))
+    xin, xout = (ctypes.c_double * max(1, n_in))(), (ctypes.c_double * max(1, n_out))()
+    spent = {0: 0.0}
+    setr = _timed(inst.raw_set_real, spent, 0)
+    step = _timed(inst.raw_do_step, spent, 0)
+    getr = _timed(inst.raw_get_real, spent, 0)
+    t = 1.0
+    for _ in range(steps):
+        if n_in:
+            setr(comp, vin, n_in, xin)
+        step(comp, t, h, 1)
+        if n_out:
+            getr(comp, vout, n_out, xout)
+    return spent[0] / steps * 1e6
 
 
 def main() -> None:
@@ -144,6 +176,8 @@ def main() -> None:
                     fcalls = floor_calls(cx)
                     loop_t, floor_t, own = [], [], {c: [] for c in ex.instances}
                     call_t = {c: [] for c in ex.instances}
+                    own_same = {c: [] for c in ex.instances}
+                    sizes = {c: (ex._plans[c].n_in, ex._plans[c].n_out) for c in ex.instances}
                     for _ in range(reps):
                         loop_t.append(time_advance(ex, steps))
                         floor_t.append(time_floor(fcalls, steps) * share * len(ex.multiples) / n)
@@ -155,15 +189,18 @@ def main() -> None:
                             tl.undo()
                             tc.undo()
                         trivial = med(tc.per_step().values())
+                        same = {sz: same_calls(cx, *sz, h, steps) for sz in set(sizes.values())}
                         for c, us in tl.per_step().items():
                             call_t[c].append(us)
                             own[c].append(us - trivial)
+                            own_same[c].append(us - same[sizes[c]])
                     rate = 1.0 / h
                     rows.append((name, rate, len(ex.instances), med(loop_t), med(floor_t)))
                     for c in system.components:
                         if call_t[c.name]:
                             comps.append((name, c.name, c.source.rsplit("/", 1)[-1].removesuffix(".fmu"),
-                                          ex.multiples[c.name], h, med(call_t[c.name]), med(own[c.name])))
+                                          ex.multiples[c.name], h, sizes[c.name], med(call_t[c.name]),
+                                          med(own[c.name]), med(own_same[c.name])))
             print(f"  measured {name}", file=sys.stderr, flush=True)
     text = report(rows, comps, reps, steps)
     print(text)
@@ -174,8 +211,8 @@ def main() -> None:
         print(f"wrote the tables into {args.doc}", file=sys.stderr)
 
 
-#: issue 18's targets for each model's own compute (us): per sample for the controllers, per 1 ms
-#: of simulated time for the RK4 plants
+#: issue 18's targets for each model's own compute beyond its FMI calls (own*, us): per sample for the
+#: controllers, per 1 ms of simulated time for the RK4 plants
 TARGETS = {"LNTController": 5, "GDNNController": 5, "LinearAdaptiveFilterController": 5, "PIDController": 5,
            "AdaptiveBacksteppingController": 5, "HONNUModelController": 20, "AdaptiveIMCController": 20,
            "UModelLFFC": 20}
@@ -194,17 +231,18 @@ def report(rows, comps, reps: int, steps: int) -> str:
         r = f"{rate / 1000:g} kHz" if rate >= 1000 else f"{rate:g} Hz"
         goal = ("met" if lt / ft <= RATIO_TARGET else "missed") if rate >= 1000 else "-"
         out.append(f"  {name:24s} {r:>8s} {n:4d} {lt:9.1f} {ft:8.1f} {lt / ft:6.2f}  {goal}")
-    out.append("models: own compute per own step (median over the loops and components that use the model, "
-               "its range) and per ms of simulated time")
-    out.append(f"  {'FMU':32s} {'uses':>4s} {'step':>8s} {'own':>7s} {'min':>7s} {'max':>7s} {'per ms':>7s}"
-               f" {'target':>7s}")
+    out.append("models: own compute per own step beyond the FMI calls of as many values (own*; median over the "
+               "loops and components that use the model, its range), the same per ms of simulated time, and "
+               "beyond a trivial FMU's one value each way (own)")
+    out.append(f"  {'FMU':32s} {'uses':>4s} {'step':>7s} {'in/out':>6s} {'own*':>7s} {'min':>7s} {'max':>7s}"
+               f" {'per ms':>7s} {'own':>7s}  target")
     by_model: dict[str, list] = {}
-    for loop, c, fmu, m, h, ct, oc in comps:
-        by_model.setdefault(fmu, []).append((oc, h * m))
+    for loop, c, fmu, m, h, size, ct, oc, os_ in comps:
+        by_model.setdefault(fmu, []).append((os_, h * m, oc, size))
     for fmu, xs in sorted(by_model.items()):
         own = [x[0] for x in xs]
         hm = statistics.median(x[1] for x in xs)
-        per_ms = statistics.median(o / (hh * 1e3) for o, hh in xs)
+        per_ms = statistics.median(o / (hh * 1e3) for o, hh, _, _ in xs)
         if fmu in TARGETS:
             target, value = TARGETS[fmu], statistics.median(own)
         elif fmu in RK4_PLANTS:
@@ -212,12 +250,17 @@ def report(rows, comps, reps: int, steps: int) -> str:
         else:
             target = value = None
         goal = "" if target is None else f"{target:4d} {'met' if value <= target else 'missed'}"
-        out.append(f"  {fmu:32s} {len(xs):4d} {hm * 1e3:6.3g}ms {statistics.median(own):7.1f} {min(own):7.1f}"
-                   f" {max(own):7.1f} {per_ms:7.2f} {goal}")
-    out.append("components: us per own step in the loop (its FMI calls, timed) and own compute beyond a trivial FMU")
-    out.append(f"  {'loop':24s} {'component':12s} {'FMU':32s} {'every':>5s} {'calls':>8s} {'own':>8s}")
-    for loop, c, fmu, m, h, ct, oc in comps:
-        out.append(f"  {loop:24s} {c:12s} {fmu:32s} {m:5d} {ct:8.1f} {oc:8.1f}")
+        sizes = sorted({x[3] for x in xs})
+        size = f"{sizes[0][0]}/{sizes[0][1]}" + ("+" if len(sizes) > 1 else "")
+        out.append(f"  {fmu:32s} {len(xs):4d} {hm * 1e3:5.3g}ms {size:>6s} {statistics.median(own):7.1f}"
+                   f" {min(own):7.1f} {max(own):7.1f} {per_ms:7.2f} {statistics.median(x[2] for x in xs):7.1f}  {goal}")
+    out.append("components: us per own step in the loop (its FMI calls, timed), own compute beyond the calls of as "
+               "many values (own*) and beyond a trivial FMU (own)")
+    out.append(f"  {'loop':24s} {'component':12s} {'FMU':32s} {'every':>5s} {'in/out':>6s} {'calls':>8s} {'own*':>8s}"
+               f" {'own':>8s}")
+    for loop, c, fmu, m, h, size, ct, oc, os_ in comps:
+        out.append(f"  {loop:24s} {c:12s} {fmu:32s} {m:5d} {f'{size[0]}/{size[1]}':>6s} {ct:8.1f} {os_:8.1f}"
+                   f" {oc:8.1f}")
     return "\n".join(out)
 
 if __name__ == "__main__":
