@@ -27,6 +27,7 @@ controller reads ``y_d(t_k)``, ``y_d'(t_k)`` and ``y(t_k)``, applies
 from __future__ import annotations
 
 import math
+from math import isfinite
 
 import numpy as np
 
@@ -65,19 +66,33 @@ class AdaptiveBackstepping(Core):
             raise ValueError(f"AdaptiveBackstepping: Gamma = [[{g11}, {g12}], [{g12}, {g22}]] must be positive definite")
         self.Gamma = np.array(((g11, g12), (g12, g22)), dtype=float)
         self.theta = np.array((self.theta1_0, self.theta2_0), dtype=float)
+        self.theta_hat = (float(self.theta1_0), float(self.theta2_0))     # the same, as floats
         self.phi = phi
         self.e = 0.0
         self.u = 0.0
 
     def step(self, yd: float, dyd: float, y: float, h: float) -> float:
-        e = float(y) - float(yd)
-        ph = self.phi(float(y))
+        """One sample: ``u_k`` by eq. (36), ``theta_hat_{k+1}`` by forward Euler on eq. (37).
+
+        Two-element state in plain floats, except ``phi(y)^T theta_hat``, which stays numpy's
+        dot (it rounds as a fused multiply-add, which Python 3.11 floats cannot);
+        ``Gamma phi`` is written out, ``[G11 p1 + G12 p2, G12 p1 + G22 p2]`` (the same numbers as
+        numpy's matrix product for a diagonal Gamma, within rounding otherwise).
+        """
+        y = float(y)
+        e = y - float(yd)
+        ph = self.phi(y)
         u = -self.c * e + float(dyd) - float(ph @ self.theta)
-        theta = self.theta + h * (self.Gamma @ ph) * e
-        if not (math.isfinite(u) and np.all(np.isfinite(theta))):
+        p1, p2 = ph.tolist()
+        t1, t2 = self.theta_hat
+        t1 = t1 + (h * (self.Gamma11 * p1 + self.Gamma12 * p2)) * e
+        t2 = t2 + (h * (self.Gamma12 * p1 + self.Gamma22 * p2)) * e
+        if not (isfinite(u) and isfinite(t1) and isfinite(t2)):
             raise ModelError(f"backstepping: control or estimate became non-finite (y = {y!r})")
-        if not (abs(theta[0]) <= self.theta_max and abs(theta[1]) <= self.theta_max):
-            self.model_diverged("theta_hat", max(abs(theta[0]), abs(theta[1])), "theta_max",
+        if not (abs(t1) <= self.theta_max and abs(t2) <= self.theta_max):
+            self.model_diverged("theta_hat", max(abs(t1), abs(t2)), "theta_max",
                                 self.theta_max, "largest |estimate| of theta")
-        self.e, self.u, self.theta = e, u, theta
+        self.e, self.u = e, u
+        self.theta_hat = (t1, t2)
+        self.theta = np.array(self.theta_hat)
         return u

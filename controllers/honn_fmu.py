@@ -87,18 +87,19 @@ class HONNUModelController(AicoSlave):
     def _publish(self):
         m = self.model
         self.u, self.y_M, self.eps, self.U = m.u, m.y_M, m.eps, m.U
-        alpha = m.alpha.tolist()
-        d = self.__dict__                   # plain attributes alpha0, alpha1, ... (names formed once)
-        for j, name in enumerate(_ALPHA):
-            d[name] = alpha[j] if j < len(alpha) else 0.0
+        self.__dict__.update(zip(_ALPHA, m.alpha))   # alpha0..alpha_N (those above the order stay 0)
         res = m.result
-        self.nr_iterations = float(res.iterations) if res else 0.0
-        self.nr_residual = float(res.residual) if res else 0.0
-        self.limited = 1.0 if (res and res.limited) else 0.0
-        self.converged = 1.0 if (res and res.converged) else 0.0
+        if res is None:
+            self.nr_iterations = self.nr_residual = self.limited = self.converged = 0.0
+        else:
+            self.nr_iterations = float(res.iterations)
+            self.nr_residual = float(res.residual)
+            self.limited = 1.0 if res.limited else 0.0
+            self.converged = 1.0 if res.converged else 0.0
 
     def setup(self):
         self.model = self.make_core(HONNUModelIMC)
+        self.__dict__.update(dict.fromkeys(_ALPHA, 0.0))
         self._publish()
 
     def step(self, t, h):
@@ -145,9 +146,10 @@ class AdaptiveBacksteppingController(AicoSlave):
         e = self.y - self.r
         self.e = e
         self.u = -self.c * e + self.dr - float(self.model.phi(self.y) @ self.model.theta)
-        self.theta_hat1, self.theta_hat2 = (float(v) for v in self.model.theta)
+        self.theta_hat1, self.theta_hat2 = self.model.theta_hat
 
     def step(self, t, h):
-        self.u = self.model.step(self.r, self.dr, self.y, h)
-        self.e = self.model.e
-        self.theta_hat1, self.theta_hat2 = (float(v) for v in self.model.theta)
+        m = self.model
+        self.u = m.step(self.r, self.dr, self.y, h)
+        self.e = m.e
+        self.theta_hat1, self.theta_hat2 = m.theta_hat

@@ -127,6 +127,14 @@ class HONN(Core):
     eta : step size of the gradient rules (4)-(5) (0.3 in the paper)
     seed : seed of the initial weights, drawn uniformly in ``[w_low, w_high]``
         ((0, 1) in the paper, Sec. 4.1)
+
+    Evaluation (the cost of a sample): an input ``x_i`` enters as its *power row*
+    ``[x_i^0, ..., x_i^N]`` (:meth:`power_row`, numpy's power, once per new input value: the
+    U-model controller keeps the rows of its input histories); a term of eqs. (6)-(8) is the
+    product of its factors ``x_i^e_i`` in the order of i, written out once per ``(n, N)``
+    (:func:`_term_code`).  The products, sums and powers are those of a vectorised
+    ``prod(x[None, :] ** E, axis=1)`` in its order (``tests/test_honn_cores.py`` checks equality);
+    the weighted sums ``w . v`` stay numpy's dot.
     """
 
     def __init__(self, n: int, order: int, eta: float = 0.3, seed: int = 1,
@@ -137,24 +145,26 @@ class HONN(Core):
         self.n, self.order, self.eta = int(n), int(order), float(eta)
         self.E = honn_terms(self.n, self.order)              # (n_terms, n)
         self.m = self.E[:, 0].copy()                         # power of x_1 in each term
-        self.E_rest = self.E.copy()
-        self.E_rest[:, 0] = 0                                # the term without its x_1 factor
         rng = np.random.default_rng(seed)
         self.w = rng.uniform(w_low, w_high, size=len(self.E))
         self.last_gain = 0.0
-        self._rows = np.arange(self.n)[None, :]
+        self._exponents = np.arange(self.order + 1, dtype=float)
 
     @property
     def n_terms(self) -> int:
         return len(self.E)
 
-    def _powers(self, x: np.ndarray) -> np.ndarray:
-        # P[i, p] = x_i ** p, p = 0..N
-        return np.asarray(x, dtype=float)[:, None] ** np.arange(self.order + 1)[None, :]
+    def power_row(self, x: float) -> list:
+        """``[x^0, x^1, ..., x^N]`` by numpy's power (bit for bit what the vectorised form uses)."""
+        return np.power(x, self._exponents).tolist()
+
+    def feature_list(self, rows) -> list:
+        """The correlation terms v of eqs. (6)-(8) (``v_0 = 1``, the bias) from the power rows of x."""
+        return _term_code(self.n, self.order)[0](*rows)
 
     def features(self, x) -> np.ndarray:
         """The correlation terms v of eqs. (6)-(8) (with v_0 = 1 for the bias)."""
-        return _prod_rows(self._powers(x)[self._rows, self.E])
+        return np.array(self.feature_list([self.power_row(xi) for xi in np.asarray(x, dtype=float).tolist()]))
 
     def output(self, x) -> float:
         """``y_M = phi(z) = z``, eqs. (1)-(2)."""
@@ -163,10 +173,19 @@ class HONN(Core):
     def learn(self, x, y: float) -> float:
         """One step of eqs. (4)-(5) on the pair (x, y); returns the a-priori error ``y - y_M``."""
         v = self.features(x)
-        e = float(y) - float(self.w @ v)
+        return self.learn_features(v, float(self.w @ v), y)
+
+    def learn_features(self, v: np.ndarray, z: float, y: float) -> float:
+        """:meth:`learn` given the features ``v`` of x and the a-priori output ``z = w . v``."""
+        e = float(y) - z
         self.w = self.w + self.eta * e * v          # phi'(z) = 1 for phi(z) = z
         self.last_gain = self.eta * float(v @ v)    # the rule contracts the error only if < 2
         return e
+
+    def alpha_list(self, w: list, rows) -> list:
+        """U-model coefficients ``alpha_0..alpha_N`` (:meth:`regroup`) from the weights as a list and the
+        power rows of x (the first row is not used)."""
+        return _term_code(self.n, self.order)[1](w, *rows)
 
     def regroup(self, x_rest) -> np.ndarray:
         """U-model coefficients ``alpha_0..alpha_N`` in ``x_1``, eqs. (13)-(16), (19)-(20).
@@ -174,15 +193,48 @@ class HONN(Core):
         ``x_rest`` is the input vector whose first element is ignored (it is the
         unknown ``u``).  ``output(x) == sum_j alpha_j(x) x[0]**j`` for every x.
         """
-        P = self._powers(x_rest)
-        P[0, :] = 1.0                               # drop the x_1 factors
-        rest = _prod_rows(P[self._rows, self.E_rest])
-        return np.bincount(self.m, weights=self.w * rest, minlength=self.order + 1)
+        rows = [self.power_row(xi) for xi in np.asarray(x_rest, dtype=float).tolist()]
+        return np.array(self.alpha_list(self.w.tolist(), rows))
 
 
-def _prod_rows(P: np.ndarray) -> np.ndarray:
-    """``np.prod(P, axis=1)``: the same reduction, without the wrapper's cost (a third of the sample)."""
-    return np.multiply.reduce(P, axis=1)
+_TERM_CODE: dict = {}
+
+
+def _term_code(n: int, order: int):
+    """The terms of eqs. (6)-(8) and the coefficients of eqs. (13)-(16), written out for ``(n, N)``.
+
+    Two functions, compiled once per ``(n, N)`` (kept here, not on the HONN, so that a HONN
+    pickles) from the exponent matrix of :func:`honn_terms`; ``P0, P1, ...`` are the power
+    rows of ``x_1, x_2, ...``:
+
+    * ``features(P0, ..., P{n-1})``: the list of terms, term s = the product of its factors
+      ``P{i}[e_i]`` (``e_i > 0``) in the order of i (``P0[1]*P1[1]*P2[1]`` for ``x_1 x_2 x_3``;
+      a skipped factor ``x_i^0 = 1`` is exact);
+    * ``alpha(w, P0, ..., P{n-1})``: ``alpha_j = 0.0 + w_s * rest_s + ...`` over the terms s with
+      ``x_1`` to the power j, in the order of s, where ``rest_s`` is the product of the factors
+      of term s other than ``x_1`` (eqs. 13-16: the term ``w_S prod x_i`` with m factors ``x_1``
+      adds ``w_S prod_{i != 1} x_i`` to ``alpha_m``).
+    """
+    key = (n, order)
+    code = _TERM_CODE.get(key)
+    if code is None:
+        E = honn_terms(n, order).tolist()
+
+        def product(factors):
+            return "*".join(f"P{i}[{e}]" for i, e in factors) or "1.0"
+
+        terms = [product([(i, e) for i, e in enumerate(row) if e]) for row in E]
+        sums = [["0.0"] for _ in range(order + 1)]
+        for s, row in enumerate(E):
+            rest = [(i, e) for i, e in enumerate(row) if e and i]
+            sums[row[0]].append(f"w[{s}]*({product(rest)})" if rest else f"w[{s}]")
+        args = ", ".join(f"P{i}" for i in range(n))
+        src = (f"def features({args}):\n    return [{', '.join(terms)}]\n"
+               f"def alpha(w, {args}):\n    return [{', '.join(' + '.join(t) for t in sums)}]\n")
+        scope: dict = {}
+        exec(compile(src, f"<HONN terms n={n} N={order}>", "exec"), scope)
+        code = _TERM_CODE[key] = (scope["features"], scope["alpha"])
+    return code
 
 
 class NewtonResult:
@@ -318,10 +370,14 @@ class HONNUModelIMC(Core):
         self.honn = HONN(self.n_u + self.n_y, order, self.eta, self.seed, self.w_low, self.w_high)
         self.lo, self.hi = u_min / self.u_scale, u_max / self.u_scale
         self.nr = dict(mu=self.mu, delta=self.delta, deriv_tol=self.deriv_tol, tol=self.tol, max_iter=self.max_iter)
-        # histories, newest first, scaled: uh[j] = u(k-1-j) before step k; yh[j] = y(k-1-j)
+        # histories, newest first, scaled: uh[j] = u(k-1-j) before step k; yh[j] = y(k-1-j);
+        # uph, yph: the HONN's power rows of the same values (a value's powers are computed once)
+        honn = self.honn
         us = min(max(u_start / self.u_scale, self.lo), self.hi)
         self.uh = [us] * (self.d + self.n_u - 1)
         self.yh = [y_start / self.y_scale] * (self.d + self.n_y - 1)
+        self.uph = [honn.power_row(us)] * len(self.uh)
+        self.yph = [honn.power_row(self.yh[0])] * len(self.yh) if self.n_y else []
         if order % 2 == 0:
             self.warn(f"HONN order {order} is even: the U-model polynomial may have no real root "
                       "([SB11] Sec. 3.3 asks for an odd order)")
@@ -330,54 +386,62 @@ class HONNUModelIMC(Core):
         self.U = 0.0
         self.result: NewtonResult | None = None
         # before the first step: the model output for the first sample read, t_0
-        self.alpha = self.honn.regroup(self._x_now())
-        self.y_M = self.honn.output(self._x_now()) * self.y_scale
+        rows = self._rows_now()
+        self.alpha = honn.alpha_list(honn.w.tolist(), rows)
+        self._v = np.array(honn.feature_list(rows))   # features of x_k and y_M(k) / y_scale = w_{k-1} . v,
+        self._z = float(honn.w @ self._v)             # kept from step k-1 for the learning at step k
+        self.y_M = self._z * self.y_scale
 
     # Input vectors, from the histories (newest first, scaled): before step k, uh[j] = u(k-1-j) and
-    # yh[j] = y(k-1-j); inside step k, after the output shift, yh[j] = y(k-j).
-    def _x_now(self) -> np.ndarray:
+    # yh[j] = y(k-1-j); inside step k, after the output shift, yh[j] = y(k-j).  The HONN takes each
+    # vector as the power rows of its elements (uph, yph).
+    def _rows_now(self) -> list:
         """x_k = [u(k-d-i)..., y(k-d-i)...], the input vector of the sample k just read (before step k)."""
         d = self.d
-        return np.array(self.uh[d - 1:d - 1 + self.n_u] + self.yh[d - 1:d - 1 + self.n_y], dtype=float)
+        return self.uph[d - 1:d - 1 + self.n_u] + self.yph[d - 1:d - 1 + self.n_y]
 
-    def _x_next(self, u_k: float) -> np.ndarray:
-        """x_{k+1} given u_k (inside step k, after the output shift): the vector of the published y_M."""
+    def _rows_next(self, row_k: list) -> list:
+        """x_{k+1} given the row of u_k (inside step k, after the output shift): the vector of the published y_M."""
         d = self.d
-        u_all = [u_k] + self.uh                     # u_all[j] = u(k-j)
-        return np.array(u_all[d - 1:d - 1 + self.n_u] + self.yh[d - 1:d - 1 + self.n_y], dtype=float)
+        u_all = [row_k] + self.uph                  # u_all[j] = u(k-j)
+        return u_all[d - 1:d - 1 + self.n_u] + self.yph[d - 1:d - 1 + self.n_y]
 
-    def _x_ahead(self, u_k: float) -> np.ndarray:
-        """x_{k+d} = [u_k, u_{k-1}, ..., y_k, y_{k-1}, ...]: the first sample whose model output u_k sets."""
-        u_all = [u_k] + self.uh
-        return np.array(u_all[:self.n_u] + self.yh[:self.n_y], dtype=float)
+    def _rows_ahead(self) -> list:
+        """x_{k+d} = [u_k, u_{k-1}, ..., y_k, y_{k-1}, ...] without u_k (the unknown: its row is not read)."""
+        return [None] + self.uph[:self.n_u - 1] + self.yph[:self.n_y]
 
     def model_output(self, x) -> float:
         """HONN output in plant units for a scaled input vector."""
         return self.honn.output(x) * self.y_scale
 
     def step(self, r: float, y: float) -> float:
-        ys = float(y) / self.y_scale
-        # 1. model output for this sample: x_k from the histories before step k
-        x_k = self._x_now()
-        # 2. eps and learning (eqs. 4-5); the HONN returns the a-priori error in scaled units
-        e = self.honn.learn(x_k, ys)
-        w_big = np.abs(self.honn.w).max()         # also NaN when a weight is: one check for both
+        honn, y_scale = self.honn, self.y_scale
+        ys = float(y) / y_scale
+        # 1.-2. eps and learning (eqs. 4-5) on x_k, whose features and model output w_{k-1} . v(x_k) the
+        # previous step left (the published y_M); the HONN returns the a-priori error in scaled units
+        e = honn.learn_features(self._v, self._z, ys)
+        w = honn.w.tolist()
+        # e finite means w_{k-1} . v was, so every w_{k-1} and v was finite and no new weight is NaN:
+        # the largest |w| is non-finite exactly when a weight is
+        w_big = max(map(abs, w))
         if not math.isfinite(e) or not math.isfinite(w_big):
             raise ModelError("HONN weights diverged (eta |v|^2 too large: scale u and y, "
                              "parameters u_scale / y_scale)")
         if not w_big <= self.w_max:
             self.model_diverged("w", w_big, "w_max", self.w_max, "largest |HONN weight|")
-        if self.honn.last_gain >= 2.0:
-            self.warn_once("rate", f"eta |v|^2 = {self.honn.last_gain:.3g} >= 2: the gradient rule (4)-(5) "
+        if honn.last_gain >= 2.0:
+            self.warn_once("rate", f"eta |v|^2 = {honn.last_gain:.3g} >= 2: the gradient rule (4)-(5) "
                                    "amplifies the error at this sample (scale u and y: u_scale, y_scale)")
-        self.eps = e * self.y_scale
+        self.eps = e * y_scale
         # 3. U = r - eps (eq. 28)
         self.U = float(r) - self.eps
         # 4. shift the output history (y_k is now known), regroup, solve (eq. 17)
         if self.yh:
             self.yh = [ys] + self.yh[:-1]
-        self.alpha = self.honn.regroup(self._x_ahead(0.0))
-        res = newton_umodel(self.alpha, self.U / self.y_scale, self.uh[0],   # warm start: u_{k-1}
+            if self.n_y:
+                self.yph = [honn.power_row(ys)] + self.yph[:-1]
+        self.alpha = honn.alpha_list(w, self._rows_ahead())
+        res = newton_umodel(self.alpha, self.U / y_scale, self.uh[0],   # warm start: u_{k-1}
                             u_min=self.lo, u_max=self.hi, **self.nr)
         self.result = res
         if res.limited:
@@ -390,11 +454,14 @@ class HONNUModelIMC(Core):
             self.counts["flat_derivative"] = self.counts.get("flat_derivative", 0) + res.flat_steps
         u_k = res.u
         # 5. model output for t_{k+1} (= U_k for d = 1 when converged), then shift the input history
-        self.y_M = self.honn.output(self._x_next(u_k)) * self.y_scale
+        row_k = honn.power_row(u_k)
+        self._v = np.array(honn.feature_list(self._rows_next(row_k)))
+        self._z = float(honn.w @ self._v)
+        self.y_M = self._z * y_scale
         if not abs(self.y_M) <= self.y_M_max:
             self.model_diverged("y_M", self.y_M, "y_M_max", self.y_M_max, "HONN model output")
         self.uh = [u_k] + self.uh[:-1]
+        self.uph = [row_k] + self.uph[:-1]
         # (in plant units the limits hold exactly, not only up to the rounding of the scaling)
         self.u = min(max(u_k * self.u_scale, self.u_min), self.u_max)
         return self.u
-

@@ -27,21 +27,26 @@ import math
 
 import numpy as np
 
-from aicosim.core import Core, ModelError, Param, rk4_substeps
+from aicosim.core import Core, ModelError, Param
 
 __all__ = ["Hammerstein", "hammerstein_x", "DCMotorSpeed", "dc_motor_coefficients",
            "dc_motor_coefficients_as_printed", "ScalarNonlinear", "scalar_rhs", "OutputStep"]
 
 
 class OutputStep:
-    """Additive output disturbance ``d_value`` from ``d_time`` on (negative time: none)."""
+    """Additive output disturbance ``d_value`` from ``d_time`` on (negative time: none).
+
+    It is on from ``d_time`` less a relative 1e-9 (a time grid that reaches ``d_time`` only up to
+    rounding still switches at that step); the threshold is computed once.
+    """
 
     def __init__(self, d_time: float = -1.0, d_value: float = 0.0):
         self.d_time = math.inf if d_time < 0 else float(d_time)
         self.d_value = float(d_value)
+        self.t_on = math.inf if d_time < 0 else self.d_time - 1e-9 * max(1.0, abs(self.d_time))
 
     def __call__(self, t: float) -> float:
-        return self.d_value if t >= self.d_time - 1e-9 * max(1.0, abs(self.d_time)) else 0.0
+        return self.d_value if t >= self.t_on else 0.0
 
 
 def hammerstein_x(u: float) -> float:
@@ -142,11 +147,12 @@ class DCMotorSpeed(Core):
     def __init__(self, **values):
         super().__init__(**values)
         self.coefficients = dc_motor_coefficients(self.Ra, self.La, self.J, self.D, self.K, self.xi, self.Ts)
+        self._k = tuple(self.coefficients.tolist())     # the same numbers as floats: no numpy scalar per product
         self.w = self.w0
         self.w_prev = self.w0
 
     def step(self, v: float) -> float:
-        K1, K2, K3, K4, K5 = self.coefficients
+        K1, K2, K3, K4, K5 = self._k
         w, wp = self.w, self.w_prev
         w_new = K1 * w + K2 * wp + K3 * abs(w) * w + K4 * abs(wp) * wp + K5 * float(v)
         if not math.isfinite(w_new):
@@ -182,25 +188,32 @@ class ScalarNonlinear(Core):
 
     def __init__(self, **values):
         super().__init__(**values)
-        self.y = np.array([self.y0])
+        self.y = self.y0
         self.n = self.substeps
         self.t = 0.0
 
-    @staticmethod
-    def _f(x, u):
-        return np.array([scalar_rhs(float(x[0]), u)])
-
     def step(self, u: float, h: float) -> float:
+        """``substeps`` classical RK4 steps of eq. (38) over ``h``, ``u`` held.
+
+        Plain floats (the state is one number): the operations of :func:`aicosim.core.rk4_substeps`
+        in its order, ``y + dt/6 (k1 + 2 k2 + 2 k3 + k4)``, so the same numbers.
+        """
+        u = float(u)
         dt = h / self.n
-        x = self.y
-        for i in range(self.n):
-            x = rk4_substeps(self._f, x, float(u), dt, 1)
-            y = float(x[0])
-            if not (abs(y) <= self.y_limit):
+        half, sixth = 0.5 * dt, dt / 6.0
+        f, lim = scalar_rhs, self.y_limit
+        y = self.y
+        for _ in range(self.n):
+            k1 = f(y, u)
+            k2 = f(y + half * k1, u)
+            k3 = f(y + half * k2, u)
+            k4 = f(y + dt * k3, u)
+            y = y + sixth * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+            if not abs(y) <= lim:
                 raise ModelError(
-                    f"finite escape: y = {y:.6g} left [-{self.y_limit:g}, {self.y_limit:g}] within the step "
+                    f"finite escape: y = {y:.6g} left [-{lim:g}, {lim:g}] within the step "
                     f"from t = {self.t:.6g} s (held u = {u:.6g}); eq. (38) is only locally stable, states "
                     f"below its unstable equilibrium (-0.599 for u = 0) escape to -inf in finite time")
-        self.y = x
+        self.y = y
         self.t += h
-        return float(x[0])
+        return y

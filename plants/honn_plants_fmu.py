@@ -129,7 +129,7 @@ class ScalarNonlinearPlant(AicoSlave):
         self.model = self.make_core(ScalarNonlinear)
         self.model.t = self._time
         self.dist = OutputStep(self.d_time, self.d_value)
-        self.y_p = float(self.model.y[0])
+        self.y_p = self.model.y
         self.y = self.y_p + self.dist(self._time)
 
     def step(self, t, h):
