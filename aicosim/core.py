@@ -163,7 +163,10 @@ class Core:
 
     ``warn_once(key, text)`` reports the first occurrence of a condition and
     counts the rest, so a guard that fires every sample does not flood the log;
-    ``counts`` keeps the totals (a facade reports them at termination).
+    ``counts`` keeps the totals (a facade reports them at termination).  ``text``
+    may be a function of no arguments that returns the message: it is then
+    formatted only for the first occurrence (a diverged model trips its guards
+    every sample, and formatting numbers costs more than the control law).
     """
 
     params: dict[str, Param] = {}
@@ -200,10 +203,12 @@ class Core:
     def warn(self, text: str) -> None:
         self.warnings.append(text)
 
-    def warn_once(self, key: str, text: str) -> None:
+    def warn_once(self, key: str, text) -> None:
         n = self.counts.get(key, 0)
         self.counts[key] = n + 1
         if n == 0:
+            if callable(text):
+                text = text()
             self.warnings.append(text + " (reported once; further occurrences are counted)")
 
     def model_diverged(self, variable: str, value, bound: str, limit: float, what: str = "") -> None:
@@ -218,8 +223,8 @@ class Core:
         """
         named = f"{variable} ({what})" if what else variable
         self.warn_once(f"diverged {variable}",
-                       f"{MODEL_DIVERGED}: {named} = {float(value):.6g} left the bound |{variable}| <= {bound} = "
-                       f"{limit:g}; its outputs are no longer a model of the plant")
+                       lambda: f"{MODEL_DIVERGED}: {named} = {float(value):.6g} left the bound |{variable}| <= "
+                               f"{bound} = {limit:g}; its outputs are no longer a model of the plant")
 
 
 def per_channel(values, p: int, name: str = "values") -> np.ndarray:

@@ -168,18 +168,18 @@ class HONN(Core):
 
     def output(self, x) -> float:
         """``y_M = phi(z) = z``, eqs. (1)-(2)."""
-        return float(self.w @ self.features(x))
+        return float(self.w.dot(self.features(x)))
 
     def learn(self, x, y: float) -> float:
         """One step of eqs. (4)-(5) on the pair (x, y); returns the a-priori error ``y - y_M``."""
         v = self.features(x)
-        return self.learn_features(v, float(self.w @ v), y)
+        return self.learn_features(v, float(self.w.dot(v)), y)
 
     def learn_features(self, v: np.ndarray, z: float, y: float) -> float:
         """:meth:`learn` given the features ``v`` of x and the a-priori output ``z = w . v``."""
         e = float(y) - z
         self.w = self.w + self.eta * e * v          # phi'(z) = 1 for phi(z) = z
-        self.last_gain = self.eta * float(v @ v)    # the rule contracts the error only if < 2
+        self.last_gain = self.eta * float(v.dot(v))  # the rule contracts the error only if < 2
         return e
 
     def alpha_list(self, w: list, rows) -> list:
@@ -288,12 +288,25 @@ def newton_umodel(alpha, U: float, u0: float, *, mu: float = 0.8, delta: float =
     best_u, best_g, best_abs = u, math.inf, math.inf
     flat = 0
     coeffs = alpha[::-1]                              # Horner order, as in _poly
+    cubic = len(coeffs) == 4
+    if cubic:
+        a3, a2, a1, a0 = coeffs
     isfinite = math.isfinite
     for it in range(max_iter + 1):
-        g = dg = 0.0                                  # _poly(alpha, u), inlined: the same operations
-        for a in coeffs:
+        if cubic:                                     # N = 3 (the paper's): the loop below written out
+            dg = 0.0 * u + 0.0
+            g = 0.0 * u + a3
             dg = dg * u + g
-            g = g * u + a
+            g = g * u + a2
+            dg = dg * u + g
+            g = g * u + a1
+            dg = dg * u + g
+            g = g * u + a0
+        else:
+            g = dg = 0.0                              # _poly(alpha, u), inlined: the same operations
+            for a in coeffs:
+                dg = dg * u + g
+                g = g * u + a
         if not isfinite(g):
             raise ModelError(f"Newton-Raphson: the U-model polynomial is {g} at u = {u!r} "
                              f"(coefficients {alpha}): the HONN weights have diverged")
@@ -369,7 +382,6 @@ class HONNUModelIMC(Core):
         self.d = self.delay
         self.honn = HONN(self.n_u + self.n_y, order, self.eta, self.seed, self.w_low, self.w_high)
         self.lo, self.hi = u_min / self.u_scale, u_max / self.u_scale
-        self.nr = dict(mu=self.mu, delta=self.delta, deriv_tol=self.deriv_tol, tol=self.tol, max_iter=self.max_iter)
         # histories, newest first, scaled: uh[j] = u(k-1-j) before step k; yh[j] = y(k-1-j);
         # uph, yph: the HONN's power rows of the same values (a value's powers are computed once)
         honn = self.honn
@@ -389,7 +401,7 @@ class HONNUModelIMC(Core):
         rows = self._rows_now()
         self.alpha = honn.alpha_list(honn.w.tolist(), rows)
         self._v = np.array(honn.feature_list(rows))   # features of x_k and y_M(k) / y_scale = w_{k-1} . v,
-        self._z = float(honn.w @ self._v)             # kept from step k-1 for the learning at step k
+        self._z = float(honn.w.dot(self._v))          # kept from step k-1 for the learning at step k
         self.y_M = self._z * self.y_scale
 
     # Input vectors, from the histories (newest first, scaled): before step k, uh[j] = u(k-1-j) and
@@ -423,15 +435,15 @@ class HONNUModelIMC(Core):
         w = honn.w.tolist()
         # e finite means w_{k-1} . v was, so every w_{k-1} and v was finite and no new weight is NaN:
         # the largest |w| is non-finite exactly when a weight is
-        w_big = max(map(abs, w))
+        w_big = max(max(w), -min(w))
         if not math.isfinite(e) or not math.isfinite(w_big):
             raise ModelError("HONN weights diverged (eta |v|^2 too large: scale u and y, "
                              "parameters u_scale / y_scale)")
         if not w_big <= self.w_max:
             self.model_diverged("w", w_big, "w_max", self.w_max, "largest |HONN weight|")
         if honn.last_gain >= 2.0:
-            self.warn_once("rate", f"eta |v|^2 = {honn.last_gain:.3g} >= 2: the gradient rule (4)-(5) "
-                                   "amplifies the error at this sample (scale u and y: u_scale, y_scale)")
+            self.warn_once("rate", lambda: f"eta |v|^2 = {honn.last_gain:.3g} >= 2: the gradient rule (4)-(5) "
+                                           "amplifies the error at this sample (scale u and y: u_scale, y_scale)")
         self.eps = e * y_scale
         # 3. U = r - eps (eq. 28)
         self.U = float(r) - self.eps
@@ -442,21 +454,22 @@ class HONNUModelIMC(Core):
                 self.yph = [honn.power_row(ys)] + self.yph[:-1]
         self.alpha = honn.alpha_list(w, self._rows_ahead())
         res = newton_umodel(self.alpha, self.U / y_scale, self.uh[0],   # warm start: u_{k-1}
-                            u_min=self.lo, u_max=self.hi, **self.nr)
+                            mu=self.mu, delta=self.delta, deriv_tol=self.deriv_tol, tol=self.tol,
+                            max_iter=self.max_iter, u_min=self.lo, u_max=self.hi)
         self.result = res
         if res.limited:
-            self.warn_once("limited", f"the U-model root left the input range [{self.lo * self.u_scale:g}, "
-                                      f"{self.hi * self.u_scale:g}]: the limit is applied")
+            self.warn_once("limited", lambda: f"the U-model root left the input range [{self.lo * self.u_scale:g}, "
+                                              f"{self.hi * self.u_scale:g}]: the limit is applied")
         elif not res.converged:
-            self.warn_once("no_root", f"Newton-Raphson did not converge in {self.nr['max_iter']} iterations "
-                                      f"(|residual| = {abs(res.residual):.3g}): best iterate applied")
+            self.warn_once("no_root", lambda: f"Newton-Raphson did not converge in {self.max_iter} iterations "
+                                              f"(|residual| = {abs(res.residual):.3g}): best iterate applied")
         if res.flat_steps:
             self.counts["flat_derivative"] = self.counts.get("flat_derivative", 0) + res.flat_steps
         u_k = res.u
         # 5. model output for t_{k+1} (= U_k for d = 1 when converged), then shift the input history
         row_k = honn.power_row(u_k)
         self._v = np.array(honn.feature_list(self._rows_next(row_k)))
-        self._z = float(honn.w @ self._v)
+        self._z = float(honn.w.dot(self._v))
         self.y_M = self._z * y_scale
         if not abs(self.y_M) <= self.y_M_max:
             self.model_diverged("y_M", self.y_M, "y_M_max", self.y_M_max, "HONN model output")
