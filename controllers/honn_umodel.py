@@ -281,12 +281,23 @@ def newton_umodel(alpha, U: float, u0: float, *, mu: float = 0.8, delta: float =
       smallest ``|g|`` is returned (``converged = False``).
 
     ``residual`` is ``g`` at the returned u.
+
+    Cycles (cost only, the result is that of all ``max_iter`` iterations): the next iterate
+    is a function of the iterate alone, so once an iterate repeats an earlier one, the
+    iteration only revisits iterates already evaluated (none converged, was pinned or
+    improves on the best) until ``max_iter``, and it ends there at once.  Two repeats are
+    recognised: a fixed point (a Newton step below the rounding of u, with ``|g|`` still above
+    ``tol``: coefficients so large that ``tol`` is below their rounding) and a projection onto
+    a limit that was an iterate before.  A diverged model (``robot_uimc_load``) ends that way
+    in most of its samples.  Taken only while no flat step (eq. 21) occurred, whose count
+    would go on growing.
     """
     alpha = [float(a) for a in alpha]
     alpha[0] -= float(U)
     u = min(max(float(u0), u_min), u_max)
     best_u, best_g, best_abs = u, math.inf, math.inf
     flat = 0
+    limits_visited = [u] if u == u_min or u == u_max else []
     coeffs = alpha[::-1]                              # Horner order, as in _poly
     cubic = len(coeffs) == 4
     if cubic:
@@ -324,10 +335,15 @@ def newton_umodel(alpha, U: float, u0: float, *, mu: float = 0.8, delta: float =
             u_new = up if abs(_poly(alpha, up)[0]) <= abs(_poly(alpha, dn)[0]) else dn
         else:                                         # eq. (24)
             u_new = u - mu * g / dg
+            if u_new == u and not flat:               # a fixed point (docstring): the end is known
+                return NewtonResult(best_u, best_g, max_iter, False, False, flat)
         if u_new > u_max or u_new < u_min:
             lim = u_max if u_new > u_max else u_min
             if u == lim:                              # pinned: the root is beyond the range
                 return NewtonResult(u, g, it + 1, False, True, flat)
+            if lim in limits_visited and not flat:    # a cycle (docstring): the end is known
+                return NewtonResult(best_u, best_g, max_iter, False, False, flat)
+            limits_visited.append(lim)
             u_new = lim
         u = u_new
     return NewtonResult(best_u, best_g, max_iter, False, False, flat)

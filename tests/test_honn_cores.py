@@ -98,6 +98,31 @@ def test_gradient_rule_eqs4_5_and_its_contraction_factor():
     assert h.last_gain == pytest.approx(0.3 * (v @ v))
 
 
+def _vectorised(E, order, w, x):
+    """Eqs. (6)-(8) and (13)-(16) as numpy arrays (powers, products along each term, bincount by the power
+    of x_1): the reference of the HONN's written-out evaluation."""
+    P = np.asarray(x, dtype=float)[:, None] ** np.arange(order + 1)[None, :]
+    cols = np.arange(E.shape[1])[None, :]
+    v = np.multiply.reduce(P[cols, E], axis=1)
+    P[0, :] = 1.0
+    rest = np.multiply.reduce(P[cols, E * (cols > 0)], axis=1)
+    return v, np.bincount(E[:, 0], weights=w * rest, minlength=order + 1)
+
+
+@pytest.mark.parametrize("n, order", [(1, 1), (3, 3), (4, 3), (2, 5), (3, 7)])
+def test_written_out_terms_equal_the_vectorised_equations_bit_for_bit(n, order):
+    """The HONN evaluates its terms from power rows, written out per (n, N): the same numbers as numpy's."""
+    rng = np.random.default_rng(n * 10 + order)
+    h = HONN(n, order, seed=order)
+    h.w = rng.normal(size=h.n_terms)
+    for _ in range(100):
+        x = rng.normal(size=n) * rng.uniform(0.01, 30.0, size=n)
+        v, alpha = _vectorised(h.E, order, h.w, x)
+        np.testing.assert_array_equal(h.features(x), v)
+        np.testing.assert_array_equal(h.regroup(x), alpha)
+        assert h.output(x) == float(h.w @ v)
+
+
 # ----------------------------------------------------------------------------- Newton-Raphson
 def _g(alpha, u, U):
     return sum(a * u ** j for j, a in enumerate(alpha)) - U
@@ -160,6 +185,68 @@ def test_newton_without_a_real_root_returns_its_best_iterate():
     assert abs(res.residual) == pytest.approx(best, rel=1e-12)
 
 
+def _newton_all_iterations(alpha, U, u0, mu, delta, deriv_tol, tol, max_iter, u_min, u_max):
+    """Sec. 3.3 as newton_umodel's docstring states it, every iteration run (no end by a repeat); also says
+    whether an iterate repeated as a fixed point or on a limit (the repeats newton_umodel ends at)."""
+    a = [float(c) for c in alpha]
+    a[0] -= U
+
+    def g_dg(u):                                        # Horner, alpha_N first (the order of the core)
+        g = dg = 0.0
+        for c in reversed(a):
+            dg = dg * u + g
+            g = g * u + c
+        return g, dg
+    u = min(max(u0, u_min), u_max)
+    best, flat, seen, repeat = (u, math.inf), 0, [u], None
+    for it in range(max_iter + 1):
+        g, dg = g_dg(u)
+        if abs(g) < abs(best[1]):
+            best = (u, g)
+        if abs(g) <= tol:
+            return (u, g, it, True, False, flat), repeat
+        if it == max_iter:
+            break
+        if abs(dg) < deriv_tol:
+            flat += 1
+            up, dn = min(u + delta, u_max), max(u - delta, u_min)
+            u_new = up if abs(g_dg(up)[0]) <= abs(g_dg(dn)[0]) else dn
+        else:
+            u_new = u - mu * g / dg
+        if u_new > u_max or u_new < u_min:
+            lim = u_max if u_new > u_max else u_min
+            if u == lim:
+                return (u, g, it + 1, False, True, flat), repeat
+            u_new = lim
+        if repeat is None and u_new in seen:
+            repeat = "fixed point" if u_new == u else ("limit" if u_new in (u_min, u_max) else "cycle")
+        seen.append(u_new)
+        u = u_new
+    return (*best, max_iter, False, False, flat), repeat
+
+
+def test_newton_ending_at_a_repeated_iterate_gives_the_result_of_all_iterations():
+    """newton_umodel stops once an iterate repeats (a fixed point short of tol, a limit visited before):
+    the outcome of every field is that of running all max_iter iterations."""
+    rng = np.random.default_rng(18)
+    kinds = {}
+    for case in range(600):
+        order = (3, 3, 5, 2)[case % 4]
+        scale = 10.0 ** rng.uniform(5, 8)               # large coefficients: tol below their rounding
+        alpha = rng.normal(size=order + 1) * scale
+        lo, hi = -rng.uniform(0.5, 2.0), rng.uniform(0.5, 2.0)
+        u0 = (lo, hi, rng.uniform(lo, hi))[case % 3]
+        u_root = rng.uniform(lo, hi)                    # a root in the range, or (U at random) perhaps none
+        U = sum(c * u_root ** j for j, c in enumerate(alpha)) if case % 2 else rng.normal() * scale
+        nr = dict(mu=rng.choice([0.8, 1.0, 0.5]), delta=1e-3, deriv_tol=1e-9, tol=1e-10, max_iter=50)
+        res = newton_umodel(alpha, U, u0, u_min=lo, u_max=hi, **nr)
+        ref, repeat = _newton_all_iterations(alpha, U, u0, u_min=lo, u_max=hi, **nr)
+        assert (res.u, res.residual, res.iterations, res.converged, res.limited, res.flat_steps) == ref
+        kinds[repeat] = kinds.get(repeat, 0) + 1
+    # both ends are exercised (measured: 62 fixed points, 73 limit repeats of 600)
+    assert kinds.get("fixed point", 0) > 30 and kinds.get("limit", 0) > 30
+
+
 # ----------------------------------------------------------------------------- IMC timing
 class _ExactPlant:
     """y(t) = 0.5 + 0.8 u(t-1) + 0.1 u(t-1)^3 + 0.2 u(t-2): inside the HONN's span (x = [u(t-1), u(t-2), u(t-3)])."""
@@ -208,6 +295,29 @@ def test_imc_one_sample_slip_breaks_it_and_delay2_repairs_it():
     repaired = np.mean((y2[late][1:] - r2[late][:-1]) ** 2)  # now y(k+2) -> r(k)
     assert slipped > 0.1                                      # measured 0.42
     assert repaired < 1e-4                                    # measured 1.6e-5
+
+
+@pytest.mark.parametrize("kw", [dict(), dict(order=5, n_u=2, n_y=1, delay=2, eta=0.05, y_start=0.4)])
+def test_imc_sample_equals_the_vectorised_honn_on_its_input_vectors(kw):
+    """The IMC keeps the power rows of its histories and the model output of the previous sample (the
+    a-priori output of this one): eps, the learnt weights, alpha and y_M are those of eqs. (4)-(8), (13)-(16)
+    evaluated afresh on x_k, x_{k+d} and x_{k+1} (module docstring, Timing)."""
+    c = HONNUModelIMC(seed=3, u_min=-1.0, u_max=1.0, **kw)
+    p, y = _ExactPlant(False), 0.5
+    d, nu, ny, E = c.d, c.n_u, c.n_y, c.honn.E
+    for k in range(300):
+        r = 0.6 + 0.3 * math.sin(2 * math.pi * k / 100)
+        uh, w = list(c.uh), c.honn.w.copy()
+        v_k = _vectorised(E, c.order, w, uh[d - 1:d - 1 + nu] + c.yh[d - 1:d - 1 + ny])[0]
+        e = y - float(w @ v_k)
+        c.step(r, y)
+        assert c.eps == e
+        np.testing.assert_array_equal(c.honn.w, w + c.eta * e * v_k)
+        x_ahead = [0.0] + uh[:nu - 1] + c.yh[:ny]
+        np.testing.assert_array_equal(c.alpha, _vectorised(E, c.order, c.honn.w, x_ahead)[1])
+        v_next = _vectorised(E, c.order, c.honn.w, ([c.uh[0]] + uh)[d - 1:d - 1 + nu] + c.yh[d - 1:d - 1 + ny])[0]
+        assert c.y_M == float(c.honn.w @ v_next)
+        y = p.step(c.u)
 
 
 # ----------------------------------------------------------------------------- plants
