@@ -15,8 +15,9 @@ For each HONN loop (``honn_hammerstein``, ``honn_dcmotor``, ``honn_scalar``) it
    per sample, FMI calls included; and fits ``cost = a + b * iterations`` to the
    median cost at each iteration count (the marginal cost of one Newton-Raphson
    iteration; medians, because a shared machine adds one-sided outliers);
-3. times the core's pieces without FMI (``HONN.learn``, ``regroup``, one
-   ``newton_umodel`` call at the loop's mean iteration count).
+3. times the core's pieces of one sample without FMI, as the IMC calls them (the power row
+   of the new input, the model output from the rows, the learning step, the regrouping,
+   one ``newton_umodel`` call at the loop's mean iteration count).
 
 Each figure is the best of ``--repeat`` runs (timing noise on a shared machine is
 one-sided).
@@ -73,23 +74,29 @@ def replay(fmu_path: Path, params: dict, r: np.ndarray, y: np.ndarray, h: float)
 
 
 def core_pieces(iterations: float, repeat: int):
+    """The pieces of one IMC sample, as ``HONNUModelIMC.step`` calls them (us each)."""
     import timeit
 
     from aicosim.controllers.honn_umodel import HONN, newton_umodel
 
     h = HONN(3, 3, seed=1)
-    x = np.array([0.2, 0.1, -0.1])
+    rows = h.power_rows([0.2, 0.1, -0.1])
+    v = np.array(h.feature_list(rows))
+    z = float(h.w.dot(v))
     n = 2000
-    learn = min(timeit.repeat(lambda: h.learn(x, 1.0), number=n, repeat=repeat)) / n * 1e6
-    regroup = min(timeit.repeat(lambda: h.regroup(x), number=n, repeat=repeat)) / n * 1e6
-    out = min(timeit.repeat(lambda: h.output(x), number=n, repeat=repeat)) / n * 1e6
+
+    def best(f):
+        return min(timeit.repeat(f, number=n, repeat=repeat)) / n * 1e6
+    power = best(lambda: h.power_row(0.2))
+    out = best(lambda: float(h.w.dot(np.array(h.feature_list(rows)))))
+    learn = best(lambda: h.learn_features(v, z, z))          # e = 0: the weights stay as they are
+    regroup = best(lambda: h.alpha_list(h.w.tolist(), rows))
     # a root-finding call with about `iterations` damped steps: mu chosen so that (1 - mu)^k ~ tol
     k = max(1, int(round(iterations)))
     alpha = [0.1, 1.0, 0.3, 0.5]
     res = newton_umodel(alpha, 1.0, 0.0, mu=0.8, tol=1e-10, max_iter=k)
-    nr = min(timeit.repeat(lambda: newton_umodel(alpha, 1.0, 0.0, mu=0.8, tol=1e-10, max_iter=k),
-                           number=n, repeat=repeat)) / n * 1e6
-    return learn, regroup, out, nr, res.iterations
+    nr = best(lambda: newton_umodel(alpha, 1.0, 0.0, mu=0.8, tol=1e-10, max_iter=k))
+    return power, out, learn, regroup, nr, res.iterations
 
 
 def main(argv=None):
@@ -133,9 +140,10 @@ def main(argv=None):
         mean_it.append(float(np.mean(it_rec)))
         print(f"{loop:18s} {len(r):6d} {best_loop:10.1f} {np.mean(cost):10.1f} {np.median(cost):8.1f} "
               f"{np.mean(it_rec):6.1f} {int(np.max(it_rec)):6d} {a:8.1f} {b:9.2f}")
-    learn, regroup, out, nr, k = core_pieces(np.mean(mean_it), args.repeat)
-    print(f"\ncore pieces (N = 3, n = 3, 20 weights, no FMI): learn {learn:.1f} us, regroup {regroup:.1f} us, "
-          f"output {out:.1f} us, newton_umodel with {k} iterations {nr:.1f} us ({nr / k:.2f} us/iteration)")
+    power, out, learn, regroup, nr, k = core_pieces(np.mean(mean_it), args.repeat)
+    print(f"\ncore pieces of a sample (N = 3, n = 3, 20 weights, no FMI): power row of the new input {power:.1f} us, "
+          f"model output (terms, dot) {out:.1f} us, learning {learn:.1f} us, regroup {regroup:.1f} us, "
+          f"newton_umodel with {k} iterations {nr:.1f} us ({nr / k:.2f} us/iteration)")
 
 
 if __name__ == "__main__":

@@ -162,9 +162,13 @@ class HONN(Core):
         """The correlation terms v of eqs. (6)-(8) (``v_0 = 1``, the bias) from the power rows of x."""
         return _term_code(self.n, self.order)[0](*rows)
 
+    def power_rows(self, x) -> list:
+        """The power rows of every element of x (one numpy call: the same numbers as :meth:`power_row`)."""
+        return (np.asarray(x, dtype=float)[:, None] ** self._exponents).tolist()
+
     def features(self, x) -> np.ndarray:
         """The correlation terms v of eqs. (6)-(8) (with v_0 = 1 for the bias)."""
-        return np.array(self.feature_list([self.power_row(xi) for xi in np.asarray(x, dtype=float).tolist()]))
+        return np.array(self.feature_list(self.power_rows(x)))
 
     def output(self, x) -> float:
         """``y_M = phi(z) = z``, eqs. (1)-(2)."""
@@ -193,8 +197,7 @@ class HONN(Core):
         ``x_rest`` is the input vector whose first element is ignored (it is the
         unknown ``u``).  ``output(x) == sum_j alpha_j(x) x[0]**j`` for every x.
         """
-        rows = [self.power_row(xi) for xi in np.asarray(x_rest, dtype=float).tolist()]
-        return np.array(self.alpha_list(self.w.tolist(), rows))
+        return np.array(self.alpha_list(self.w.tolist(), self.power_rows(x_rest)))
 
 
 _TERM_CODE: dict = {}
