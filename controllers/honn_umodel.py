@@ -88,6 +88,7 @@ from __future__ import annotations
 
 import math
 from itertools import combinations_with_replacement
+from math import isfinite
 
 import numpy as np
 
@@ -149,6 +150,16 @@ class HONN(Core):
         self.w = rng.uniform(w_low, w_high, size=len(self.E))
         self.last_gain = 0.0
         self._exponents = np.arange(self.order + 1, dtype=float)
+        self._kernels = _term_code(self.n, self.order)
+
+    def __getstate__(self):
+        state = self.__dict__.copy()
+        del state["_kernels"]                   # compiled functions: found again, not pickled
+        return state
+
+    def __setstate__(self, state):
+        self.__dict__.update(state)
+        self._kernels = _term_code(self.n, self.order)
 
     @property
     def n_terms(self) -> int:
@@ -160,7 +171,7 @@ class HONN(Core):
 
     def feature_list(self, rows) -> list:
         """The correlation terms v of eqs. (6)-(8) (``v_0 = 1``, the bias) from the power rows of x."""
-        return _term_code(self.n, self.order)[0](*rows)
+        return self._kernels[0](*rows)
 
     def power_rows(self, x) -> list:
         """The power rows of every element of x (one numpy call: the same numbers as :meth:`power_row`)."""
@@ -189,7 +200,7 @@ class HONN(Core):
     def alpha_list(self, w: list, rows) -> list:
         """U-model coefficients ``alpha_0..alpha_N`` (:meth:`regroup`) from the weights as a list and the
         power rows of x (the first row is not used)."""
-        return _term_code(self.n, self.order)[1](w, *rows)
+        return self._kernels[1](w, *rows)
 
     def regroup(self, x_rest) -> np.ndarray:
         """U-model coefficients ``alpha_0..alpha_N`` in ``x_1``, eqs. (13)-(16), (19)-(20).
@@ -206,8 +217,8 @@ _TERM_CODE: dict = {}
 def _term_code(n: int, order: int):
     """The terms of eqs. (6)-(8) and the coefficients of eqs. (13)-(16), written out for ``(n, N)``.
 
-    Two functions, compiled once per ``(n, N)`` (kept here, not on the HONN, so that a HONN
-    pickles) from the exponent matrix of :func:`honn_terms`; ``P0, P1, ...`` are the power
+    Two functions, compiled once per ``(n, N)`` (kept here; a HONN pickles without them) from
+    the exponent matrix of :func:`honn_terms`; ``P0, P1, ...`` are the power
     rows of ``x_1, x_2, ...``:
 
     * ``features(P0, ..., P{n-1})``: the list of terms, term s = the product of its factors
@@ -305,7 +316,6 @@ def newton_umodel(alpha, U: float, u0: float, *, mu: float = 0.8, delta: float =
     cubic = len(coeffs) == 4
     if cubic:
         a3, a2, a1, a0 = coeffs
-    isfinite = math.isfinite
     for it in range(max_iter + 1):
         if cubic:                                     # N = 3 (the paper's): the loop below written out
             dg = 0.0 * u + 0.0
@@ -455,7 +465,7 @@ class HONNUModelIMC(Core):
         # e finite means w_{k-1} . v was, so every w_{k-1} and v was finite and no new weight is NaN:
         # the largest |w| is non-finite exactly when a weight is
         w_big = max(max(w), -min(w))
-        if not math.isfinite(e) or not math.isfinite(w_big):
+        if not isfinite(e) or not isfinite(w_big):
             raise ModelError("HONN weights diverged (eta |v|^2 too large: scale u and y, "
                              "parameters u_scale / y_scale)")
         if not w_big <= self.w_max:
