@@ -318,9 +318,9 @@ def newton_umodel(alpha, U: float, u0: float, *, mu: float = 0.8, delta: float =
         a3, a2, a1, a0 = coeffs
     for it in range(max_iter + 1):
         if cubic:                                     # N = 3 (the paper's): the loop below written out
-            dg = 0.0 * u + 0.0
-            g = 0.0 * u + a3
-            dg = dg * u + g
+            z = 0.0 * u                               # (its first pass: dg = 0*u + 0, so dg*u is 0*u again)
+            g = z + a3
+            dg = z + g
             g = g * u + a2
             dg = dg * u + g
             g = g * u + a1
