@@ -46,8 +46,9 @@ class AdaptiveBackstepping(Core):
 
     Parameters (declared below): the feedback gain c > 0, the adaptation gain Gamma (symmetric
     positive definite 2x2, by its elements), the initial estimate ``theta_hat(0)``; ``phi`` is
-    the known regressor (default :func:`phi_eq38`); theta_max bounds the estimates (a warning,
-    once, when one leaves it; ``docs/models.md#divergence-bounds-of-internal-models``).
+    the known regressor, a function of y that returns a 2-element numpy array (default
+    :func:`phi_eq38`); theta_max bounds the estimates (a warning, once, when one leaves it;
+    ``docs/models.md#divergence-bounds-of-internal-models``).
     """
 
     c = Param(1.0, "1/s", "feedback gain c", low=0.0, low_open=True)
@@ -82,7 +83,7 @@ class AdaptiveBackstepping(Core):
         y = float(y)
         e = y - float(yd)
         ph = self.phi(y)
-        u = -self.c * e + float(dyd) - float(ph @ self.theta)
+        u = -self.c * e + float(dyd) - float(ph.dot(self.theta))     # ndarray.dot: the BLAS ddot of @
         p1, p2 = ph.tolist()
         t1, t2 = self.theta_hat
         t1 = t1 + (h * (self.Gamma11 * p1 + self.Gamma12 * p2)) * e
