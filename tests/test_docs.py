@@ -306,3 +306,25 @@ def test_compare_results_tells_a_one_ulp_change_from_an_identical_run(tmp_path):
     assert "max abs 5.55e-17" in d and "a.y" in d and "first difference at t = 0.001" in d, d
     assert difference(before, short, prefix=True) == "identical"
     assert "rows 3 before, 2 after" in difference(before, short, prefix=False)
+
+
+def test_performance_md_lists_every_output_computed_when_read():
+    import importlib
+    import inspect
+
+    from aicosim.facade import AicoSlave
+
+    text = (ROOT / "docs" / "performance.md").read_text()
+    rows = {m.group(1): m.group(2) for m in re.finditer(r"^\| (\w+) \| (.*?) \|", text, flags=re.M)}
+    missing = []
+    for pkg in ("controllers", "plants"):
+        for f in sorted((ROOT / pkg).glob("*_fmu.py")):
+            mod = importlib.import_module(f"aicosim.{pkg}.{f.stem}")
+            for _, cls in inspect.getmembers(mod, inspect.isclass):
+                if not (issubclass(cls, AicoSlave) and cls.__module__ == mod.__name__
+                        and not cls.__dict__.get("abstract")):
+                    continue
+                computed = {re.sub(r"\[\d+\]$", "[i]", n) for n in cls(instance_name="x")._computed}
+                missing += [f"{cls.__name__}.{n}" for n in sorted(computed)
+                            if f"`{n}`" not in rows.get(cls.__name__, "")]
+    assert not missing, f"outputs computed when read but not in docs/performance.md's table: {missing}"
