@@ -45,6 +45,13 @@ below).  The implementation nevertheless
 runs the network and both updates; the identities then hold to rounding,
 which is what the tests measure.
 
+The arithmetic is on plain Python floats (``math.tanh``, ``math.atanh``, sums in
+the order of their index; numpy's cost per call on 4-element arrays was most of
+the controller's time, issue 18).  With the constant excitation, eq. (6) gives
+every tap of row j the same weight ``w1_j = atanh(v_j) / (alpha m x)``, so eq.
+(3) for such a row is evaluated as ``tanh(w1_j (alpha m x))``; the random
+initial rows are summed tap by tap.
+
 Numerical guards (defined behaviour, reported once through ``warn_once``,
 counted in ``counts``):
 
@@ -128,8 +135,6 @@ ORDERINGS = {0: "estimator first (NNE with u_C(k-1), then NNC with u_E(k))",
 ORDER_CHOICES = {0: "estimator_first", 1: "controller_first", 2: "parallel"}
 assert set(ORDER_CHOICES) == set(ORDERINGS)
 
-_MIN, _MAX = np.minimum.reduce, np.maximum.reduce
-
 #: Smallest |S_j(k-1)| used as the divisor of eq. (5).
 S_MIN = 1e-12
 #: Smallest |w2_1j(k)| used as the divisor of eq. (6); below it row j of w1 is held.
@@ -141,7 +146,13 @@ S_SAFE = 1.0 - 2.0 ** -49
 
 
 def _max_abs(values: list) -> float:
-    """``max |v|`` of finite floats, exactly (|.|, min and max round nothing; +0.0 for zeros)."""
+    """``max |v|`` of floats, exactly (|.|, min and max round nothing; +0.0 for zeros).
+
+    A non-finite value takes numpy's path, which propagates NaN (Python's ``min``/``max``
+    would depend on where the NaN sits).
+    """
+    if not math.isfinite(sum(values)):
+        return float(np.max(np.abs(values)))
     lo, hi = min(values), max(values)
     return abs(hi) if hi >= -lo else -lo
 
@@ -166,74 +177,103 @@ class LyapunovNetwork:
     name : str
         "NNC" or "NNE", used in messages.
 
-    Attributes after :meth:`update`: ``w1`` (n x m), ``w2`` (n), ``S`` (hidden
-    outputs at the current sample), ``S0`` (hidden outputs of the initial
-    weights, ``S(-1)``), ``u`` (network output), ``delta`` (last learning signal).
+    State, on plain Python floats (a network has a few weights; numpy's per-call cost on
+    4-element arrays was most of the controller's time, issue 18): ``w2`` (list of n),
+    ``rows`` (row j of ``w1``: a float when every tap of the row has that weight, as eq. (6)
+    gives with a constant excitation, else the list of its m weights; ``uniform`` when every
+    row is a float), ``S`` (hidden
+    outputs at the current sample), ``S0`` (hidden outputs of the initial weights,
+    ``S(-1)``), ``u`` (network output), ``delta`` (last learning signal).  ``w1`` is the
+    n x m numpy array of the weights (a copy, for inspection).
     """
 
     def __init__(self, m: int, n: int, alpha: float, x: float, w_init: float,
                  rng: np.random.Generator, owner: Core, name: str):
         self.m, self.n, self.alpha, self.name = int(m), int(n), float(alpha), name
         self.owner = owner
-        self.w1 = rng.uniform(-w_init, w_init, (self.n, self.m))
-        self.w2 = rng.uniform(-w_init, w_init, self.n)
-        # input taps x_N(k), ..., x_N(k-m+1): constant excitation
-        self.xin = np.full(self.m, float(x))
-        # 1 / (alpha m x_N(k-i+1)): eq. (6) with phi^-1(v) = atanh(v)/alpha
-        self.inv_amx = 1.0 / (self.alpha * self.m * self.xin)
-        # preallocated work arrays (no allocation in update()); no views are kept, so that
-        # copy.deepcopy (FMU state save/restore) gives an independent, working copy
-        self.S = np.empty(self.n)
-        self.z = np.empty(self.n)
-        self.ratio = np.zeros(self.n)
-        self.tmp = np.empty(self.n)
-        self.at = np.empty(self.n)
-        self.wabs = np.empty((self.n, self.m))
-        self.axin = self.alpha * self.xin         # alpha x_N: eq. (3) as tanh(sum_i w1_ji (alpha x_i))
-        self._forward()
-        self.S0 = self.S.copy()
-        self.u = float(self.w2 @ self.S)          # output of the initial weights, u_N(-1)
+        w1 = rng.uniform(-w_init, w_init, (self.n, self.m))
+        self.w2 = rng.uniform(-w_init, w_init, self.n).tolist()
+        self.rows = w1.tolist()                   # random initial weights: a list per row
+        self.uniform = False                      # every row a float (after an unguarded update)
+        self.ax = self.alpha * float(x)           # alpha x_N: eq. (3) as tanh(sum_i w1_ji (alpha x_i))
+        # alpha m x_N and its inverse: eq. (6) with phi^-1(v) = atanh(v)/alpha and x_N(k-i+1) = x,
+        # w1_ji = atanh(v_j) / (alpha m x); eq. (3) for such a row: alpha sum_i w1_ji x = w1_j (alpha m x)
+        self.amx = self.alpha * self.m * float(x)
+        self.inv_amx = 1.0 / self.amx
+        self.dmin = self.n * W2_MIN               # |delta| below it: some |w2_1j| < W2_MIN
+        self.S = self._forward()
+        self.S0 = list(self.S)
+        self.u = self._output()                   # output of the initial weights, u_N(-1)
         self.delta = math.nan
 
-    def _forward(self) -> None:
-        """Eq. (3): S_j = tanh(alpha sum_i w1_ji x_i), into ``self.S``."""
-        np.matmul(self.w1, self.axin, out=self.z)
-        np.tanh(self.z, out=self.S)
+    @property
+    def w1(self) -> np.ndarray:
+        """The input weights ``w1_ji`` as an n x m array (a copy)."""
+        return np.array([[r] * self.m if r.__class__ is float else r for r in self.rows])
+
+    def _forward(self) -> list:
+        """Eq. (3): ``S_j = tanh(alpha sum_i w1_ji x_i)`` for every row, summed over i in order."""
+        ax, amx, tanh = self.ax, self.amx, math.tanh
+        S = []
+        for r in self.rows:
+            if r.__class__ is float:
+                S.append(tanh(r * amx))           # the m equal taps of a row of eq. (6)
+            else:
+                z = 0.0
+                for w in r:
+                    z += w * ax
+                S.append(tanh(z))
+        return S
+
+    def _output(self) -> float:
+        """Eq. (2): ``u_N = sum_j w2_1j S_j``, summed over j in order."""
+        u = 0.0
+        for w, s in zip(self.w2, self.S):
+            u += w * s
+        return u
 
     def update(self, delta: float) -> float:
         """One sample: weights from ``delta`` (eqs. 5, 6), then the output (eqs. 3, 2).
 
         Returns ``u_N(k)``.  ``self.S`` holds ``S(k-1)`` on entry and ``S(k)`` on exit.
-        The fast path is taken when no guard can fire: every ``|S_j(k-1)|`` in
-        ``[S_MIN, S_SAFE]`` (then the atanh argument, ``S_j(k-1)`` up to four
-        roundings, stays below 1) and ``|delta| >= n W2_MIN`` (then no
+        The fast path, one pass over the neurons, is taken when no guard can fire: every
+        ``|S_j(k-1)|`` in ``[S_MIN, S_SAFE]`` (then the atanh argument, ``S_j(k-1)`` up
+        to two roundings, stays below 1) and ``|delta| >= n W2_MIN`` (then no
         ``|w2_1j| = |delta| / (n |S_j|)`` is below ``W2_MIN``).
         """
         if not math.isfinite(delta):
             raise ModelError(f"{self.name}: learning signal delta became {delta}; the loop diverged")
-        S = self.S
         dn = delta / self.n
-        # the guard test on plain floats (exact: |.|, min and max round nothing); four
-        # ufunc reductions on a 4-element array cost more than the update itself
-        absS = [abs(s) for s in S.tolist()]
-        if min(absS) < S_MIN or max(absS) > S_SAFE or abs(delta) < self.n * W2_MIN:
-            self._guarded_update(dn)
-        else:
-            np.divide(dn, S, out=self.w2)                    # eq. (5): delta / (n S_j(k-1))
-            np.divide(dn, self.w2, out=self.ratio)           # eq. (6): delta / (n w2_1j(k))
-            np.arctanh(self.ratio, out=self.at)              #          phi^-1 = atanh / alpha
-            np.multiply(self.at[:, None], self.inv_amx, out=self.w1)   # / (alpha m x_N(k-i+1)):
-            #                                                  the outer product, without np.outer's checks
+        if abs(delta) >= self.dmin:
+            inv_amx, amx, atanh, tanh = self.inv_amx, self.amx, math.atanh, math.tanh
+            w2, rows, S = [], [], []
+            u = 0.0
+            for s in self.S:
+                if not S_MIN <= abs(s) <= S_SAFE:
+                    break                                    # a guard may fire: the careful path
+                w = dn / s                                   # eq. (5): delta / (n S_j(k-1))
+                a = atanh(dn / w) * inv_amx                  # eq. (6): atanh(delta / (n w2_1j)) / (alpha m x)
+                s = tanh(a * amx)                            # eq. (3) with the new row (m equal taps)
+                u += w * s                                   # eq. (2)
+                w2.append(w)
+                rows.append(a)
+                S.append(s)
+            else:
+                self.w2, self.rows, self.S = w2, rows, S
+                self.uniform = True
+                self.delta = delta
+                self.u = u
+                return u
+        self._guarded_update(dn)
         # eqs. (3), (2): forward pass with the new weights
-        self._forward()
-        u = float(np.dot(self.w2, S))
+        self.S = self._forward()
+        self.u = u = self._output()
         self.delta = delta
-        self.u = u
         return u
 
     def _guarded_update(self, dn: float) -> None:
         """Eqs. (5), (6) neuron by neuron with the guards of the module docstring."""
-        S, w2 = self.S, self.w2
+        S, w2, rows = self.S, self.w2, self.rows
         small = held = clipped = False
         for j in range(self.n):
             s = S[j]
@@ -249,8 +289,8 @@ class LyapunovNetwork:
                 v, clipped = ATANH_MAX, True
             elif v < -ATANH_MAX:
                 v, clipped = -ATANH_MAX, True
-            self.ratio[j] = v
-            self.w1[j, :] = math.atanh(v) * self.inv_amx
+            rows[j] = math.atanh(v) * self.inv_amx
+        self.uniform = all(r.__class__ is float for r in rows)
         if small:
             self.owner.warn_once(f"{self.name}.small_S",
                                  f"{self.name}: a hidden output |S_j(k-1)| fell below {S_MIN:g}; eq. (5) "
@@ -264,33 +304,25 @@ class LyapunovNetwork:
                                  f"{self.name}: the atanh argument of eq. (6) reached +-1 (a saturated "
                                  f"hidden neuron); it is clipped to +-{ATANH_MAX!r}")
 
-    def max_abs_weight(self) -> float:
-        """Largest absolute weight of the network.
+    def weights(self) -> list:
+        """Every weight, ``w2`` then ``w1`` (a row of equal taps once: the same largest value)."""
+        if self.uniform:
+            return self.w2 + self.rows
+        w = list(self.w2)
+        for r in self.rows:
+            if r.__class__ is float:
+                w.append(r)
+            else:
+                w += r
+        return w
 
-        On plain floats: ``max(max w, -min w)`` is ``max |w|`` exactly, and for a network
-        of 20 weights this is a third of the time of the numpy reductions.  A non-finite
-        weight takes the numpy path, which propagates NaN.
-        """
-        w = self.w1.ravel().tolist()
-        w += self.w2.tolist()
-        if not math.isfinite(sum(w)):
-            np.abs(self.w1, out=self.wabs)
-            np.abs(self.w2, out=self.tmp)
-            return max(float(_MAX(self.wabs, axis=None)), float(_MAX(self.tmp)))
-        return _max_abs(w)
+    def max_abs_weight(self) -> float:
+        """Largest absolute weight of the network."""
+        return _max_abs(self.weights())
 
     def hidden_drift(self) -> float:
-        """max_j |S_j(k) - S_j(-1)|: how far the hidden layer moved from its initial outputs.
-
-        On plain floats (the same IEEE subtraction and |.| as numpy's, so the same value);
-        a non-finite difference takes the numpy path, which propagates NaN.
-        """
-        d = [abs(a - b) for a, b in zip(self.S.tolist(), self.S0.tolist())]
-        if not math.isfinite(sum(d)):
-            np.subtract(self.S, self.S0, out=self.tmp)
-            np.abs(self.tmp, out=self.tmp)
-            return float(_MAX(self.tmp))
-        return max(d)
+        """max_j |S_j(k) - S_j(-1)|: how far the hidden layer moved from its initial outputs."""
+        return _max_abs([a - b for a, b in zip(self.S, self.S0)])
 
 
 class LNT(Core):
@@ -362,10 +394,13 @@ class LNT(Core):
         return u_C
 
     def max_abs_weight(self) -> float:
-        return max(self.nnc.max_abs_weight(), self.nne.max_abs_weight())
+        """Largest absolute weight of the two networks (the ``w_max`` output)."""
+        return _max_abs(self.nnc.weights() + self.nne.weights())
 
     def hidden_drift(self) -> float:
-        return max(self.nnc.hidden_drift(), self.nne.hidden_drift())
+        """max_j |S_j(k) - S_j(-1)| over both hidden layers (the ``s_drift`` output)."""
+        a, b = self.nnc, self.nne
+        return _max_abs([x - y for x, y in zip(a.S + b.S, a.S0 + b.S0)])
 
 
 class LinearAdaptiveFilter(Core):

@@ -56,12 +56,12 @@ def test_lemma1_standalone_network_tracks_any_desired_response(beta):
 def test_hidden_layer_never_changes_under_rules_5_6():
     """Finding 1 of the independent reimplementation: S_j(k) = S_j(k-1) for every k (to rounding)."""
     net, _ = _net(0.75)
-    S0 = net.S.copy()
+    S0 = np.array(net.S)
     rng = np.random.default_rng(5)
     for delta in rng.normal(0, 3.0, 2000):
         net.update(float(delta))
     # measured drift after 2000 samples: 2.2e-15 (rounding only)
-    assert np.max(np.abs(net.S - S0)) < 1e-12
+    assert np.max(np.abs(np.subtract(net.S, S0))) < 1e-12
     assert net.hidden_drift() < 1e-12
     # while the weights themselves move with delta: w2_1j = delta / (n S_j)
     np.testing.assert_allclose(net.w2, net.delta / (net.n * S0), rtol=1e-12)
@@ -94,7 +94,8 @@ def test_guard_saturated_neuron_clips_atanh_and_keeps_the_output():
     assert np.any(np.abs(net.S) == 1.0)
     outs = [net.update(d) for d in (0.3, -1.2, 2.5)]
     np.testing.assert_allclose(outs, [0.3, -1.2, 2.5], rtol=1e-12)
-    assert np.all(np.isfinite(net.w1)) and np.max(np.abs(net.ratio)) <= ATANH_MAX
+    # the clipped atanh argument bounds the weights of eq. (6): |w1| <= atanh(ATANH_MAX) / (alpha m x)
+    assert np.all(np.isfinite(net.w1)) and np.max(np.abs(net.w1)) <= math.atanh(ATANH_MAX) / 400.0 * (1 + 1e-15)
     assert any("atanh" in w for w in owner.warnings)
 
 
@@ -152,9 +153,9 @@ def test_lnt_same_seed_same_result_other_seed_other_start():
 def test_gdnn_stored_gradient_matches_finite_differences_and_update_rule():
     g = GDNN(m=4, n=3, alpha=0.7, eta=0.01, seed=2, delay=1)
     g.sample(0.3, 0.1)
-    grad = g.rows[0].copy()                # du(0)/dtheta, stored for the next update
-    theta = g.theta.copy()
-    z = g.z.copy()
+    grad = g.rows[0]                       # du(0)/dtheta, stored for the next update
+    theta = g.theta
+    z = np.array(g.z)
 
     def out(th):
         nm = g.n * g.m
@@ -170,12 +171,12 @@ def test_gdnn_stored_gradient_matches_finite_differences_and_update_rule():
 
 def test_gdnn_credit_delay_uses_the_gradient_of_u_k_minus_d():
     g = GDNN(eta=0.1, delay=3, seed=1)
-    thetas = [g.theta.copy()]
+    thetas = [g.theta]
     grads = []
     for k in range(6):
         g.sample(0.1 * k, 0.0)
-        thetas.append(g.theta.copy())
-        grads.append(g.rows[k % 3].copy())
+        thetas.append(g.theta)
+        grads.append(g.rows[k % 3])
     # no learning for the first d samples, then the gradient of u(k-3)
     np.testing.assert_array_equal(thetas[1], thetas[0])
     np.testing.assert_array_equal(thetas[3], thetas[0])
@@ -313,7 +314,7 @@ def test_weight_and_drift_diagnostics_equal_numpys_exactly():
         g.sample(r, 0.9 * r)
         nets = (c.nnc, c.nne)
         assert c.max_abs_weight() == max(max(np.max(np.abs(n.w1)), np.max(np.abs(n.w2))) for n in nets)
-        assert c.hidden_drift() == max(np.max(np.abs(n.S - n.S0)) for n in nets)
+        assert c.hidden_drift() == max(np.max(np.abs(np.subtract(n.S, n.S0))) for n in nets)
         assert g.max_abs_weight() == np.max(np.abs(g.theta))
-    c.nnc.w1[0, 0] = np.nan                                  # a non-finite weight is not hidden
+    c.nnc.w2[0] = math.nan                                   # a non-finite weight is not hidden
     assert np.isnan(c.max_abs_weight())
