@@ -74,58 +74,64 @@ class GDNN(Core):
         self.sign = 1.0 if self.jacobian_sign >= 0 else -1.0
         n_, m_ = self.n, self.m
         rng = np.random.default_rng(self.seed)
-        self.nw = n_ * m_ + 2 * n_ + 1
-        self.theta = rng.uniform(-self.w_init, self.w_init, self.nw)
+        theta = rng.uniform(-self.w_init, self.w_init, n_ * m_ + 2 * n_ + 1).tolist()
         if not self.bias:
-            self.theta[n_ * m_:n_ * m_ + n_] = 0.0
-            self.theta[-1] = 0.0
-        # gradient of u with respect to theta, and a ring of the last `delay` of them
-        self.g = np.zeros(self.nw)
-        self.ring = np.zeros((self.delay, self.nw))
+            theta[n_ * m_:n_ * m_ + n_] = [0.0] * n_
+            theta[-1] = 0.0
+        # the weights on plain Python floats (numpy's cost per call on a 4 x 4 network was most of
+        # the controller's time, issue 18): W1 row by row, b1, w2, b2
+        self.W1 = [theta[j * m_:(j + 1) * m_] for j in range(n_)]
+        self.b1 = theta[n_ * m_:n_ * m_ + n_]
+        self.w2 = theta[n_ * m_ + n_:n_ * m_ + 2 * n_]
+        self.b2 = theta[-1]
+        # the gradient of u(k-i) for the last `delay` samples, as (dS-side factor g1, inputs z, S):
+        # du/dW1_ji = g1_j z_i, du/db1_j = g1_j, du/dw2_j = S_j, du/db2 = 1 (see _gradient)
+        self.ring: list = [None] * self.delay
         self.slot = 0
         self.n_r = m_ - m_ // 2 if self.inputs == 0 else 0
-        self.z = np.full(m_, self.x) if self.inputs == 1 else np.zeros(m_)
-        self.h = np.empty(n_)
-        self.S = np.empty(n_)
-        self.tmp = np.empty(n_)
-        self.absw = np.empty(self.nw)
-        self.step_w = np.empty(self.nw)
+        self.z = [float(self.x)] * m_ if self.inputs == 1 else [0.0] * m_
         self.u = 0.0
         self.k = -1
-        self._bind()
 
-    # Views into theta, g and ring are rebuilt after a copy: copy.deepcopy (FMU state
-    # save/restore) copies a view as an independent array, which would cut it off its base.
-    _VIEWS = ("W1", "b1", "w2", "b2", "gW1", "gb1", "gw2", "gb2", "rows")
+    @property
+    def theta(self) -> np.ndarray:
+        """All weights as one vector (a copy): ``W1`` row-major, ``b1``, ``w2``, ``b2``."""
+        return np.array([w for row in self.W1 for w in row] + self.b1 + self.w2 + [self.b2])
 
-    def _bind(self) -> None:
-        self.W1, self.b1, self.w2, self.b2 = self._views(self.theta)
-        self.gW1, self.gb1, self.gw2, self.gb2 = self._views(self.g)
-        self.rows = [self.ring[i] for i in range(self.delay)]
+    @property
+    def rows(self) -> list[np.ndarray]:
+        """The stored gradients ``du/dtheta`` (ordered as :attr:`theta`) by ring slot (copies)."""
+        return [np.zeros(self.n * self.m + 2 * self.n + 1) if g is None else self._flat(g) for g in self.ring]
 
-    def __getstate__(self):
-        return {k: v for k, v in self.__dict__.items() if k not in self._VIEWS}
+    def _flat(self, grad) -> np.ndarray:
+        g1, z, S = grad
+        bias = 1.0 if self.bias else 0.0
+        return np.array([g * zi for g in g1 for zi in z] + [g * bias for g in g1] + list(S) + [bias])
 
-    def __setstate__(self, state):
-        self.__dict__.update(state)
-        self._bind()
-
-    def _views(self, vec):
-        n_, m_ = self.n, self.m
-        nm = n_ * m_
-        return (vec[:nm].reshape(n_, m_), vec[nm:nm + n_], vec[nm + n_:nm + 2 * n_], vec[nm + 2 * n_:])
-
-    def _shift_inputs(self, r: float, y: float) -> None:
+    def _shift_inputs(self, z: list, r: float, y: float) -> None:
         if self.inputs == 1:
             return
-        z, nr = self.z, self.n_r
+        nr = self.n_r
         # z = [r(k), r(k-1), ..., y(k), y(k-1), ...] / scale
-        for i in range(nr - 1, 0, -1):
-            z[i] = z[i - 1]
+        z[1:nr] = z[0:nr - 1]
         z[0] = r / self.scale
-        for i in range(self.m - 1, nr, -1):
-            z[i] = z[i - 1]
+        z[nr + 1:] = z[nr:-1]
         z[nr] = y / self.scale
+
+    def _forward(self, z: list) -> tuple[list, float]:
+        """Hidden outputs ``S_j = tanh(alpha (sum_i W1_ji z_i + b1_j))`` and ``u = sum_j w2_j S_j + b2``
+        (sums in index order)."""
+        alpha, tanh = self.alpha, math.tanh
+        S = []
+        u = 0.0
+        for row, b, w in zip(self.W1, self.b1, self.w2):
+            a = 0.0
+            for wi, zi in zip(row, z):
+                a += wi * zi
+            s = tanh((a + b) * alpha)
+            S.append(s)
+            u += w * s
+        return S, u + self.b2
 
     def sample(self, r: float, y: float) -> float:
         """Sample k: learn from ``e(k) = r(k) - y(k)``, then return ``u(k)``."""
@@ -133,53 +139,44 @@ class GDNN(Core):
         if not math.isfinite(e):
             raise ModelError(f"GDNN: tracking error became {e}; the loop diverged")
         self.k += 1
-        row = self.rows[self.slot]
+        slot = self.slot
         if self.k >= self.delay:                          # gradient of u(k-d) is stored
-            np.multiply(row, self.eta * self.sign * e, out=self.step_w)
-            self.theta += self.step_w
-        self._shift_inputs(r, y)
-        # forward pass
-        np.matmul(self.W1, self.z, out=self.h)
-        self.h += self.b1
-        self.h *= self.alpha
-        np.tanh(self.h, out=self.S)
-        u = float(np.dot(self.w2, self.S)) + float(self.b2[0])
+            # w(k+1) = w(k) + eta e(k) sgn(J_p) du(k-d)/dw
+            g1, zg, Sg = self.ring[slot]
+            c = self.eta * self.sign * e
+            W1 = []
+            for row, g in zip(self.W1, g1):
+                gc = g * c
+                W1.append([w + gc * zi for w, zi in zip(row, zg)])
+            self.W1 = W1
+            self.w2 = [w + s * c for w, s in zip(self.w2, Sg)]
+            if self.bias:
+                self.b1 = [b + g * c for b, g in zip(self.b1, g1)]
+                self.b2 += c
+        z = self.z
+        self._shift_inputs(z, r, y)
+        S, u = self._forward(z)
         if not math.isfinite(u):
             raise ModelError(f"GDNN: output became {u}; the weights diverged")
         if not abs(u) <= self.output_max:
             self.model_diverged("u", u, "output_max", self.output_max, "GDNN output")
-        # gradient du/dtheta
-        self.gw2[:] = self.S
-        np.multiply(self.S, self.S, out=self.tmp)
-        np.subtract(1.0, self.tmp, out=self.tmp)
-        np.multiply(self.tmp, self.w2, out=self.gb1)
-        self.gb1 *= self.alpha
-        np.outer(self.gb1, self.z, out=self.gW1)
-        if self.bias:
-            self.gb2[0] = 1.0
-        else:
-            self.gb1[:] = 0.0
-        row[:] = self.g
-        self.slot = (self.slot + 1) % self.delay
+        # gradient du/dtheta: du/dw2_j = S_j, du/db1_j = g1_j = alpha (1 - S_j^2) w2_j, du/dW1_ji = g1_j z_i
+        alpha = self.alpha
+        self.ring[slot] = ([((1.0 - s * s) * w) * alpha for s, w in zip(S, self.w2)], tuple(z), S)
+        self.slot = (slot + 1) % self.delay
         self.u = u
         return u
 
     def output_at(self, r: float, y: float) -> float:
         """The output the current weights give for inputs ``r``, ``y`` (no learning, state unchanged)."""
-        z = self.z.copy()
-        saved = self.z
-        self.z = z
-        try:
-            self._shift_inputs(r, y)
-        finally:
-            self.z = saved
-        h = self.alpha * (self.W1 @ z + self.b1)
-        return float(np.dot(self.w2, np.tanh(h))) + float(self.b2[0])
+        z = list(self.z)
+        self._shift_inputs(z, r, y)
+        return self._forward(z)[1]
 
     def max_abs_weight(self) -> float:
-        """Largest absolute weight (on plain floats, exact; a non-finite weight: numpy, which keeps NaN)."""
-        w = self.theta.tolist()
-        if not math.isfinite(sum(w)):
-            np.abs(self.theta, out=self.absw)
-            return float(np.maximum.reduce(self.absw))
+        """Largest absolute weight (exact; a non-finite weight propagates as NaN or inf)."""
+        w = self.b1 + self.w2
+        for row in self.W1:
+            w += row
+        w.append(self.b2)
         return _max_abs(w)
