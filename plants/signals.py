@@ -38,21 +38,36 @@ class SineSum(Core):
                              f"{self.phi.size})")
         self.w = np.array([2.0 * math.pi / p for p in self.T])
         self.t_step = self.step_time if self.step_time >= 0 else math.inf      # negative: no step
+        # The sines with a nonzero amplitude (the others add exact zeros to the sums) and their
+        # constant factors a_i, a_i w_i, a_i w_i^2, on plain floats.
+        on = [i for i in range(self.a.size) if self.a[i] != 0.0]
+        aw = self.a * self.w
+        aww = aw * self.w
+        self.terms = [(float(self.w[i]), float(self.phi[i])) for i in on]
+        self.factors = [(float(self.a[i]), float(aw[i]), float(aww[i])) for i in on]
+        # two or more terms: the three sums in one BLAS product (rows a, a w^2, a w; columns sin, cos),
+        # whose summation order (fused multiply-adds in index order) is that of the dot products of
+        # numpy.dot on this machine, so the values are those of `a @ sin`, `a w @ cos`, `a w^2 @ sin`
+        self.M = np.array([self.a[on], aww[on], aw[on]]) if len(on) > 1 else None
 
     def value(self, t: float) -> tuple[float, float, float]:
-        arg = self.w * t + self.phi
-        s = np.sin(arg)
-        c = np.cos(arg)
-        y = self.offset + float(self.a @ s)
+        """``y = offset + step + sum_i a_i sin(w_i t + phi_i)``, ``dy = sum_i a_i w_i cos(.)``,
+        ``d2y = -sum_i a_i w_i^2 sin(.)`` at time ``t`` (``w_i = 2 pi / T_i``)."""
+        sin, cos = math.sin, math.cos
+        if self.M is not None:
+            sc = [(sin(x), cos(x)) for x in [w * t + p for w, p in self.terms]]
+            (ys, _), (ws, _), (_, dy) = (self.M @ np.array(sc)).tolist()
+            d2y = -ws
+        elif self.terms:
+            (w, p), (a, aw, aww) = self.terms[0], self.factors[0]
+            x = w * t + p
+            s = sin(x)
+            ys, dy, d2y = a * s + 0.0, aw * cos(x) + 0.0, -(aww * s + 0.0)     # + 0.0: a sum is never -0
+        else:
+            ys, dy, d2y = 0.0, 0.0, -0.0
+        y = self.offset + ys
         if t >= self.t_step - 1e-9 * max(1.0, abs(self.t_step)):
             y += self.step_value
-        try:
-            aw, aww = self._aw, self._aww
-        except AttributeError:              # the constant factors a_i w_i, a_i w_i^2, formed once
-            aw = self._aw = self.a * self.w
-            aww = self._aww = aw * self.w
-        dy = float(aw @ c)
-        d2y = -float(aww @ s)
         return y, dy, d2y
 
 
