@@ -84,9 +84,9 @@ class GDNN(Core):
         self.b1 = theta[n_ * m_:n_ * m_ + n_]
         self.w2 = theta[n_ * m_ + n_:n_ * m_ + 2 * n_]
         self.b2 = theta[-1]
-        # the gradient of u(k-i) for the last `delay` samples, as (dS-side factor g1, inputs z, S):
-        # du/dW1_ji = g1_j z_i, du/db1_j = g1_j, du/dw2_j = S_j, du/db2 = 1 (see _gradient)
-        self.ring: list = [None] * self.delay
+        # the gradient of u(k-i) for the last `delay` samples (zero before the first ones), as
+        # (g1, z, S): du/dW1_ji = g1_j z_i, du/db1_j = g1_j, du/dw2_j = S_j, du/db2 = 1 (see sample)
+        self.ring: list = [([0.0] * n_, (0.0,) * m_, [0.0] * n_)] * self.delay
         self.slot = 0
         self.n_r = m_ - m_ // 2 if self.inputs == 0 else 0
         self.z = [float(self.x)] * m_ if self.inputs == 1 else [0.0] * m_
@@ -101,7 +101,7 @@ class GDNN(Core):
     @property
     def rows(self) -> list[np.ndarray]:
         """The stored gradients ``du/dtheta`` (ordered as :attr:`theta`) by ring slot (copies)."""
-        return [np.zeros(self.n * self.m + 2 * self.n + 1) if g is None else self._flat(g) for g in self.ring]
+        return [self._flat(g) for g in self.ring]
 
     def _flat(self, grad) -> np.ndarray:
         g1, z, S = grad
@@ -134,35 +134,54 @@ class GDNN(Core):
         return S, u + self.b2
 
     def sample(self, r: float, y: float) -> float:
-        """Sample k: learn from ``e(k) = r(k) - y(k)``, then return ``u(k)``."""
+        """Sample k: learn from ``e(k) = r(k) - y(k)``, then return ``u(k)``.
+
+        One pass over the hidden neurons j does, for each: the update of its weights
+        ``w(k+1) = w(k) + eta e(k) sgn(J_p) du(k-d)/dw`` (none in the first d samples: the
+        stored gradients are zero and ``c = 0``), its output ``S_j = tanh(alpha (sum_i W1_ji
+        z_i + b1_j))`` with the new weights and inputs, its term ``w2_j S_j`` of ``u`` and
+        its gradient factor ``g1_j = alpha (1 - S_j^2) w2_j`` (``du/dW1_ji = g1_j z_i``,
+        ``du/db1_j = g1_j``, ``du/dw2_j = S_j``, ``du/db2 = 1``).
+        """
         e = r - y
         if not math.isfinite(e):
             raise ModelError(f"GDNN: tracking error became {e}; the loop diverged")
         self.k += 1
         slot = self.slot
-        if self.k >= self.delay:                          # gradient of u(k-d) is stored
-            # w(k+1) = w(k) + eta e(k) sgn(J_p) du(k-d)/dw
-            g1, zg, Sg = self.ring[slot]
-            c = self.eta * self.sign * e
-            W1 = []
-            for row, g in zip(self.W1, g1):
-                gc = g * c
-                W1.append([w + gc * zi for w, zi in zip(row, zg)])
-            self.W1 = W1
-            self.w2 = [w + s * c for w, s in zip(self.w2, Sg)]
-            if self.bias:
-                self.b1 = [b + g * c for b, g in zip(self.b1, g1)]
-                self.b2 += c
+        g1, zg, Sg = self.ring[slot]                      # du(k-d)/dw, stored d samples ago
+        c = self.eta * self.sign * e if self.k >= self.delay else 0.0
         z = self.z
-        self._shift_inputs(z, r, y)
-        S, u = self._forward(z)
+        self._shift_inputs(z, r, y)                       # z(k); the update uses z(k-d) = zg
+        alpha, tanh, bias = self.alpha, math.tanh, self.bias
+        W1, b1, w2, S, G = [], [], [], [], []
+        u = 0.0
+        for row, b, w, g, sg in zip(self.W1, self.b1, self.w2, g1, Sg):
+            gc = g * c
+            new = []
+            a = 0.0
+            for wi, zgi, zi in zip(row, zg, z):
+                wi += gc * zgi                            # W1_ji += c du/dW1_ji
+                a += wi * zi                              # sum_i W1_ji z_i
+                new.append(wi)
+            if bias:
+                b += gc                                   # b1_j += c du/db1_j
+            w += sg * c                                   # w2_j += c du/dw2_j
+            s = tanh((a + b) * alpha)
+            u += w * s
+            W1.append(new)
+            b1.append(b)
+            w2.append(w)
+            S.append(s)
+            G.append(((1.0 - s * s) * w) * alpha)
+        if bias:
+            self.b2 += c                                  # b2 += c du/db2
+        u += self.b2
         if not math.isfinite(u):
             raise ModelError(f"GDNN: output became {u}; the weights diverged")
         if not abs(u) <= self.output_max:
             self.model_diverged("u", u, "output_max", self.output_max, "GDNN output")
-        # gradient du/dtheta: du/dw2_j = S_j, du/db1_j = g1_j = alpha (1 - S_j^2) w2_j, du/dW1_ji = g1_j z_i
-        alpha = self.alpha
-        self.ring[slot] = ([((1.0 - s * s) * w) * alpha for s, w in zip(S, self.w2)], tuple(z), S)
+        self.W1, self.b1, self.w2 = W1, b1, w2
+        self.ring[slot] = (G, tuple(z), S)
         self.slot = (slot + 1) % self.delay
         self.u = u
         return u
