@@ -318,3 +318,69 @@ def test_weight_and_drift_diagnostics_equal_numpys_exactly():
         assert g.max_abs_weight() == np.max(np.abs(g.theta))
     c.nnc.w2[0] = math.nan                                   # a non-finite weight is not hidden
     assert np.isnan(c.max_abs_weight())
+
+
+# ------------------------------------------------- plain-float cores against the vectorised equations
+def test_network_on_floats_equals_vectorised_equations():
+    """The plain-float network (issue 18) against eqs. (2)-(6) written with numpy arrays, step by step."""
+    rng = np.random.default_rng(21)
+    for m, n, alpha, x in [(4, 4, 1.0, 0.5), (3, 5, 0.7, 0.25), (1, 2, 2.0, 1.5)]:
+        net, _ = _net(m=m, n=n, alpha=alpha, x=x, seed=7)
+        w1, w2 = net.w1, np.array(net.w2)
+        xin = np.full(m, x)
+        S = np.tanh(alpha * (w1 @ xin))                                  # eq. (3), initial weights
+        np.testing.assert_allclose(net.S, S, rtol=1e-12, atol=1e-15)
+        assert net.u == pytest.approx(float(w2 @ S), rel=1e-12, abs=1e-15)  # eq. (2)
+        for delta in rng.normal(0, 2.0, 200):
+            u = net.update(float(delta))
+            w2 = delta / (n * S)                                         # eq. (5)
+            w1 = np.outer(np.arctanh(delta / (n * w2)) / alpha, 1.0 / (m * xin))   # eq. (6)
+            S = np.tanh(alpha * (w1 @ xin))                              # eq. (3)
+            np.testing.assert_allclose(net.w1, w1, rtol=1e-12, atol=1e-15)
+            np.testing.assert_allclose(net.w2, w2, rtol=1e-12, atol=1e-15)
+            np.testing.assert_allclose(net.S, S, rtol=1e-12, atol=1e-15)
+            assert u == pytest.approx(float(w2 @ S), rel=1e-12, abs=1e-14)  # eq. (2)
+
+
+def test_gdnn_on_floats_equals_vectorised_update():
+    """The plain-float GDNN (issue 18) against its rule written with numpy arrays, over 300 samples."""
+    for kw in [dict(), dict(m=3, n=5, alpha=0.7, delay=2, seed=3), dict(bias=False, inputs=1, x=0.5)]:
+        g = GDNN(eta=0.02, **kw)
+        n_, m_, d = g.n, g.m, g.delay
+        theta = g.theta
+        grads = [np.zeros(theta.size)] * d
+        z = np.array(g.z)
+        rng = np.random.default_rng(4)
+        for k in range(300):
+            r, y = rng.normal(size=2)
+            if k >= d:                                                   # gradient of u(k-d)
+                theta = theta + 0.02 * (r - y) * grads[k % d]
+            if g.inputs == 0:
+                nr = m_ - m_ // 2
+                z = np.concatenate([[r], z[:nr - 1], [y], z[nr:-1]])
+            W1, b1 = theta[:n_ * m_].reshape(n_, m_), theta[n_ * m_:n_ * m_ + n_]
+            w2, b2 = theta[n_ * m_ + n_:n_ * m_ + 2 * n_], theta[-1]
+            S = np.tanh(g.alpha * (W1 @ z + b1))
+            u = float(w2 @ S + b2)
+            g1 = g.alpha * (1.0 - S ** 2) * w2
+            bias = 1.0 if g.bias else 0.0
+            grads[k % d] = np.concatenate([np.outer(g1, z).ravel(), bias * g1, S, [bias]])
+            assert g.sample(float(r), float(y)) == pytest.approx(u, rel=1e-12, abs=1e-14)
+        np.testing.assert_allclose(g.theta, theta, rtol=1e-12, atol=1e-14)
+        assert g.max_abs_weight() == np.max(np.abs(g.theta))
+
+
+def test_sine_source_equals_vectorised_formula():
+    """SineSum on floats (zero amplitudes skipped, one BLAS product) against the numpy formula."""
+    from aicosim.plants.signals import SineSum
+
+    rng = np.random.default_rng(9)
+    for on in [(0, 0, 0, 0), (1, 0, 0, 0), (0, 0, 1, 0), (1, 1, 0, 0), (1, 0, 1, 1), (1, 1, 1, 1)]:
+        a, T, phi = np.array(on) * rng.normal(size=4), rng.uniform(0.5, 100.0, 4), rng.normal(size=4)
+        src = SineSum(a=a, T=T, phi=phi, offset=0.7, step_time=3.0, step_value=-0.2)
+        w = 2.0 * np.pi / T
+        for t in rng.uniform(0.0, 200.0, 50):
+            arg = w * t + phi
+            ref = (0.7 + (-0.2 if t >= 3.0 else 0.0) + a @ np.sin(arg), (a * w) @ np.cos(arg),
+                   -(a * w * w) @ np.sin(arg))
+            np.testing.assert_allclose(src.value(float(t)), ref, rtol=1e-13, atol=1e-13)
