@@ -56,9 +56,10 @@ class LNTController(AicoSlave):
         self.output("e_C", "1", "NNC error e_C = r - y of the step just taken", depends=("r", "y"))
         self.output("e_E", "1", "NNE error e_E(k) = u_E(k) - u_C(k)", depends=())
         # w_max and s_drift are computed only when an importer reads them
-        self.output("w_max", "1", "largest absolute weight of the two networks", depends=(),
+        self.output("w_max", "1", "largest absolute weight of the two networks (evaluated when read)", depends=(),
                     compute=lambda: self.model.max_abs_weight() if self.model is not None else 0.0)
-        self.output("s_drift", "1", "max_j |S_j(k) - S_j(-1)| over both hidden layers", depends=(),
+        self.output("s_drift", "1", "max_j |S_j(k) - S_j(-1)| over both hidden layers (evaluated when read)",
+                    depends=(),
                     compute=lambda: self.model.hidden_drift() if self.model is not None else 0.0)
 
     def setup(self):
@@ -145,7 +146,7 @@ class GDNNController(AicoSlave):
         self.input("y", 0.0, "1", "measured plant output y(k)")
         self.output("u", "1", "control input u(k)", depends=("r", "y"))
         self.output("e", "1", "tracking error e(k) = r(k) - y(k)", depends=("r", "y"))
-        self.output("w_max", "1", "largest absolute weight", depends=(),
+        self.output("w_max", "1", "largest absolute weight (evaluated when read)", depends=(),
                     compute=lambda: self.model.max_abs_weight() if self.model is not None else 0.0)
 
     def validate(self):
