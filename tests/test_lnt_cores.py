@@ -60,7 +60,7 @@ def test_hidden_layer_never_changes_under_rules_5_6():
     rng = np.random.default_rng(5)
     for delta in rng.normal(0, 3.0, 2000):
         net.update(float(delta))
-    # measured drift after 2000 samples: 2.2e-15 (rounding only)
+    # measured drift after 2000 samples: 2.8e-16 (rounding only)
     assert np.max(np.abs(np.subtract(net.S, S0))) < 1e-12
     assert net.hidden_drift() < 1e-12
     # while the weights themselves move with delta: w2_1j = delta / (n S_j)
@@ -121,7 +121,7 @@ def test_lnt_networks_equal_closed_form_9_11(ordering):
     got = np.array([(c.sample(float(e)), c.u_E, c.e_E) for e in errs])
     ref = _closed_form(errs, ordering, math.sqrt(2.8), math.sqrt(0.985), uC0, uE0)
     scale = np.max(np.abs(ref))
-    assert np.max(np.abs(got - ref)) / scale < 1e-12          # measured 7.2e-16 (orderings 0, 2), 1.2e-13 (1)
+    assert np.max(np.abs(got - ref)) / scale < 1e-12          # measured 8.6e-16, 9.0e-16 (orderings 0, 2), 2.6e-13 (1)
     laf = LinearAdaptiveFilter(beta_C=2.8, beta_E=0.985, ordering=ordering, u_C0=uC0, u_E0=uE0)
     np.testing.assert_allclose([laf.sample(float(e)) for e in errs], got[:, 0], rtol=0, atol=1e-12 * scale)
     assert c.hidden_drift() < 1e-12
