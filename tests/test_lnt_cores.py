@@ -56,12 +56,12 @@ def test_lemma1_standalone_network_tracks_any_desired_response(beta):
 def test_hidden_layer_never_changes_under_rules_5_6():
     """Finding 1 of the independent reimplementation: S_j(k) = S_j(k-1) for every k (to rounding)."""
     net, _ = _net(0.75)
-    S0 = net.S.copy()
+    S0 = np.array(net.S)
     rng = np.random.default_rng(5)
     for delta in rng.normal(0, 3.0, 2000):
         net.update(float(delta))
-    # measured drift after 2000 samples: 2.2e-15 (rounding only)
-    assert np.max(np.abs(net.S - S0)) < 1e-12
+    # measured drift after 2000 samples: 2.8e-16 (rounding only)
+    assert np.max(np.abs(np.subtract(net.S, S0))) < 1e-12
     assert net.hidden_drift() < 1e-12
     # while the weights themselves move with delta: w2_1j = delta / (n S_j)
     np.testing.assert_allclose(net.w2, net.delta / (net.n * S0), rtol=1e-12)
@@ -94,7 +94,8 @@ def test_guard_saturated_neuron_clips_atanh_and_keeps_the_output():
     assert np.any(np.abs(net.S) == 1.0)
     outs = [net.update(d) for d in (0.3, -1.2, 2.5)]
     np.testing.assert_allclose(outs, [0.3, -1.2, 2.5], rtol=1e-12)
-    assert np.all(np.isfinite(net.w1)) and np.max(np.abs(net.ratio)) <= ATANH_MAX
+    # the clipped atanh argument bounds the weights of eq. (6): |w1| <= atanh(ATANH_MAX) / (alpha m x)
+    assert np.all(np.isfinite(net.w1)) and np.max(np.abs(net.w1)) <= math.atanh(ATANH_MAX) / 400.0 * (1 + 1e-15)
     assert any("atanh" in w for w in owner.warnings)
 
 
@@ -120,7 +121,7 @@ def test_lnt_networks_equal_closed_form_9_11(ordering):
     got = np.array([(c.sample(float(e)), c.u_E, c.e_E) for e in errs])
     ref = _closed_form(errs, ordering, math.sqrt(2.8), math.sqrt(0.985), uC0, uE0)
     scale = np.max(np.abs(ref))
-    assert np.max(np.abs(got - ref)) / scale < 1e-12          # measured 7.2e-16 (orderings 0, 2), 1.2e-13 (1)
+    assert np.max(np.abs(got - ref)) / scale < 1e-12          # measured 8.6e-16, 9.0e-16 (orderings 0, 2), 2.6e-13 (1)
     laf = LinearAdaptiveFilter(beta_C=2.8, beta_E=0.985, ordering=ordering, u_C0=uC0, u_E0=uE0)
     np.testing.assert_allclose([laf.sample(float(e)) for e in errs], got[:, 0], rtol=0, atol=1e-12 * scale)
     assert c.hidden_drift() < 1e-12
@@ -152,9 +153,9 @@ def test_lnt_same_seed_same_result_other_seed_other_start():
 def test_gdnn_stored_gradient_matches_finite_differences_and_update_rule():
     g = GDNN(m=4, n=3, alpha=0.7, eta=0.01, seed=2, delay=1)
     g.sample(0.3, 0.1)
-    grad = g.rows[0].copy()                # du(0)/dtheta, stored for the next update
-    theta = g.theta.copy()
-    z = g.z.copy()
+    grad = g.rows[0]                       # du(0)/dtheta, stored for the next update
+    theta = g.theta
+    z = np.array(g.z)
 
     def out(th):
         nm = g.n * g.m
@@ -170,12 +171,12 @@ def test_gdnn_stored_gradient_matches_finite_differences_and_update_rule():
 
 def test_gdnn_credit_delay_uses_the_gradient_of_u_k_minus_d():
     g = GDNN(eta=0.1, delay=3, seed=1)
-    thetas = [g.theta.copy()]
+    thetas = [g.theta]
     grads = []
     for k in range(6):
         g.sample(0.1 * k, 0.0)
-        thetas.append(g.theta.copy())
-        grads.append(g.rows[k % 3].copy())
+        thetas.append(g.theta)
+        grads.append(g.rows[k % 3])
     # no learning for the first d samples, then the gradient of u(k-3)
     np.testing.assert_array_equal(thetas[1], thetas[0])
     np.testing.assert_array_equal(thetas[3], thetas[0])
@@ -313,7 +314,73 @@ def test_weight_and_drift_diagnostics_equal_numpys_exactly():
         g.sample(r, 0.9 * r)
         nets = (c.nnc, c.nne)
         assert c.max_abs_weight() == max(max(np.max(np.abs(n.w1)), np.max(np.abs(n.w2))) for n in nets)
-        assert c.hidden_drift() == max(np.max(np.abs(n.S - n.S0)) for n in nets)
+        assert c.hidden_drift() == max(np.max(np.abs(np.subtract(n.S, n.S0))) for n in nets)
         assert g.max_abs_weight() == np.max(np.abs(g.theta))
-    c.nnc.w1[0, 0] = np.nan                                  # a non-finite weight is not hidden
+    c.nnc.w2[0] = math.nan                                   # a non-finite weight is not hidden
     assert np.isnan(c.max_abs_weight())
+
+
+# ------------------------------------------------- plain-float cores against the vectorised equations
+def test_network_on_floats_equals_vectorised_equations():
+    """The plain-float network (issue 18) against eqs. (2)-(6) written with numpy arrays, step by step."""
+    rng = np.random.default_rng(21)
+    for m, n, alpha, x in [(4, 4, 1.0, 0.5), (3, 5, 0.7, 0.25), (1, 2, 2.0, 1.5)]:
+        net, _ = _net(m=m, n=n, alpha=alpha, x=x, seed=7)
+        w1, w2 = net.w1, np.array(net.w2)
+        xin = np.full(m, x)
+        S = np.tanh(alpha * (w1 @ xin))                                  # eq. (3), initial weights
+        np.testing.assert_allclose(net.S, S, rtol=1e-12, atol=1e-15)
+        assert net.u == pytest.approx(float(w2 @ S), rel=1e-12, abs=1e-15)  # eq. (2)
+        for delta in rng.normal(0, 2.0, 200):
+            u = net.update(float(delta))
+            w2 = delta / (n * S)                                         # eq. (5)
+            w1 = np.outer(np.arctanh(delta / (n * w2)) / alpha, 1.0 / (m * xin))   # eq. (6)
+            S = np.tanh(alpha * (w1 @ xin))                              # eq. (3)
+            np.testing.assert_allclose(net.w1, w1, rtol=1e-12, atol=1e-15)
+            np.testing.assert_allclose(net.w2, w2, rtol=1e-12, atol=1e-15)
+            np.testing.assert_allclose(net.S, S, rtol=1e-12, atol=1e-15)
+            assert u == pytest.approx(float(w2 @ S), rel=1e-12, abs=1e-14)  # eq. (2)
+
+
+def test_gdnn_on_floats_equals_vectorised_update():
+    """The plain-float GDNN (issue 18) against its rule written with numpy arrays, over 300 samples."""
+    for kw in [dict(), dict(m=3, n=5, alpha=0.7, delay=2, seed=3), dict(bias=False, inputs=1, x=0.5)]:
+        g = GDNN(eta=0.02, **kw)
+        n_, m_, d = g.n, g.m, g.delay
+        theta = g.theta
+        grads = [np.zeros(theta.size)] * d
+        z = np.array(g.z)
+        rng = np.random.default_rng(4)
+        for k in range(300):
+            r, y = rng.normal(size=2)
+            if k >= d:                                                   # gradient of u(k-d)
+                theta = theta + 0.02 * (r - y) * grads[k % d]
+            if g.inputs == 0:
+                nr = m_ - m_ // 2
+                z = np.concatenate([[r], z[:nr - 1], [y], z[nr:-1]])
+            W1, b1 = theta[:n_ * m_].reshape(n_, m_), theta[n_ * m_:n_ * m_ + n_]
+            w2, b2 = theta[n_ * m_ + n_:n_ * m_ + 2 * n_], theta[-1]
+            S = np.tanh(g.alpha * (W1 @ z + b1))
+            u = float(w2 @ S + b2)
+            g1 = g.alpha * (1.0 - S ** 2) * w2
+            bias = 1.0 if g.bias else 0.0
+            grads[k % d] = np.concatenate([np.outer(g1, z).ravel(), bias * g1, S, [bias]])
+            assert g.sample(float(r), float(y)) == pytest.approx(u, rel=1e-12, abs=1e-14)
+        np.testing.assert_allclose(g.theta, theta, rtol=1e-12, atol=1e-14)
+        assert g.max_abs_weight() == np.max(np.abs(g.theta))
+
+
+def test_sine_source_equals_vectorised_formula():
+    """SineSum on floats (zero amplitudes skipped, one BLAS product) against the numpy formula."""
+    from aicosim.plants.signals import SineSum
+
+    rng = np.random.default_rng(9)
+    for on in [(0, 0, 0, 0), (1, 0, 0, 0), (0, 0, 1, 0), (1, 1, 0, 0), (1, 0, 1, 1), (1, 1, 1, 1)]:
+        a, T, phi = np.array(on) * rng.normal(size=4), rng.uniform(0.5, 100.0, 4), rng.normal(size=4)
+        src = SineSum(a=a, T=T, phi=phi, offset=0.7, step_time=3.0, step_value=-0.2)
+        w = 2.0 * np.pi / T
+        for t in rng.uniform(0.0, 200.0, 50):
+            arg = w * t + phi
+            ref = (0.7 + (-0.2 if t >= 3.0 else 0.0) + a @ np.sin(arg), (a * w) @ np.cos(arg),
+                   -(a * w * w) @ np.sin(arg))
+            np.testing.assert_allclose(src.value(float(t)), ref, rtol=1e-13, atol=1e-13)
