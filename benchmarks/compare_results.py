@@ -7,7 +7,7 @@ Usage::
 
 ``--save`` runs every loop in ``ssp/`` and every variant (``ssp/<loop>/variants/*.ssv``) for its whole
 default run with ``aicosim run`` (Gauss-Seidel) and keeps each CSV and exit status in DIR; do this on
-the commit before a change.  ``--against`` runs the same on the current tree and prints, per case,
+the commit before a change (``--tree`` runs another checkout, e.g. ``git worktree add ../before REV``).  ``--against`` runs the same on the current tree and prints, per case,
 ``identical`` (byte-equal CSV, same exit status) or the largest absolute and relative difference,
 the column and time where the difference is largest, the first time any value differs, and both row
 counts.  ``--stop-time`` runs shorter and compares with the saved run's first rows (a quick check
@@ -38,8 +38,9 @@ def tag(case) -> str:
     return case.loop if case.variant is None else f"{case.loop}@{case.variant}"
 
 
-def run(case, out: Path, stop_time: float | None) -> int:
-    """``aicosim run`` of one case into ``out`` (its own TMPDIR, removed after); the exit status."""
+def run(tree: Path, case, out: Path, stop_time: float | None) -> int:
+    """``aicosim run`` of one case, with the aicosim of the checkout ``tree``, into ``out`` (its own TMPDIR,
+    removed after); the exit status."""
     cmd = [sys.executable, "-m", "aicosim", "run", case.loop, "-q", "-o", str(out)]
     if case.variant:
         cmd += ["--variant", case.variant]
@@ -48,8 +49,8 @@ def run(case, out: Path, stop_time: float | None) -> int:
     tmp = tempfile.mkdtemp(prefix="aicosim_compare_")
     try:
         env = dict(os.environ, TMPDIR=tmp, PYTHONPATH=os.pathsep.join(
-            [str(ROOT), *filter(None, [os.environ.get("PYTHONPATH")])]))
-        p = subprocess.run(cmd, cwd=ROOT, env=env, capture_output=True, text=True)
+            [str(tree), *filter(None, [os.environ.get("PYTHONPATH")])]))
+        p = subprocess.run(cmd, cwd=tree, env=env, capture_output=True, text=True)
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
     return p.returncode
@@ -94,16 +95,21 @@ def main() -> None:
     what.add_argument("--save", type=Path, help="run everything and keep the CSVs in this folder")
     what.add_argument("--against", type=Path, help="run everything and compare with the CSVs in this folder")
     ap.add_argument("--loops", default="", help="comma-separated loop names (default: every loop)")
+    ap.add_argument("--tree", type=Path, default=ROOT, help="the checkout whose aicosim runs (default: this one; "
+                    "e.g. a 'git worktree add' of the commit before a change, with --save)")
     ap.add_argument("--jobs", type=int, default=os.cpu_count() or 1, help="runs at once (default: the cores)")
     ap.add_argument("--stop-time", type=float, default=None, help="with --against: shorter runs, compared "
                     "with the saved runs' first rows")
     args = ap.parse_args()
-    todo = [c for c in cases(ROOT / "ssp") if not args.loops or c.loop in args.loops.split(",")]
+    tree = args.tree.resolve()
+    if not (tree / "aicosim" / "__init__.py").is_file():
+        raise SystemExit(f"compare_results: {tree} is not an aicosim checkout")
+    todo = [c for c in cases(tree / "ssp") if not args.loops or c.loop in args.loops.split(",")]
     if args.save:
         args.save.mkdir(parents=True, exist_ok=True)
 
         def one(case):
-            rc = run(case, args.save / f"{tag(case)}.csv", None)
+            rc = run(tree, case, args.save / f"{tag(case)}.csv", None)
             (args.save / f"{tag(case)}.status").write_text(f"{rc}\n")
             return f"{tag(case):40s} saved (exit status {rc})"
     else:
@@ -115,7 +121,7 @@ def main() -> None:
             saved = args.against / f"{tag(case)}.csv"
             if not saved.exists():
                 return f"{tag(case):40s} not saved in {args.against}"
-            rc = run(case, work / f"{tag(case)}.csv", args.stop_time)
+            rc = run(tree, case, work / f"{tag(case)}.csv", args.stop_time)
             was = int((args.against / f"{tag(case)}.status").read_text())
             status = "" if rc == was else f" (exit status {was} before, {rc} after)"
             out = work / f"{tag(case)}.csv"
