@@ -10,6 +10,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from bits import same
 import pytest
 from scipy.integrate import solve_ivp
 from scipy.optimize import brentq
@@ -118,9 +119,8 @@ def test_written_out_terms_equal_the_vectorised_equations_bit_for_bit(n, order):
     for _ in range(100):
         x = rng.normal(size=n) * rng.uniform(0.01, 30.0, size=n)
         v, alpha = _vectorised(h.E, order, h.w, x)
-        np.testing.assert_array_equal(h.features(x), v)
-        np.testing.assert_array_equal(h.regroup(x), alpha)
-        assert h.output(x) == float(h.w @ v)
+        assert same(h.features(x), v) and same(h.regroup(x), alpha)
+        assert same(h.output(x), float(h.w @ v))
 
 
 # ----------------------------------------------------------------------------- Newton-Raphson
@@ -312,11 +312,11 @@ def test_imc_sample_equals_the_vectorised_honn_on_its_input_vectors(kw):
         e = y - float(w @ v_k)
         c.step(r, y)
         assert c.eps == e
-        np.testing.assert_array_equal(c.honn.w, w + c.eta * e * v_k)
+        assert same(c.honn.w, w + c.eta * e * v_k)
         x_ahead = [0.0] + uh[:nu - 1] + c.yh[:ny]
-        np.testing.assert_array_equal(c.alpha, _vectorised(E, c.order, c.honn.w, x_ahead)[1])
+        assert same(c.alpha, _vectorised(E, c.order, c.honn.w, x_ahead)[1])
         v_next = _vectorised(E, c.order, c.honn.w, ([c.uh[0]] + uh)[d - 1:d - 1 + nu] + c.yh[d - 1:d - 1 + ny])[0]
-        assert c.y_M == float(c.honn.w @ v_next)
+        assert same(c.y_M, float(c.honn.w @ v_next))
         y = p.step(c.u)
 
 

@@ -14,6 +14,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from bits import same
 import pytest
 from scipy.integrate import solve_ivp
 from scipy.signal import butter, cont2discrete, lfilter
@@ -300,17 +301,17 @@ def test_rls_nlms_and_diagnosis_equal_their_vectorised_equations_to_the_bit():
             if np.trace(G) > cov:
                 G *= cov / np.trace(G)
             yf = np.r_[y, yf[:-1]][:n]
-            assert np.array_equal(rls.update(y, u), alpha) and np.array_equal(rls.Gamma, G)
+            assert same(rls.update(y, u), alpha) and same(rls.Gamma, G)
             x, target = rng.standard_normal(2)
             phi = np.r_[x, phi[:-1]]
             W = W + (c.inv.mu / (c.inv.epsilon + phi @ phi)) * (target - W @ phi) * phi     # eq. B1
-            assert np.array_equal(c.inv.update(x, target), W)
+            assert same(c.inv.update(x, target), W)
             assert c.inv.within(0.5) == (np.max(np.abs(W)) <= 0.5)
         assert rls.counts["covariance bound"] > 0                      # the trace bound was exercised
     for N in range(1, 10):                                              # the covariance's trace is numpy's
         for _ in range(200):
             G = rng.standard_normal((N, N)) * 10.0 ** rng.integers(-6, 6, (N, N))
-            assert _trace(G) == np.trace(G)
+            assert same(_trace(G), np.trace(G))
     # the diagnosis with the model in the plant's place is the general formula with A, B = Ahat, Bhat
     for plant in ({}, dict(plant_known=True, plant_a=(0.5, 0.1, 0.0, 0.0), plant_b=(1.0, 1.2, 0, 0, 0), plant_d=2)):
         c = AdaptiveIMC(n=2, m=1, d=1, p=8, L=4, seed=5, **plant)
@@ -356,7 +357,7 @@ def test_plain_float_rk4_of_motor_pump_and_heater_is_rk4_substeps_of_their_right
             m.step(v, 0.01)
             x = rk4_substeps(m.rhs, x, v, 0.01, 7)
             if not kw:
-                assert np.array_equal(m.x, x)
+                assert same(m.x, x)
             else:           # no tachometer lag: v_t = k_t w
                 assert m.x[0] == x[0] and m.x[1] == m.kt * x[0]
     p = PumpFlow(substeps=9, theta=0.02)          # a delay of whole steps: one piece per step
@@ -365,11 +366,11 @@ def test_plain_float_rk4_of_motor_pump_and_heater_is_rk4_substeps_of_their_right
         p.step(v, 0.01)
         held = [float(v)] + held[:-1]
         x = rk4_substeps(p.rhs, x, p.q_static(held[2]), 0.01, 9)
-        assert np.array_equal(p.x, x)
+        assert same(p.x, x)
     hp = HeatingProcess(drift=True, substeps=6, theta=0.2, drift_K=0.2, drift_tau=-0.3)   # whole-step delay
     x, held = hp.x.copy(), [0.0, 0.0, 0.0]
     for u in rng.uniform(0.0, 10.0, 40):
         hp.step(u, 0.1)
         held = [float(u)] + held[:-1]
         x = rk4_substeps(hp.rhs, x, held[2], 0.1, math.ceil(6 * 0.1 / 0.1))     # the step's count: 7
-        assert np.array_equal(hp.x, x)
+        assert same(hp.x, x)

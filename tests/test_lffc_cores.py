@@ -16,6 +16,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from bits import same
 import pytest
 from scipy.integrate import solve_ivp
 from scipy.signal import lfilter
@@ -186,9 +187,9 @@ def test_float_sample_is_the_vectorised_sample_bit_for_bit(kw):
         ref.step(r, y, fb)
         assert (fast._dy is None) == (kw["rate"] == 0 and k > 0)      # constant rate: |y'| formed when read
         for n in names:
-            assert np.array_equal(getattr(fast, n), getattr(ref, n)), (k, n)
-        assert np.array_equal(fast.model.W, ref.model.W) and np.array_equal(fast.model.A, ref.model.A)
-        assert np.array_equal(fast.model.L, ref.model.L)
+            assert same(getattr(fast, n), getattr(ref, n)), (k, n)
+        assert same(fast.model.W, ref.model.W) and same(fast.model.A, ref.model.A)
+        assert same(fast.model.L, ref.model.L)
 
 
 def test_true_umodel_reproduces_the_heat_exchanger_exactly():
@@ -258,9 +259,9 @@ def test_heat_exchanger_noise_drawn_in_blocks_is_one_pair_per_step_and_the_plant
     for uk in u:
         y = -A_COEF[:, 0] * y1 - A_COEF[:, 1] * y2 + B_COEF @ nonlinearity(uk)
         y2, y1 = y1, y
-        assert plant.step(uk) == y.tolist()
-        assert plant.measured() == (y + rng.standard_normal(2) * sigma).tolist()
-        assert plant.x == nonlinearity(uk).tolist()
+        assert same(plant.step(uk), y)
+        assert same(plant.measured(), y + rng.standard_normal(2) * sigma)
+        assert same(plant.x, nonlinearity(uk))
 
 
 # ---------------------------------------------------------------------------------- the robot
@@ -324,7 +325,7 @@ def test_arm_rhs_on_plain_floats_equals_the_matrix_form_and_its_rk4_is_rk4_subst
         x0 = [th1 / 4.0, th2 / 4.0, w1 / 10.0, w2 / 10.0]       # away from the stops over the step
         arm.x = list(x0)
         ref = rk4_substeps(lambda x, u: np.array(arm.rhs(x, u, load)), np.array(x0), v, 0.01, 7)
-        assert arm.step(v, 0.01, load) == ref.tolist()
+        assert same(arm.step(v, 0.01, load), ref)
 
 
 def test_arm_primary_link_stops_at_60_degrees():
@@ -483,4 +484,4 @@ def test_float_feedback_laws_are_their_vectorised_equations_bit_for_bit(kind, co
     rng = np.random.default_rng(11)
     for _ in range(400):
         r, y = rng.uniform(-1, 1, c.p), rng.uniform(-1, 1, c.p)
-        assert c.step(r, y, h) == _vectorised_feedback(kind, c, r, y, h, st).tolist()
+        assert same(c.step(r, y, h), _vectorised_feedback(kind, c, r, y, h, st))

@@ -14,6 +14,7 @@ import math
 import shutil
 
 import numpy as np
+from bits import same
 import pytest
 from scipy.integrate import solve_ivp
 
@@ -133,7 +134,7 @@ def test_step_on_plain_floats_is_rk4_substeps_bit_for_bit(coupling):
         v = rng.uniform(-24.0, 24.0, 3)
         arm.x = x0.copy()
         arm.step(v, 1e-3)
-        assert np.array_equal(arm.x, rk4_substeps(arm.rhs, x0, v, 1e-3, 3))
+        assert same(arm.x, rk4_substeps(arm.rhs, x0, v, 1e-3, 3))
 
 
 def test_coupling_is_real_in_the_plant():
