@@ -13,6 +13,8 @@ the column and time where the difference is largest, the first time any value di
 counts.  ``--stop-time`` runs shorter and compares with the saved run's first rows (a quick check
 while working).  The exit status is 1 when any case differs.
 
+Every case's CSV is kept: all of them take about 2 GB and 3-4 minutes on two cores.
+
 A change meant to be a pure speed-up should print ``identical`` for every case; a change that moves
 results at rounding level shows it here, and a loop that diverges or is chaotic shows how far it
 amplifies that.
@@ -22,6 +24,7 @@ from __future__ import annotations
 import argparse
 import os
 import shutil
+import signal
 import subprocess
 import sys
 import tempfile
@@ -104,7 +107,14 @@ def main() -> None:
     tree = args.tree.resolve()
     if not (tree / "aicosim" / "__init__.py").is_file():
         raise SystemExit(f"compare_results: {tree} is not an aicosim checkout")
-    todo = [c for c in cases(tree / "ssp") if not args.loops or c.loop in args.loops.split(",")]
+    if args.save and args.stop_time is not None:
+        ap.error("--stop-time goes with --against (a saved run is always the whole default run)")
+    everything = cases(tree / "ssp")
+    wanted = [n for n in args.loops.split(",") if n]
+    unknown = sorted(set(wanted) - {c.loop for c in everything})
+    if unknown:
+        ap.error(f"unknown loop(s) {', '.join(unknown)} in {tree / 'ssp'}")
+    todo = [c for c in everything if not wanted or c.loop in wanted]
     if args.save:
         args.save.mkdir(parents=True, exist_ok=True)
 
@@ -129,6 +139,8 @@ def main() -> None:
             out.unlink(missing_ok=True)
             return f"{tag(case):40s} {text}{status}"
 
+    # a terminated run still removes its temporary folders (the finally clauses run)
+    signal.signal(signal.SIGTERM, lambda *_: sys.exit(143))
     differs = False
     try:
         with ThreadPoolExecutor(max(1, args.jobs)) as pool:

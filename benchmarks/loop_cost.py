@@ -145,7 +145,11 @@ def main() -> None:
     from aicosim.stepping import Execution
 
     b = build(ROOT)
-    names = [n for n in sorted(b.ssps) if not args.loops or n in args.loops.split(",")]
+    wanted = [n for n in args.loops.split(",") if n]
+    unknown = [n for n in wanted if n not in b.ssps]
+    if unknown:
+        ap.error(f"unknown loop(s) {', '.join(unknown)} (loops: {', '.join(sorted(b.ssps))})")
+    names = [n for n in sorted(b.ssps) if not wanted or n in wanted]
     med = statistics.median
     rows, comps = [], []
     with tempfile.TemporaryDirectory() as tmp:
@@ -207,7 +211,7 @@ def main() -> None:
     if args.doc:
         from docblock import replace_block
 
-        replace_block(Path(args.doc), "loop_cost", text, "python benchmarks/loop_cost.py --doc " + args.doc)
+        replace_block(Path(args.doc), "loop_cost", text, "python benchmarks/loop_cost.py " + " ".join(sys.argv[1:]))
         print(f"wrote the tables into {args.doc}", file=sys.stderr)
 
 
@@ -224,7 +228,7 @@ RATIO_TARGET = 1.5
 
 def report(rows, comps, reps: int, steps: int) -> str:
     """The three tables (loops, models, components) as text, the models' figures against their targets."""
-    out = [f"loops, Gauss-Seidel, us per macro step (median of {reps} interleaved repeats of {steps} steps;"
+    out = [f"loops, Gauss-Seidel, us per macro step (median of {reps} interleaved repeat(s) of {steps} steps;"
            " shared machine: compare within this run)",
            f"  {'loop':24s} {'rate':>8s} {'FMUs':>4s} {'loop':>9s} {'floor':>8s} {'ratio':>6s}  target"]
     for name, rate, n, lt, ft in rows:
@@ -234,25 +238,26 @@ def report(rows, comps, reps: int, steps: int) -> str:
     out.append("models: own compute per own step beyond the FMI calls of as many values (own*; median over the "
                "loops and components that use the model, its range), the same per ms of simulated time, and "
                "beyond a trivial FMU's one value each way (own)")
-    out.append(f"  {'FMU':32s} {'uses':>4s} {'step':>7s} {'in/out':>6s} {'own*':>7s} {'min':>7s} {'max':>7s}"
-               f" {'per ms':>7s} {'own':>7s}  target")
+    out.append(f"  {'FMU':32s} {'uses':>4s} {'step':>8s} {'in/out':>6s} {'own*':>7s} {'min':>7s} {'max':>7s}"
+               f" {'per ms':>7s} {'own':>7s}  target (us per step of own*, or per ms for an RK4 plant)")
     by_model: dict[str, list] = {}
     for loop, c, fmu, m, h, size, ct, oc, os_ in comps:
         by_model.setdefault(fmu, []).append((os_, h * m, oc, size))
     for fmu, xs in sorted(by_model.items()):
         own = [x[0] for x in xs]
-        hm = statistics.median(x[1] for x in xs)
+        lo_h, hi_h = min(x[1] for x in xs) * 1e3, max(x[1] for x in xs) * 1e3
+        step = f"{lo_h:g}ms" if lo_h == hi_h else f"{lo_h:g}-{hi_h:g}ms"
         per_ms = statistics.median(o / (hh * 1e3) for o, hh, _, _ in xs)
         if fmu in TARGETS:
-            target, value = TARGETS[fmu], statistics.median(own)
+            target, value, per = TARGETS[fmu], statistics.median(own), "step"
         elif fmu in RK4_PLANTS:
-            target, value = RK4_PLANTS[fmu], per_ms
+            target, value, per = RK4_PLANTS[fmu], per_ms, "ms"
         else:
-            target = value = None
-        goal = "" if target is None else f"{target:4d} {'met' if value <= target else 'missed'}"
+            target = value = per = None
+        goal = "" if target is None else f"{target:2d}/{per:4s} {'met' if value <= target else 'missed'}"
         sizes = sorted({x[3] for x in xs})
         size = f"{sizes[0][0]}/{sizes[0][1]}" + ("+" if len(sizes) > 1 else "")
-        out.append(f"  {fmu:32s} {len(xs):4d} {hm * 1e3:5.3g}ms {size:>6s} {statistics.median(own):7.1f}"
+        out.append(f"  {fmu:32s} {len(xs):4d} {step:>8s} {size:>6s} {statistics.median(own):7.1f}"
                    f" {min(own):7.1f} {max(own):7.1f} {per_ms:7.2f} {statistics.median(x[2] for x in xs):7.1f}  {goal}")
     out.append("components: us per own step in the loop (its FMI calls, timed), own compute beyond the calls of as "
                "many values (own*) and beyond a trivial FMU (own)")

@@ -131,9 +131,9 @@ def bench_libcosim(ssp: Path, steps: int) -> float:
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--steps", type=int, default=20000)
-    ap.add_argument("--repeat", type=int, default=3)
-    ap.add_argument("--sizes", default="2,4,8")
+    ap.add_argument("--steps", type=int, default=20000, help="macro steps per measurement")
+    ap.add_argument("--repeat", type=int, default=3, help="runs of each figure (the best is printed)")
+    ap.add_argument("--sizes", default="2,4,8", help="comma-separated numbers of FMUs in the chains")
     ap.add_argument("--cpu", action="store_true", help="time with process CPU time (a shared machine)")
     ap.add_argument("--doc", default="", help="also write the table into this Markdown file's generated block "
                     "(docs/performance.md)")
@@ -171,7 +171,7 @@ def main() -> None:
     if args.doc:
         from docblock import replace_block
 
-        cmd = "python benchmarks/master_overhead.py" + (" --cpu" if args.cpu else "") + f" --doc {args.doc}"
+        cmd = "python benchmarks/master_overhead.py " + " ".join(sys.argv[1:])
         replace_block(Path(args.doc), "master_overhead", "\n".join(out), cmd)
 
 if __name__ == "__main__":
