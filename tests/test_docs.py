@@ -328,3 +328,28 @@ def test_performance_md_lists_every_output_computed_when_read():
                 missing += [f"{cls.__name__}.{n}" for n in sorted(computed)
                             if f"`{n}`" not in rows.get(cls.__name__, "")]
     assert not missing, f"outputs computed when read but not in docs/performance.md's table: {missing}"
+
+
+def test_profile_loop_sees_every_models_python_in_the_masters_process(project_build):
+    """benchmarks/profile_loop.py's premise: the FMUs' Python runs on the master's thread, so
+    cProfile counts each model's calls (one core step per macro step of a 1 kHz loop) and the
+    per-file report attributes them to the model's source file."""
+    import sys
+
+    sys.path.insert(0, str(ROOT / "benchmarks"))
+    try:
+        from profile_loop import profile, report
+    finally:
+        sys.path.remove(str(ROOT / "benchmarks"))
+    steps = 300
+    plain, stats = profile("backstepping_scalar", steps, warm=10)
+    calls = {(Path(f).name, func): n for (f, _, func), (_, n, _, _, _) in stats.stats.items()}
+    assert calls[("honn_backstepping.py", "step")] == steps        # the controller core, once per step
+    assert calls[("honn_plants.py", "step")] == steps               # the plant core, once per step
+    text = report("backstepping_scalar", steps, plain, stats, top=5)
+    lines = text.splitlines()
+    assert len([ln for ln in lines if "% " in ln and "(" in ln]) == 5, text
+    by_file = {ln.split()[-1]: float(ln.split()[1]) for ln in lines[lines.index(next(
+        ln for ln in lines if ln.startswith("  own time per project file"))) + 1:]}
+    assert "controllers/honn_backstepping.py" in by_file and "plants/honn_plants.py" in by_file, text
+    assert 0.0 < by_file["controllers/honn_backstepping.py"] < plain * 10, text
