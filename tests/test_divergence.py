@@ -75,13 +75,29 @@ def test_a_bound_that_is_not_positive_is_refused(make):
 
 
 def test_the_run_shows_the_fmu_warning_with_instance_variable_and_time(tmp_path, capsys, project_build):
-    """honn_hammerstein under Jacobi: the HONN model output passes 1e6 at 1.39 s (it reaches 1e41 later)."""
+    """honn_hammerstein under Jacobi: the HONN model output passes 1e6 (and reaches 1e30-1e41 later).
+
+    When it does depends on rounding (the loop is chaotic once its model diverges): at 1.39 s on an
+    Intel Xeon, at 5.03 s on an AMD EPYC, whose numpy kernels round differently.  So the warning is
+    checked against the run's own CSV: one warning, naming the instance, the variable and the time
+    at which the recorded y_M first leaves the bound."""
+    import re
+
     from aicosim.cli import main
 
-    code = main(["run", "honn_hammerstein", "--algorithm", "jacobi", "--stop-time", "2", "-q",
-                 "--output", str(tmp_path / "h.csv")])
+    out = tmp_path / "h.csv"
+    code = main(["run", "honn_hammerstein", "--algorithm", "jacobi", "--stop-time", "8", "-q",
+                 "--output", str(out)])
     err = capsys.readouterr().err
     assert code == 0, err
-    lines = [ln for ln in err.splitlines() if MODEL_DIVERGED in ln]
-    assert len([ln for ln in lines if ": y_M " in ln]) == 1, err
-    assert any(ln.startswith("aicosim: warning: honn: t=1.39 s: internal model diverging: y_M ") for ln in lines), err
+    lines = [ln for ln in err.splitlines() if MODEL_DIVERGED in ln and ": y_M " in ln]
+    assert len(lines) == 1, err
+    m = re.match(r"aicosim: warning: honn: t=([0-9.]+) s: internal model diverging: y_M \(HONN model output\) = "
+                 r"(\S+) left the bound", lines[0])
+    assert m, lines[0]
+    run = np.genfromtxt(out, delimiter=",", names=True)
+    y_m, t = run["honny_M"], run["time"]
+    first = int(np.argmax(np.abs(y_m) > 1e6))
+    assert abs(y_m[first]) > 1e6 and np.all(np.abs(y_m[:first]) <= 1e6)
+    assert abs(float(m[1]) - t[first]) <= 0.01 + 1e-9          # the sample that left the bound (h = 10 ms)
+    assert float(m[2]) == pytest.approx(y_m[first], rel=1e-5)  # and its value, as printed (6 digits)

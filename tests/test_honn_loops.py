@@ -195,9 +195,11 @@ def test_section5_backstepping_against_honn_imc(scalar_pair, project_build):
         assert np.mean(run["honn.limited"]) > 0.1                         # measured 0.55, 0.36, 0.23
         limited = run["honn.limited"] > 0
         assert np.all(np.abs(run["honn.u"][limited]) == 0.5)              # a limited sample sits on a bound
-    # sensitivity: a last-bit change of the time grid changes the HONN run, not backstepping's
-    a, b = mse(hn, "ref.y", "plant.y"), mse(hn_float, "ref.y", "plant.y")
-    assert max(a, b) > 2 * min(a, b)                                      # measured 0.045 vs 0.25
+    # sensitivity: a last-bit change of the time grid gives the HONN run another trajectory (its
+    # MSE changes too, by how much depends on the draw: 0.045 vs 0.25 on an Intel Xeon, 0.084 vs 0.067
+    # on an AMD EPYC, whose numpy kernels round differently), not backstepping's
+    assert np.max(np.abs(hn["plant.y"] - hn_float["plant.y"])) > 0.1      # measured 0.5 and more
+    assert np.max(np.abs(bs["plant.y"] - bs_float["plant.y"])) < 1e-6
     assert mse(bs_float, "ref.y", "plant.y") == pytest.approx(whole_bs, rel=1e-9)
     # control: backstepping smooth
     assert np.max(np.abs(np.diff(bs["bs.u"][window(bs, 1, 100)]))) < 1e-3   # measured 3.4e-4 per ms
