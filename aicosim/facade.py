@@ -8,7 +8,10 @@ every FMU passes ``fmpy.validation.validate_fmu`` with no messages:
 * **Variables with units and descriptions.**  ``parameter``, ``input``,
   ``output`` (and their ``*_vector`` forms for arrays, named ``w[1]``,
   ``w[2]``, ...) register FMI scalar variables; the modelDescription gets a
-  ``UnitDefinitions`` section for every unit used.
+  ``UnitDefinitions`` section for every unit used.  A vector is an array
+  ``self.w`` or, with ``plain=True``, plain attributes ``w[1]``, ``w[2]``, ...
+  read and written as one sequence (``get_vector``/``set_vector``; ``group``
+  makes such a vector of scalar variables with names of their own).
 * **Truthful model structure.**  Every output states what it depends on:
   ``depends=()`` for an output that is a function of the state only (a plant),
   or the names of the inputs it is computed from in the same step (direct
@@ -71,7 +74,8 @@ import copy
 import math
 import pickle
 import traceback
-from operator import attrgetter
+from functools import partial
+from operator import attrgetter, itemgetter
 from typing import Any, Callable, Iterable, Sequence
 from xml.etree.ElementTree import Element, SubElement
 
@@ -153,7 +157,7 @@ class AicoSlave(Fmi2Slave):
     #: instance attributes that are bookkeeping, never FMU state (besides pythonfmu's own)
     _BOOKKEEPING = frozenset({"_units", "_specs", "_depends", "_inputs", "_exposed", "default_experiment",
                               "get_real", "_refs_donated", "_bookkeeping", "_computed", "_rget", "_rtab",
-                              "_elements"})
+                              "_elements", "_vget", "_vput", "_vnames"})
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
@@ -167,6 +171,9 @@ class AicoSlave(Fmi2Slave):
         self._exposed: dict[type, dict[str, str]] = {}
         self._computed: set[str] = set()        # outputs evaluated when read (``compute=``)
         self._elements: dict[str, tuple[str, int]] = {}   # vector element name -> (array attribute, index)
+        self._vnames: dict[str, tuple[str, ...]] = {}       # plain vector -> the names of its elements (group)
+        self._vget: dict[str, Callable[[], tuple]] = {}     # ... -> reader of its elements
+        self._vput: dict[str, Callable[[Sequence], None]] = {}   # ... -> writer of its elements
         self._time = 0.0
         self.default_experiment = DefaultExperiment(
             start_time=0.0, stop_time=self.default_stop_time, step_size=self.default_step_size)
@@ -304,8 +311,18 @@ class AicoSlave(Fmi2Slave):
         return get, put
 
     def input_vector(self, name: str, n: int, unit: str = "1", description: str = "",
-                     start: float = 0.0) -> None:
-        """Register Real inputs ``name[1]..name[n]`` backed by the array ``self.<name>``."""
+                     start: float = 0.0, *, plain: bool = False) -> None:
+        """Register Real inputs ``name[1]..name[n]`` backed by the array ``self.<name>``.
+
+        ``plain``: the elements are instead plain attributes ``name[1]``, ... (each the variable
+        :meth:`input` registers), read as a tuple by ``get_vector(name)`` (see :meth:`group`).
+        The modelDescription is the same either way.
+        """
+        if plain:
+            for i in range(n):
+                self.input(f"{name}[{i + 1}]", start, unit, f"{description} (channel {i + 1})")
+            self.group(name, [f"{name}[{i + 1}]" for i in range(n)])
+            return
         setattr(self, name, np.full(n, float(start)))
         for i in range(n):
             vname = f"{name}[{i + 1}]"
@@ -316,11 +333,24 @@ class AicoSlave(Fmi2Slave):
             self._inputs.append(vname)
 
     def output_vector(self, name: str, n: int, unit: str = "1", description: str = "", *,
-                      depends: Sequence[str], start: float = 0.0) -> None:
+                      depends: Sequence[str], start: float = 0.0, plain: bool = False,
+                      compute: Callable[[int], float] | None = None) -> None:
         """Register Real outputs ``name[1]..name[n]`` backed by the array ``self.<name>``.
 
-        ``depends`` applies to every element (name inputs by their scalar names).
+        ``depends`` applies to every element (name inputs by their scalar names).  ``plain``: the
+        elements are instead plain attributes ``name[1]``, ... (each the variable :meth:`output`
+        registers), written from a sequence by ``set_vector(name, values)`` (see :meth:`group`).
+        ``compute``: element ``i`` (from 0) is ``compute(i)``, evaluated only when read (see
+        :meth:`output`; a view of the core's state that nothing in a loop reads every step).
+        The modelDescription is the same in every form.
         """
+        if plain or compute is not None:
+            for i in range(n):
+                self.output(f"{name}[{i + 1}]", unit, f"{description} (element {i + 1})", depends=depends,
+                            start=start, compute=None if compute is None else (lambda i=i: compute(i)))
+            if compute is None:
+                self.group(name, [f"{name}[{i + 1}]" for i in range(n)])
+            return
         setattr(self, name, np.full(n, float(start)))
         for i in range(n):
             vname = f"{name}[{i + 1}]"
@@ -330,6 +360,41 @@ class AicoSlave(Fmi2Slave):
                            initial=Fmi2Initial.calculated, description=f"{description} (element {i + 1})",
                            getter=get, setter=put), unit)
             self._depends[vname] = tuple(depends)
+
+    def group(self, name: str, names: Sequence[str]) -> None:
+        """Make the registered scalar variables ``names`` the plain vector ``name``.
+
+        Each must be a plain attribute (what :meth:`input`, :meth:`output` and :meth:`parameter`
+        register; not a computed output).  :meth:`get_vector` reads them as a tuple in one C-level
+        call (an ``operator.itemgetter`` on the instance dictionary) and :meth:`set_vector` writes
+        them with one dictionary store each (a function written out for the names, see
+        :func:`_compiled_writer`), both built here once.  They stay ordinary instance attributes:
+        the FMU state holds them, and the ``fmi2GetReal``/``fmi2SetReal`` fast paths read and write
+        them by name.  ``input_vector``/``output_vector`` with ``plain=True`` call this for
+        ``name[1]..name[n]``; a facade calls it for signals with names of their own (``v_waist``,
+        ``v_shoulder``, ...) or to write several vectors at once.
+        """
+        names = tuple(names)
+        registered = {v.name for v in self.vars.values()}
+        wrong = [n for n in names if n not in registered or n in self._computed or n not in self.__dict__]
+        if not names or wrong or name in self._vnames:
+            raise ValueError(f"{type(self).__name__}: plain vector {name!r}: " + (
+                f"{wrong} are not plain scalar variables" if wrong else "no elements" if not names
+                else "defined twice"))
+        d = self.__dict__                   # the same dictionary for the instance's life (state restores update it)
+        self._vnames[name] = names
+        self._vget[name] = partial(itemgetter(*names) if len(names) > 1 else _one(names[0]), d)
+        self._vput[name] = _compiled_writer(d, names)
+
+    def get_vector(self, name: str) -> tuple:
+        """The elements of the plain vector ``name`` (:meth:`group`), as a tuple."""
+        return self._vget[name]()
+
+    def set_vector(self, name: str, values: Sequence[float]) -> None:
+        """Write the sequence ``values`` into the first ``len(values)`` elements of the plain vector
+        ``name`` (:meth:`group`); the others keep their values (a controller's ``p`` channels in use).
+        More values than elements are an error."""
+        self._vput[name](values)
 
     # --------------------------------------------------------------- logging
     def warn(self, text: str) -> None:
@@ -374,7 +439,7 @@ class AicoSlave(Fmi2Slave):
         """Value reference -> how to read / write each Real variable, built on first use.
 
         A scalar variable registered by :meth:`parameter`, :meth:`input` or :meth:`output`
-        (without ``compute``, and without a dot in its name, which ``attrgetter`` would follow:
+        (the elements of a plain vector too; without ``compute``, and without a dot in its name, which ``attrgetter`` would follow:
         the loop FMU's ``component.parameter``) is the instance attribute of its name: the entry is that name,
         read from and written to ``self.__dict__`` directly (what its getter and setter do,
         without two Python calls).  An element of a vector registered by ``*_vector`` is the pair
@@ -654,6 +719,33 @@ def _compiled_reader(d: dict, entries: list) -> Callable[[], list]:
     namespace = {"d": d, "_list": _as_list, **getters}
     exec(compile("\n".join(lines), "<aicosim fmi2GetReal reader>", "exec"), namespace)  # noqa: S102 - our own source
     return namespace["read"]
+
+
+def _one(key: str) -> Callable[[dict], tuple]:
+    """The reader of a one-element plain vector: ``(d[key],)`` (``itemgetter`` of one key returns the value)."""
+    return lambda d: (d[key],)
+
+
+def _compiled_writer(d: dict, names: tuple) -> Callable[[Sequence], None]:
+    """A function storing a sequence of values into the instance dictionary ``d`` under ``names``, in order.
+
+    Written out for the names and compiled once (as :func:`_compiled_reader`): all of them in one
+    unpacking store, or the first ``len(values)`` with one store each; ``dict.update(zip(...))``
+    costs more than the stores for the few elements of a vector.  More values than names raise
+    ``ValueError``.  The source holds only the names, as string constants (``repr``).
+    """
+    n = len(names)
+    lines = ["def write(v, d=d):",
+             "    k = len(v)",
+             f"    if k == {n}:",
+             f"        {', '.join(f'd[{name!r}]' for name in names)}, = v",
+             "        return",
+             f"    if k > {n}:",
+             "        raise ValueError(f'{k} values for {elements}')"]
+    lines += [f"    if k > {i}:\n        d[{name!r}] = v[{i}]" for i, name in enumerate(names[:-1])]
+    namespace = {"d": d, "elements": f"the {n} elements {', '.join(names)}"}
+    exec(compile("\n".join(lines), "<aicosim plain vector writer>", "exec"), namespace)  # noqa: S102 - our own source
+    return namespace["write"]
 
 
 def _as_list(a):
