@@ -9,8 +9,8 @@ from aicosim.facade import AicoSlave
 from aicosim.controllers.honn_backstepping import AdaptiveBackstepping
 from aicosim.controllers.honn_umodel import MAX_ORDER, HONNUModelIMC
 
-#: largest HONN order the FMU supports (the number of alpha outputs is fixed at build time)
-_ALPHA = tuple(f"alpha{j}" for j in range(MAX_ORDER + 1))   # output names, formed once
+#: most HONN weights a parameter set may give (:meth:`HONNUModelController.validate`); the largest
+#: order, MAX_ORDER of the core, fixes the number of alpha outputs at build time
 MAX_TERMS = 5000
 
 
@@ -65,6 +65,7 @@ class HONNUModelController(AicoSlave):
         for j in range(MAX_ORDER + 1):
             self.output(f"alpha{j}", "1", f"U-model coefficient alpha_{j}(t) of u(t-d)^{j}, eqs. 13-16 "
                                           "(scaled units)", depends=("y",))
+        self.group("alpha", [f"alpha{j}" for j in range(MAX_ORDER + 1)])
         self.output("nr_iterations", "1", "Newton-Raphson iterations this sample", depends=("r", "y"))
         self.output("nr_residual", "1", "U-model residual sum alpha_j u^j - U at the applied u (scaled)",
                     depends=("r", "y"))
@@ -87,7 +88,7 @@ class HONNUModelController(AicoSlave):
     def _publish(self):
         m = self.model
         self.u, self.y_M, self.eps, self.U = m.u, m.y_M, m.eps, m.U
-        self.__dict__.update(zip(_ALPHA, m.alpha))   # alpha0..alpha_N (those above the order stay 0)
+        self.set_vector("alpha", m.alpha)            # alpha0..alpha_N (those above the order stay 0)
         res = m.result
         if res is None:
             self.nr_iterations = self.nr_residual = self.limited = self.converged = 0.0
@@ -99,7 +100,7 @@ class HONNUModelController(AicoSlave):
 
     def setup(self):
         self.model = self.make_core(HONNUModelIMC)
-        self.__dict__.update(dict.fromkeys(_ALPHA, 0.0))
+        self.set_vector("alpha", [0.0] * (MAX_ORDER + 1))
         self._publish()
 
     def step(self, t, h):

@@ -9,16 +9,9 @@ the card, one for its D/A channels and one for its A/D channels, both at the
 controller's sample time.  This is the same card model; the split only fixes
 when each direction is evaluated within a sample.
 """
-from operator import itemgetter
-
 from aicosim.facade import AicoSlave
 from aicosim.plants.hardware import DAQ, MAX_CHANNELS, potentiometer
 from aicosim.plants.hardware import ServoAmplifier as AmplifierCore
-
-# names of the channels' variables, formed once; each is a plain attribute of that name
-_AO_IN, _AI_IN, _AO_OUT, _AI_OUT = (tuple(f"{name}[{i + 1}]" for i in range(MAX_CHANNELS))
-                                    for name in ("ao_in", "ai_in", "ao_out", "ai_out"))
-_READ_AO_IN, _READ_AI_IN = itemgetter(*_AO_IN), itemgetter(*_AI_IN)
 
 
 class DAQCard(AicoSlave):
@@ -31,17 +24,14 @@ class DAQCard(AicoSlave):
 
     def define(self):
         self.parameters_of(DAQ)          # ao_/ai_ channels, bits, min, max
-        # scalar variables ao_in[1], ... (the variables input_vector would register, as plain attributes)
-        for i, name in enumerate(_AO_IN):
-            self.input(name, 0.0, "V", f"D/A command from the controller (channel {i + 1})")
-        for i, name in enumerate(_AI_IN):
-            self.input(name, 0.0, "V", f"analog voltage at the A/D input (channel {i + 1})")
-        for i in range(MAX_CHANNELS):
-            self.output(f"ao_out[{i + 1}]", "V", f"D/A output voltage, channel {i + 1} (held)",
-                        depends=(f"ao_in[{i + 1}]",))
-        for i in range(MAX_CHANNELS):
-            self.output(f"ai_out[{i + 1}]", "V", f"A/D reading, channel {i + 1} (held)",
-                        depends=(f"ai_in[{i + 1}]",))
+        # plain vectors: the channels are plain attributes ao_in[1], ..., read and written in one call each
+        self.input_vector("ao_in", MAX_CHANNELS, "V", "D/A command from the controller", plain=True)
+        self.input_vector("ai_in", MAX_CHANNELS, "V", "analog voltage at the A/D input", plain=True)
+        for name, source, text in (("ao_out", "ao_in", "D/A output voltage"), ("ai_out", "ai_in", "A/D reading")):
+            for i in range(MAX_CHANNELS):      # (their descriptions are not output_vector's "(element i)")
+                self.output(f"{name}[{i + 1}]", "V", f"{text}, channel {i + 1} (held)",
+                            depends=(f"{source}[{i + 1}]",))
+            self.group(name, [f"{name}[{i + 1}]" for i in range(MAX_CHANNELS)])
 
     def validate(self):
         p = []
@@ -52,10 +42,9 @@ class DAQCard(AicoSlave):
         return p
 
     def _convert(self):
-        d = self.__dict__                   # inputs and outputs are plain attributes named ao_in[i], ...
-        ao_v, ai_v = self.model.convert(_READ_AO_IN(d), _READ_AI_IN(d))
-        d.update(zip(_AO_OUT, ao_v))
-        d.update(zip(_AI_OUT, ai_v))
+        ao_v, ai_v = self.model.convert(self.get_vector("ao_in"), self.get_vector("ai_in"))
+        self.set_vector("ao_out", ao_v)
+        self.set_vector("ai_out", ai_v)
 
     def setup(self):
         self.model = self.make_core(DAQ)

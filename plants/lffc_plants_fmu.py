@@ -25,10 +25,6 @@ from aicosim.plants.lffc_arm import ArmParameters, forward_kinematics, inverse_k
 from aicosim.plants.lffc_arm import TwoLinkArm as ArmCore
 from aicosim.plants.lffc_heatex import HeatExchanger, ReachableSetpoints
 
-# names of the elements of the two-link arm's signal vectors, formed once
-_V, _THETA, _OMEGA, _CURRENT, _TAU_S, _THETA_D = (
-    (f"{name}[1]", f"{name}[2]") for name in ("v", "theta", "omega", "current", "tau_s", "theta_d"))
-
 
 class _HeatExchangerBase(AicoSlave):
     abstract = True
@@ -38,23 +34,22 @@ class _HeatExchangerBase(AicoSlave):
 
     def define(self):
         self.parameters_of(HeatExchanger)    # cubic_sign, y0[1..2], noise, snr_db, signal_rms[1..2], seed
-        self.input_vector("u", 2, "1", "input u_j (valve or heater command; x_j = f(u_j), eq. 39)")
+        self.input_vector("u", 2, "1", "input u_j (valve or heater command; x_j = f(u_j), eq. 39)", plain=True)
         deps = ("u[1]", "u[2]") if self.feedthrough else ()
-        self.output_vector("y", 2, "1", "measured output y_i + noise", depends=deps)
-        self.output_vector("y_true", 2, "1", "noise-free output y_i", depends=deps)
-        self.output_vector("x", 2, "1", "static nonlinearity output x_j = f(u_j) (eq. 39)", depends=deps)
+        self.output_vector("y", 2, "1", "measured output y_i + noise", depends=deps, plain=True)
+        self.output_vector("y_true", 2, "1", "noise-free output y_i", depends=deps, plain=True)
+        self.output_vector("x", 2, "1", "static nonlinearity output x_j = f(u_j) (eq. 39)", depends=deps, plain=True)
+        self.group("outputs", ("y[1]", "y[2]", "y_true[1]", "y_true[2]", "x[1]", "x[2]"))   # written in one call
 
     def setup(self):
         self.model = self.make_core(HeatExchanger)
         if self.feedthrough:
-            self.model.step(self.u)
+            self.model.step(self.get_vector("u"))
         self._publish()
 
     def _publish(self):
-        m = self.model
-        self.y[:] = m.measured()
-        self.y_true[:] = m.y1
-        self.x[:] = m.x                              # eq. 39 of the input the model stepped with last
+        m = self.model                               # x: eq. 39 of the input the model stepped with last
+        self.set_vector("outputs", (*m.measured(), *m.y1, *m.x))
 
 
 class HeatExchangerHammerstein(_HeatExchangerBase):
@@ -68,7 +63,7 @@ class HeatExchangerHammerstein(_HeatExchangerBase):
     description = ("Heat exchanger, 2x2 Hammerstein (Ali et al. 2010 eqs 39-41, Eskinat et al. 1991): "
                    "x = f(u) eq. 39, y(t) from x(t-1); output noise at a given SNR")
     def step(self, t, h):
-        self.model.step(self.u.tolist())
+        self.model.step(self.get_vector("u"))
         self._publish()
 
 
@@ -91,7 +86,7 @@ class HeatExchangerHammersteinDirect(_HeatExchangerBase):
             # the core's first step in setup, used the input of the initialisation)
             self.model.y1 = [float(v) for v in self.y0]
             self.model.y2 = [float(v) for v in self.y0]
-        self.model.step(self.u.tolist())
+        self.model.step(self.get_vector("u"))
         self._publish()
 
 
@@ -115,15 +110,17 @@ class HeatExchangerSetpoints(AicoSlave):
 
     def define(self):
         self.parameters_of(ReachableSetpoints, "u_low", "u_high", "hold", "seed", "cubic_sign")
-        self.output_vector("r", 2, "1", "set-point r_i", depends=())
-        self.output_vector("u_level", 2, "1", "input level whose steady state is r", depends=())
+        self.output_vector("r", 2, "1", "set-point r_i", depends=(), plain=True)
+        self.output_vector("u_level", 2, "1", "input level whose steady state is r", depends=(), plain=True)
 
     def validate(self):
         return [] if self.u_high >= self.u_low else [
             f"invalid parameters: u_high = {self.u_high} must be >= u_low = {self.u_low}"]
 
     def _value(self, t):
-        self.u_level[:], self.r[:] = self.model.at(t)
+        u_level, r = self.model.at(t)
+        self.set_vector("u_level", u_level)
+        self.set_vector("r", r)
 
     def setup(self):
         self.model = self.make_core(ReachableSetpoints, start_time=self._time)
@@ -155,16 +152,14 @@ class TwoLinkArm(AicoSlave):
         self.parameter("load_on_time", 0.0, "s", "strings attached from this time (negative: never)")
         self.parameter("load_off_time", -1.0, "s", "strings detached from this time (negative: never)")
         self.parameters_of(ArmCore, "substeps")
-        # the signal vectors are scalar variables v[1], v[2], ... (plain attributes of those names, the
-        # same variables as input_vector/output_vector would register): one dictionary access each per step
-        for i, name in enumerate(_V):
-            self.input(name, 0.0, "V", f"armature voltage of motor i (channel {i + 1})")
+        # plain vectors (attributes v[1], v[2], ...); every step writes the outputs as one group
+        self.input_vector("v", 2, "V", "armature voltage of motor i", plain=True)
         self.input("load", 1.0, "1", "scale of the string torque (1: as parametrised)")
-        for names, unit, text in ((_THETA, "rad", "joint angle theta_i"), (_OMEGA, "rad/s", "joint velocity"),
-                                  (_CURRENT, "A", "armature current at the end of the step"),
-                                  (_TAU_S, "N.m", "string torque on joint i")):
-            for i, name in enumerate(names):
-                self.output(name, unit, f"{text} (element {i + 1})", depends=())
+        self.output_vector("theta", 2, "rad", "joint angle theta_i", depends=(), plain=True)
+        self.output_vector("omega", 2, "rad/s", "joint velocity", depends=(), plain=True)
+        self.output_vector("current", 2, "A", "armature current at the end of the step", depends=(), plain=True)
+        self.output_vector("tau_s", 2, "N.m", "string torque on joint i", depends=(), plain=True)
+        self.group("signals", [f"{name}[{i}]" for name in ("theta", "omega", "current", "tau_s") for i in (1, 2)])
         self.output("load_active", "1", "1 while the strings are attached", depends=())
 
     def validate(self):
@@ -181,14 +176,12 @@ class TwoLinkArm(AicoSlave):
         return (1.0 if on else 0.0)
 
     def _publish(self, lam):
-        model, d = self.model, self.__dict__
+        model = self.model
         x = model.x
-        d[_THETA[0]], d[_THETA[1]], d[_OMEGA[0]], d[_OMEGA[1]] = x
-        d[_CURRENT[0]], d[_CURRENT[1]] = model.current
         k, k3 = model.p.k, model.p.k3
         scale = lam * self.load
-        d[_TAU_S[0]] = scale * (k[0] * x[0] + k3[0] * x[0] ** 3)
-        d[_TAU_S[1]] = scale * (k[1] * x[1] + k3[1] * x[1] ** 3)
+        tau_s = (scale * (k[0] * x[0] + k3[0] * x[0] ** 3), scale * (k[1] * x[1] + k3[1] * x[1] ** 3))
+        self.set_vector("signals", (*x, *model.current, *tau_s))      # theta, omega, current, tau_s
         self.load_active = lam
 
     def setup(self):
@@ -200,8 +193,7 @@ class TwoLinkArm(AicoSlave):
         lam = self._load_factor(t)
         # h rounded to 1e-12 s: importers counting time in ns pass it as a difference of double
         # time points, which varies in its last bits (see controllers.lffc_controllers_fmu.nominal)
-        d = self.__dict__
-        self.model.step((d[_V[0]], d[_V[1]]), round(h, 12), lam * self.load)
+        self.model.step(self.get_vector("v"), round(h, 12), lam * self.load)
         self._publish(self._load_factor(t + h))
 
 
@@ -227,19 +219,16 @@ class Kinematics(AicoSlave):
                        high=180.0)
         self.input("x_d", 0.35, "m", "end-effector target x")
         self.input("y_d", -0.1, "m", "end-effector target y")
-        for i, name in enumerate(_THETA):    # scalar variables theta[1], theta[2] as in TwoLinkArm
-            self.input(name, 0.0, "rad", f"joint angle (channel {i + 1})")
-        for i, name in enumerate(_THETA_D):
-            self.output(name, "rad", f"joint set-point for the target (element {i + 1})", depends=("x_d", "y_d"))
+        self.input_vector("theta", 2, "rad", "joint angle", plain=True)
+        self.output_vector("theta_d", 2, "rad", "joint set-point for the target", depends=("x_d", "y_d"), plain=True)
         self.output("x_eff", "m", "end-effector x of the joint angles", depends=("theta[1]", "theta[2]"))
         self.output("y_eff", "m", "end-effector y of the joint angles", depends=("theta[1]", "theta[2]"))
 
     def _compute(self):
         th = inverse_kinematics(self.x_d, self.y_d, self.L1, self.L2, math.radians(self.theta1_max),
                                 math.radians(self.theta2_max))
-        d = self.__dict__
-        d[_THETA_D[0]], d[_THETA_D[1]] = th
-        self.x_eff, self.y_eff = forward_kinematics(d[_THETA[0]], d[_THETA[1]], self.L1, self.L2)
+        self.set_vector("theta_d", th)
+        self.x_eff, self.y_eff = forward_kinematics(*self.get_vector("theta"), self.L1, self.L2)
 
     def setup(self):
         self.model = None

@@ -13,9 +13,6 @@ from aicosim.facade import AicoSlave
 from aicosim.plants.ma3000 import JOINTS
 from aicosim.plants.ma3000 import MA3000Arm as ArmCore
 
-#: output names per joint: (theta_, omega_, current_, angle_) + joint name
-_NAMES = tuple((f"theta_{n}", f"omega_{n}", f"current_{n}", f"angle_{n}") for n in JOINTS)
-
 
 class MA3000Arm(AicoSlave):
     """TQ MA3000 waist, shoulder and elbow: coupled 3-link arm with gravity, driven by DC gearmotors."""
@@ -43,6 +40,10 @@ class MA3000Arm(AicoSlave):
         for j in JOINTS:
             self.output(f"angle_{j}", "deg", f"{j} joint angle in degrees (the paper's plots; diagnosis)",
                         depends=())
+        # the per-joint signals as plain vectors: the voltages, and the outputs in the order of the core's
+        # state x = (theta, omega, current) followed by the angles in degrees
+        self.group("v", [f"v_{j}" for j in JOINTS])
+        self.group("outputs", [f"{s}_{j}" for s in ("theta", "omega", "current", "angle") for j in JOINTS])
 
     def validate(self):
         p = []
@@ -55,13 +56,8 @@ class MA3000Arm(AicoSlave):
         return p
 
     def _outputs(self):
-        x = self.model.x.tolist()
-        d = self.__dict__                   # plain attributes; their names formed once (_NAMES)
-        for j, (theta, omega, current, angle) in enumerate(_NAMES):
-            d[theta] = x[j]
-            d[omega] = x[3 + j]
-            d[current] = x[6 + j]
-            d[angle] = math.degrees(x[j])
+        x = self.model.x.tolist()           # theta, omega, current per joint
+        self.set_vector("outputs", x + [math.degrees(x[0]), math.degrees(x[1]), math.degrees(x[2])])
 
     def setup(self):
         self.model = self.make_core(ArmCore)
@@ -73,6 +69,6 @@ class MA3000Arm(AicoSlave):
             # classical RK4 is unstable beyond h*lambda = -2.785; the armature pole is -R/L
             raise ModelError(f"RK4 substep {sub:g} s is too long for the armature time constant L/R = "
                               f"{self.L / self.R:g} s; set substeps >= {math.ceil(h * self.R / (2.5 * self.L))}")
-        self.model.step((self.v_waist, self.v_shoulder, self.v_elbow), h)
+        self.model.step(self.get_vector("v"), h)
         self._outputs()
 
