@@ -20,6 +20,9 @@ from aicosim.controllers.lffc_umodel import UModelLFFC as LFFCCore
 from aicosim.controllers.lffc_umodel import initial_numbers
 
 
+_NOMINAL: dict[float, float] = {}        # h -> round(h, 12), for the few step sizes a run passes
+
+
 def nominal(h: float) -> float:
     """The sample time, rounded to 1e-12 s.
 
@@ -27,14 +30,32 @@ def nominal(h: float) -> float:
     two double time points, which varies in its last bits from step to step; a discrete
     controller's sample time is nominal, and the U-model loops amplify a one-ulp difference
     (the Newton-Raphson root choice is discontinuous), so the same SSP would not give the same
-    results in every importer without this.
+    results in every importer without this.  The rounded values are remembered (``round`` with
+    digits costs more than the rest of a PID step's bookkeeping); only positive ``h`` are, so
+    that a zero step's sign is its own.
     """
-    return round(h, 12)
+    try:
+        return _NOMINAL[h]
+    except KeyError:
+        pass
+    v = round(h, 12)
+    if h > 0.0:
+        if len(_NOMINAL) >= 64:           # an importer passing ever new step sizes
+            _NOMINAL.clear()
+        _NOMINAL[h] = v
+    return v
+
+
+def _channel(core, name: str, i: int) -> float:
+    """Element ``i`` of the core's per-channel list ``name``: 0 beyond its ``p`` channels and before a core
+    exists (an output's start value)."""
+    values = () if core is None else getattr(core, name)
+    return float(values[i]) if i < len(values) else 0.0
 
 
 def _channels(slave, n=P_MAX, unit="1"):
-    slave.input_vector("r", n, unit, "set-point r_i(t)")
-    slave.input_vector("y", n, unit, "measured output y_i(t)")
+    slave.input_vector("r", n, unit, "set-point r_i(t)", plain=True)
+    slave.input_vector("y", n, unit, "measured output y_i(t)", plain=True)
 
 
 class UModelLFFC(AicoSlave):
@@ -77,13 +98,13 @@ class UModelLFFC(AicoSlave):
     def define(self):
         self.parameters_of(LFFCCore)        # p, M, ..., u_min[1..4], u_max[1..4], ..., A_init, ..., grid
         _channels(self)
-        self.input_vector("u_fb", P_MAX, "1", "feedback controller output U_fb(t)")
+        self.input_vector("u_fb", P_MAX, "1", "feedback controller output U_fb(t)", plain=True)
         deps_all = tuple(f"{n}[{i + 1}]" for n in ("r", "y", "u_fb") for i in range(P_MAX))
         deps_ry = tuple(f"{n}[{i + 1}]" for n in ("r", "y") for i in range(P_MAX))
-        self.output_vector("u", P_MAX, "1", "applied input u = clip(u_ff + u_fb)", depends=deps_all)
-        self.output_vector("u_ff", P_MAX, "1", "feedforward U_ff from the U-model inverse", depends=deps_ry)
-        self.output_vector("y_m", P_MAX, "1", "U-model prediction of the next output, F(u)", depends=deps_all)
-        self.output_vector("err", P_MAX, "1", "a-priori model error Err(t) = Y(t) - Y_m(t)", depends=deps_ry)
+        self.output_vector("u", P_MAX, "1", "applied input u = clip(u_ff + u_fb)", depends=deps_all, plain=True)
+        self.output_vector("u_ff", P_MAX, "1", "feedforward U_ff from the U-model inverse", depends=deps_ry, plain=True)
+        self.output_vector("y_m", P_MAX, "1", "U-model prediction of the next output, F(u)", depends=deps_all, plain=True)
+        self.output_vector("err", P_MAX, "1", "a-priori model error Err(t) = Y(t) - Y_m(t)", depends=deps_ry, plain=True)
         self.output("mu_t", "1", "normalised learning rate mu(t) in use", depends=())
         # |y'| and what follows from it: formed when read (with the constant rate an SVD that nothing else needs)
         self.output("mu_bound", "1", "eq. 38 bound 2/|y'| on the normalised rate (evaluated when read)", depends=(),
@@ -111,10 +132,11 @@ class UModelLFFC(AicoSlave):
         return 0.0 if self.model is None else getattr(self.model, name)
 
     def _publish(self):
-        m, p = self.model, self.p
-        self.u[:p], self.u_ff[:p] = m.u, m.u_ff
-        self.y_m[:p] = m.y_next
-        self.err[:p] = m.err
+        m = self.model                  # the first p elements (the others stay 0)
+        self.set_vector("u", m.u)
+        self.set_vector("u_ff", m.u_ff)
+        self.set_vector("y_m", m.y_next)
+        self.set_vector("err", m.err)
         self.mu_t, self.eta = m.mubar, m.eta
         self.nr_iterations, self.nr_residual = float(m.nr_iterations), m.nr_residual
         self.nr_converged = 1.0 if m.converged else 0.0
@@ -125,7 +147,7 @@ class UModelLFFC(AicoSlave):
         self._publish()
 
     def step(self, t, h):
-        self.model.step(self.r.tolist(), self.y.tolist(), self.u_fb.tolist())     # the core reads the first p
+        self.model.step(self.get_vector("r"), self.get_vector("y"), self.get_vector("u_fb"))   # it reads the first p
         self._publish()
 
 
@@ -153,23 +175,20 @@ class PIDController(AicoSlave):
         self.parameters_of(PID)     # p, kp, ki, kd, tf, u_min, u_max, u0, tt (each [1..4]), G[1..16], anti_windup, ...
         _channels(self)
         deps = tuple(f"{n}[{i + 1}]" for n in ("r", "y") for i in range(P_MAX))
-        self.output_vector("u", P_MAX, "1", "control output", depends=deps)
-        self.output_vector("e", P_MAX, "1", "(decoupled) error G (r - y)", depends=deps)
+        self.output_vector("u", P_MAX, "1", "control output", depends=deps, plain=True)
+        # a diagnostic no loop reads every step: evaluated when read, from the core
+        self.output_vector("e", P_MAX, "1", "(decoupled) error G (r - y)", depends=deps,
+                           compute=lambda i: _channel(self.model, "e", i))
 
     def validate(self):
         return _check_limits(self)
 
     def setup(self):
         self.model = self.make_core(PID)
-        p = self.p
-        self.u[:p] = self.model.u
-        self.e[:p] = self.model.e
+        self.set_vector("u", self.model.u)      # the first p elements (the others stay 0)
 
     def step(self, t, h):
-        m, u, e = self.model, self.u, self.e
-        us = m.step(self.r.tolist(), self.y.tolist(), nominal(h))             # the core reads the first p
-        for i, ei in enumerate(m.e):           # element by element: cheaper than a slice from a list
-            u[i], e[i] = us[i], ei
+        self.set_vector("u", self.model.step(self.get_vector("r"), self.get_vector("y"), nominal(h)))
 
 
 class NonlinearPIDController(AicoSlave):
@@ -189,17 +208,17 @@ class NonlinearPIDController(AicoSlave):
         self.parameters_of(NonlinearPID)    # p, kp, ki, kd, a_p, a_i, a_d, delta, tf, u_min, u_max (each [1..4])
         _channels(self)
         deps = tuple(f"{n}[{i + 1}]" for n in ("r", "y") for i in range(P_MAX))
-        self.output_vector("u", P_MAX, "1", "control output", depends=deps)
+        self.output_vector("u", P_MAX, "1", "control output", depends=deps, plain=True)
 
     def validate(self):
         return _check_limits(self)
 
     def setup(self):
         self.model = self.make_core(NonlinearPID)
-        self.u[:self.p] = self.model.u
+        self.set_vector("u", self.model.u)      # the first p elements (the others stay 0)
 
     def step(self, t, h):
-        self.u[:self.p] = self.model.step(self.r.tolist(), self.y.tolist(), nominal(h))   # the core reads the first p
+        self.set_vector("u", self.model.step(self.get_vector("r"), self.get_vector("y"), nominal(h)))
 
 
 class AdaptivePDController(AicoSlave):
@@ -219,10 +238,12 @@ class AdaptivePDController(AicoSlave):
         self.parameters_of(AdaptivePD)      # p, kD, lam, gamma_J, gamma_b, gamma_k, gamma_d, tf, u_min, u_max
         _channels(self)
         deps = tuple(f"{n}[{i + 1}]" for n in ("r", "y") for i in range(P_MAX))
-        self.output_vector("u", P_MAX, "1", "control output", depends=deps)
-        self.output_vector("s", P_MAX, "1", "sliding variable s = q' + lambda (q - q_d)", depends=deps)
+        self.output_vector("u", P_MAX, "1", "control output", depends=deps, plain=True)
+        self.output_vector("s", P_MAX, "1", "sliding variable s = q' + lambda (q - q_d)", depends=deps, plain=True)
         for name, what in (("a_J", "inertia"), ("a_b", "damping"), ("a_k", "stiffness"), ("a_d", "bias")):
-            self.output_vector(name, P_MAX, "1", f"adaptive {what} estimate", depends=deps)
+            self.output_vector(name, P_MAX, "1", f"adaptive {what} estimate", depends=deps, plain=True)
+        # the estimates joint by joint, as the core holds them (a[i] = [J, b, k, d] of joint i): one write per step
+        self.group("a", [f"{name}[{i + 1}]" for i in range(P_MAX) for name in ("a_J", "a_b", "a_k", "a_d")])
 
     def validate(self):
         return _check_limits(self)
@@ -232,10 +253,11 @@ class AdaptivePDController(AicoSlave):
         self._publish()
 
     def _publish(self):
-        p, m = self.p, self.model
-        self.u[:p], self.s[:p] = m.u, m.s
-        self.a_J[:p], self.a_b[:p], self.a_k[:p], self.a_d[:p] = zip(*m.a)     # per joint [J, b, k, d]
+        m = self.model                  # the first p elements (the others stay 0)
+        self.set_vector("u", m.u)
+        self.set_vector("s", m.s)
+        self.set_vector("a", [ak for ai in m.a for ak in ai])
 
     def step(self, t, h):
-        self.model.step(self.r.tolist(), self.y.tolist(), nominal(h))         # the core reads the first p
+        self.model.step(self.get_vector("r"), self.get_vector("y"), nominal(h))   # the core reads the first p
         self._publish()

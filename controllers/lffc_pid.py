@@ -150,8 +150,9 @@ class PID(Core):
     The law is computed on lists of floats, channel by channel (the module docstring's equations,
     each element with the operations and order the vectorised form had).  ``G (r - y)`` stays a
     numpy product when ``G`` has off-diagonal elements (its sums are BLAS's, fused multiply-adds
-    included); with a diagonal ``G`` (the identity by default) it is ``G_ii (r_i - y_i)``, which
-    is the same number.  State and results (``I``, ``e``, ``v``, ``u``) are lists.
+    included; ``G.dot``, the same gemv as ``G @`` at half its call overhead); with a diagonal ``G``
+    (the identity by default) it is ``G_ii (r_i - y_i)``, which is the same number.  State and
+    results (``I``, ``e``, ``v``, ``u``) are lists.
     """
 
     p = Param(2, "1", "channels in use", low=1, high=P_MAX)
@@ -178,6 +179,7 @@ class PID(Core):
         self._g = _diagonal(self.G)           # G's diagonal when it is diagonal: no numpy product needed
         self.lo, self.hi = self.u_min - self.u0, self.u_max - self.u0     # limits of the PID law v
         self.mode = ANTI_WINDUP[self.anti_windup]
+        self._back, self._clamp = self.mode == "back", self.mode == "clamp"
         # per-channel constants as floats: (kp, ki h is formed per step as ki * h, kd, lo, hi, u0, tt)
         self._chan = list(zip(*(a.tolist() for a in (self.kp, self.ki, self.kd, self.lo, self.hi, self.u0,
                                                       self.tt))))
@@ -193,18 +195,18 @@ class PID(Core):
         g = self._g
         if g is not None:
             return [gi * vi for gi, vi in zip(g, v)]
-        return (self.G @ np.array(v)).tolist()
+        return self.G.dot(v).tolist()
 
     def step(self, r, y, h: float) -> list:
         r, y = _finite_floats(r, y, self.p, "the PID")
         g = self._g
         if g is None:
-            e = (self.G @ np.array([ri - yi for ri, yi in zip(r, y)])).tolist()
+            e = self.G.dot([ri - yi for ri, yi in zip(r, y)]).tolist()
         else:
             e = [gi * (ri - yi) for gi, ri, yi in zip(g, r, y)]
         dsig = [-v for v in self._times_G(y)] if self.d_on_measurement else e
         dd = self.deriv.step(dsig, h)
-        back, clamp = self.mode == "back", self.mode == "clamp"
+        back, clamp = self._back, self._clamp
         I_new, vs, us = [], [], []
         for (kp, ki, kd, lo, hi, u0, tt), ei, Ii, di in zip(self._chan, e, self.I, dd):
             v = kp * ei + Ii + kd * di
