@@ -344,6 +344,8 @@ class AicoSlave(Fmi2Slave):
         :meth:`output`; a view of the core's state that nothing in a loop reads every step).
         The modelDescription is the same in every form.
         """
+        if plain and compute is not None:
+            raise ValueError(f"{type(self).__name__}: output vector {name!r}: plain or computed, not both")
         if plain or compute is not None:
             for i in range(n):
                 self.output(f"{name}[{i + 1}]", unit, f"{description} (element {i + 1})", depends=depends,
@@ -376,7 +378,9 @@ class AicoSlave(Fmi2Slave):
         """
         names = tuple(names)
         registered = {v.name for v in self.vars.values()}
-        wrong = [n for n in names if n not in registered or n in self._computed or n not in self.__dict__]
+        cls = type(self)
+        wrong = [n for n in names if n not in registered or n in self._computed or n not in self.__dict__
+                 or hasattr(type(getattr(cls, n, None)), "__set__")]    # a class descriptor would intercept it
         if not names or wrong or name in self._vnames:
             raise ValueError(f"{type(self).__name__}: plain vector {name!r}: " + (
                 f"{wrong} are not plain scalar variables" if wrong else "no elements" if not names
@@ -439,8 +443,9 @@ class AicoSlave(Fmi2Slave):
         """Value reference -> how to read / write each Real variable, built on first use.
 
         A scalar variable registered by :meth:`parameter`, :meth:`input` or :meth:`output`
-        (the elements of a plain vector too; without ``compute``, and without a dot in its name, which ``attrgetter`` would follow:
-        the loop FMU's ``component.parameter``) is the instance attribute of its name: the entry is that name,
+        (an element of a plain vector is one; without ``compute``, and without a dot in its name,
+        which ``attrgetter`` would follow: the loop FMU's ``component.parameter``; brackets are
+        fine) is the instance attribute of its name: the entry is that name,
         read from and written to ``self.__dict__`` directly (what its getter and setter do,
         without two Python calls).  An element of a vector registered by ``*_vector`` is the pair
         ``(array attribute, index)``, indexed in ``self.__dict__`` directly (what its getter and

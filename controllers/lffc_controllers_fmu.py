@@ -101,10 +101,11 @@ class UModelLFFC(AicoSlave):
         self.input_vector("u_fb", P_MAX, "1", "feedback controller output U_fb(t)", plain=True)
         deps_all = tuple(f"{n}[{i + 1}]" for n in ("r", "y", "u_fb") for i in range(P_MAX))
         deps_ry = tuple(f"{n}[{i + 1}]" for n in ("r", "y") for i in range(P_MAX))
-        self.output_vector("u", P_MAX, "1", "applied input u = clip(u_ff + u_fb)", depends=deps_all, plain=True)
-        self.output_vector("u_ff", P_MAX, "1", "feedforward U_ff from the U-model inverse", depends=deps_ry, plain=True)
-        self.output_vector("y_m", P_MAX, "1", "U-model prediction of the next output, F(u)", depends=deps_all, plain=True)
-        self.output_vector("err", P_MAX, "1", "a-priori model error Err(t) = Y(t) - Y_m(t)", depends=deps_ry, plain=True)
+        for name, text, deps in (("u", "applied input u = clip(u_ff + u_fb)", deps_all),
+                                 ("u_ff", "feedforward U_ff from the U-model inverse", deps_ry),
+                                 ("y_m", "U-model prediction of the next output, F(u)", deps_all),
+                                 ("err", "a-priori model error Err(t) = Y(t) - Y_m(t)", deps_ry)):
+            self.output_vector(name, P_MAX, "1", text, depends=deps, plain=True)
         self.output("mu_t", "1", "normalised learning rate mu(t) in use", depends=())
         # |y'| and what follows from it: formed when read (with the constant rate an SVD that nothing else needs)
         self.output("mu_bound", "1", "eq. 38 bound 2/|y'| on the normalised rate (evaluated when read)", depends=(),

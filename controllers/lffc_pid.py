@@ -90,8 +90,10 @@ def _finite(r, y, what: str) -> tuple[np.ndarray, np.ndarray]:
 def _finite_floats(r, y, p: int, what: str) -> tuple[list, list]:
     """The first ``p`` elements of ``r``, ``y`` as lists of floats; :class:`ModelError` naming ``what`` if one
     is not finite (the plain-float form of :func:`_finite`)."""
-    r, y = list(map(float, r[:p])), list(map(float, y[:p]))
-    if not all(map(math.isfinite, r + y)):
+    r, y = [*map(float, r[:p])], [*map(float, y[:p])]
+    # one test for all: a non-finite element makes the sum non-finite (so does an overflow of finite
+    # ones, which the element test then lets pass)
+    if not math.isfinite(sum(r) + sum(y)) and not all(map(math.isfinite, r + y)):
         raise ModelError(f"non-finite input to {what}: r={np.array(r)}, y={np.array(y)}")
     return r, y
 
@@ -180,11 +182,12 @@ class PID(Core):
         self.lo, self.hi = self.u_min - self.u0, self.u_max - self.u0     # limits of the PID law v
         self.mode = ANTI_WINDUP[self.anti_windup]
         self._back, self._clamp = self.mode == "back", self.mode == "clamp"
-        # per-channel constants as floats: (kp, ki h is formed per step as ki * h, kd, lo, hi, u0, tt)
+        # per-channel constants as floats: (kp, ki h is formed per step as ki * h, kd, lo, hi, u0, tt, tf)
         self._chan = list(zip(*(a.tolist() for a in (self.kp, self.ki, self.kd, self.lo, self.hi, self.u0,
-                                                      self.tt))))
+                                                      self.tt, self.tf))))
         self.I = [0.0] * p
-        self.deriv = _FloatDerivative(p, self.tf)
+        self.D = [0.0] * p                    # filtered derivative s/(1 + tf s) of the signal (before kd)
+        self.D_prev: list | None = None       # that signal at the last sample (None: no sample yet, no kick)
         self.e = [0.0] * p
         self.v = [0.0] * p
         self.u = [u0 + min(max(0.0, lo), hi) for lo, hi, u0 in zip(self.lo.tolist(), self.hi.tolist(),
@@ -204,11 +207,12 @@ class PID(Core):
             e = self.G.dot([ri - yi for ri, yi in zip(r, y)]).tolist()
         else:
             e = [gi * (ri - yi) for gi, ri, yi in zip(g, r, y)]
-        dsig = [-v for v in self._times_G(y)] if self.d_on_measurement else e
-        dd = self.deriv.step(dsig, h)
+        dsig = [-v for v in self._times_G(y)] if self.d_on_measurement else e     # the derivative's signal
+        prev = dsig if self.D_prev is None else self.D_prev
         back, clamp = self._back, self._clamp
-        I_new, vs, us = [], [], []
-        for (kp, ki, kd, lo, hi, u0, tt), ei, Ii, di in zip(self._chan, e, self.I, dd):
+        I_new, D_new, vs, us = [], [], [], []
+        for (kp, ki, kd, lo, hi, u0, tt, tf), ei, Ii, di, si, pi in zip(self._chan, e, self.I, self.D, dsig, prev):
+            di = (tf * di + (si - pi)) / (tf + h)                   # filtered derivative (as _FloatDerivative)
             v = kp * ei + Ii + kd * di
             u = hi if v > hi else (lo if v < lo else v)            # clip(v, lo, hi)
             if back:
@@ -216,9 +220,10 @@ class PID(Core):
             elif not clamp or not ((v > hi and ei * ki > 0) or (v < lo and ei * ki < 0)):
                 Ii = Ii + ki * h * ei                               # (clamp: hold while pushing)
             I_new.append(Ii)
+            D_new.append(di)
             vs.append(v)
             us.append(u0 + u)
-        self.I, self.e, self.v, self.u = I_new, e, vs, us
+        self.I, self.D, self.D_prev, self.e, self.v, self.u = I_new, D_new, dsig, e, vs, us
         return us
 
 

@@ -236,6 +236,20 @@ def _facade_classes():
     return classes
 
 
+def _check_plain_vectors(fast, ref):
+    """Every plain vector of ``fast`` (input_vector/output_vector with plain=True, group) is read by the
+    fmi2Get/SetReal fast paths as the attribute of each element's name, and get_vector gives what
+    pythonfmu's own getters give on the reference instance ``ref``."""
+    from pythonfmu import Fmi2Slave
+
+    vr_of = {v.name: vr for vr, v in fast.vars.items()}
+    get, put = fast._real_tables()
+    for name, elements in fast._vnames.items():
+        vrs = [vr_of[e] for e in elements]
+        assert [get[vr] for vr in vrs] == [put[vr] for vr in vrs] == list(elements)   # the plain path
+        assert fast.get_vector(name) == tuple(Fmi2Slave.get_real(ref, vrs)), name
+
+
 @pytest.mark.parametrize("cls", _facade_classes(), ids=lambda c: c.__name__)
 def test_fast_get_and_set_real_equal_pythonfmus_for_every_fmu(cls):
     """The facade's fmi2GetReal/fmi2SetReal fast paths (issue 18) against pythonfmu's own, every Real."""
@@ -258,9 +272,128 @@ def test_fast_get_and_set_real_equal_pythonfmus_for_every_fmu(cls):
         assert whole == Fmi2Slave.get_real(ref, reals)                       # every Real at once
         assert [fast.get_real([vr])[0] for vr in reals] == whole              # one by one (cached readers)
         assert fast.get_real(reals[::-1]) == whole[::-1]
+        _check_plain_vectors(fast, ref)
     others = [vr for vr, v in fast.vars.items() if not isinstance(v, Real)]
     if others:
         with pytest.raises(TypeError, match="not of type Real"):
             fast.get_real([others[0]])
         with pytest.raises(TypeError, match="not of type Real"):
             fast.set_real([others[0]], [1.0])
+
+
+def _plain_vector_classes():
+    classes = []
+    for cls in _facade_classes():
+        if cls(instance_name="probe")._vnames:
+            classes.append(cls)
+    return classes
+
+
+def _inputs(slave, k):
+    """Input values for step ``k``: near the start values (inside every FMU's domain), different per step."""
+    from pythonfmu.variables import Real
+
+    return {vr: getattr(slave, v.name) * (1.0 + 0.01 * k) + 0.001 * k * (i + 1)
+            for i, (vr, v) in enumerate((vr, v) for vr, v in slave.vars.items()
+                                        if isinstance(v, Real) and v.name in slave._inputs)}
+
+
+@pytest.mark.parametrize("serialize", [False, True])
+@pytest.mark.parametrize("cls", _plain_vector_classes(), ids=lambda c: c.__name__)
+def test_fmu_state_restores_plain_vector_elements(cls, serialize):
+    """The elements of plain vectors are instance attributes, so the FMU state saves and restores them
+    (and the core with them): after a restore every element is as saved (even when spoilt in between)
+    and the continuation repeats."""
+    s = cls(instance_name="state")
+    s.setup_experiment(0.0, None, None)
+    s.exit_initialization_mode()
+    h = cls.default_step_size
+    vectors = lambda: {name: s.get_vector(name) for name in s._vnames}   # noqa: E731
+
+    def run(k0, n):
+        rows = []
+        for k in range(k0, k0 + n):
+            values = _inputs(s, k)
+            s.set_real(list(values), list(values.values()))
+            assert s.do_step(k * h, h)
+            rows.append(vectors())
+        return rows
+
+    run(0, 3)
+    saved = vectors()
+    state = s._get_fmu_state()
+    if serialize:
+        state = s._fmu_state_from_bytes(s._fmu_state_to_bytes(state))
+    first = run(3, 4)
+    for name, elements in s._vnames.items():   # whether or not they moved since: spoil every element
+        s.set_vector(name, [1e9] * len(elements))
+    s._set_fmu_state(state)
+    assert vectors() == saved
+    assert run(3, 4) == first
+
+
+class _Vectors:
+    """A facade with the same vectors as arrays or as plain vectors (``plain`` set on a subclass)."""
+
+    plain = False
+    description = "test facade with vectors"
+
+    def define(self):
+        self.input_vector("r", 3, "V", "set-point", start=0.5, plain=self.plain)
+        self.input("k", 2.0, "1", "gain")
+        self.output_vector("u", 3, "V", "k r", depends=("r[1]", "r[2]", "r[3]", "k"), plain=self.plain)
+        self.output_vector("w", 1, "1", "one element", depends=(), plain=self.plain)
+        self.output_vector("c", 2, "1", "computed", depends=("k",), compute=lambda i: self.k * (i + 1))
+
+    def setup(self):
+        self.step(0.0, 0.0)
+
+    def step(self, t, h):
+        if self.plain:
+            self.set_vector("u", [self.k * v for v in self.get_vector("r")])
+        else:
+            self.u[:] = self.k * self.r
+
+
+def _vector_slaves():
+    from aicosim.facade import AicoSlave
+
+    arrays = type("VecArrays", (_Vectors, AicoSlave), {"abstract": False})
+    plain = type("VecPlain", (_Vectors, AicoSlave), {"abstract": False, "plain": True})
+    return arrays(instance_name="a"), plain(instance_name="p")
+
+
+def test_plain_vectors_have_the_array_forms_model_description_and_values():
+    import re
+    from xml.etree.ElementTree import tostring
+
+    arrays, plain = _vector_slaves()
+    xml = [re.sub(r'(guid|generationDateAndTime|modelName|modelIdentifier)="[^"]*"', "", tostring(s.to_xml()).decode())
+           for s in (arrays, plain)]
+    assert xml[0] == xml[1]
+    for s in (arrays, plain):
+        s.setup_experiment(0.0, None, None)
+        s.exit_initialization_mode()
+        vr = {v.name: r for r, v in s.vars.items()}
+        s.set_real([vr["r[1]"], vr["r[3]"], vr["k"]], [1.0, -3.0, 4.0])
+        assert s.do_step(0.0, 0.1)
+    reads = [[vr for vr, v in s.vars.items() if v.name.startswith(("u[", "w[", "c["))] for s in (arrays, plain)]
+    assert arrays.get_real(reads[0]) == plain.get_real(reads[1]) == [4.0, 2.0, -12.0, 0.0, 4.0, 8.0]
+
+
+def test_plain_vector_reads_and_writes():
+    _, s = _vector_slaves()
+    assert s.get_vector("r") == (0.5, 0.5, 0.5) and s.get_vector("w") == (0.0,)   # one element: still a tuple
+    s.set_vector("u", [7.0])                                       # fewer values: the first elements only
+    assert s.get_vector("u") == (7.0, 0.0, 0.0)
+    s.set_vector("u", (1.0, 2.0, 3.0))
+    assert (s.__dict__["u[1]"], s.__dict__["u[2]"], s.__dict__["u[3]"]) == (1.0, 2.0, 3.0)
+    with pytest.raises(ValueError, match="4 values for the 3 elements u\\[1\\], u\\[2\\], u\\[3\\]"):
+        s.set_vector("u", [1.0, 2.0, 3.0, 4.0])
+    assert s.get_vector("u") == (1.0, 2.0, 3.0)
+    s.group("ru", ["r[2]", "u[3]", "k"])                           # a group of any plain scalar variables
+    assert s.get_vector("ru") == (0.5, 3.0, 2.0)
+    for names, why in ((["c[1]"], "not plain scalar variables"), (["nothing"], "not plain scalar variables"),
+                       ([], "no elements"), (["k"], "defined twice")):
+        with pytest.raises(ValueError, match=why):
+            s.group("ru" if why == "defined twice" else "bad", names)

@@ -433,7 +433,7 @@ def _vectorised_feedback(kind, c, r, y, h, st):
     aicosim.controllers.lffc_pid); ``st`` holds its state."""
     if "prev" not in st:
         st.update(prev=(y if kind == "apd" else None), d=np.zeros(c.p), I=np.zeros(c.p), a=np.zeros((c.p, 4)))
-    tf = np.array(c.deriv.tf)
+    tf = np.asarray(c.tf, float)
 
     def deriv(v):
         if st["prev"] is None:
