@@ -45,18 +45,28 @@ class SineSum(Core):
         aww = aw * self.w
         self.terms = [(float(self.w[i]), float(self.phi[i])) for i in on]
         self.factors = [(float(self.a[i]), float(aw[i]), float(aww[i])) for i in on]
-        # two or more terms: the three sums in one BLAS product (rows a, a w^2, a w; columns sin, cos),
-        # whose summation order (fused multiply-adds in index order) is that of the dot products of
-        # numpy.dot on this machine, so the values are those of `a @ sin`, `a w @ cos`, `a w^2 @ sin`
-        self.M = np.array([self.a[on], aww[on], aw[on]]) if len(on) > 1 else None
+        # two or more terms: one list of (w_i, phi_i, a_i, a_i w_i, a_i w_i^2) for the sums
+        self.sines = [t + f for t, f in zip(self.terms, self.factors)] if len(on) > 1 else None
 
     def value(self, t: float) -> tuple[float, float, float]:
         """``y = offset + step + sum_i a_i sin(w_i t + phi_i)``, ``dy = sum_i a_i w_i cos(.)``,
-        ``d2y = -sum_i a_i w_i^2 sin(.)`` at time ``t`` (``w_i = 2 pi / T_i``)."""
+        ``d2y = -sum_i a_i w_i^2 sin(.)`` at time ``t`` (``w_i = 2 pi / T_i``; the LNT references,
+        [LNT] eqs. 20, 22, 23).
+
+        The sums run over the nonzero sines in index order on plain floats, from +0.0 (a sum is
+        never -0).  With one sine that is ``a s + 0.0``; with two or more it rounds each product
+        and each addition (a BLAS dot, as the sums were formed before issue 18, fuses them, so
+        its last bits depend on the CPU's kernel; these do not).
+        """
         sin, cos = math.sin, math.cos
-        if self.M is not None:
-            sc = [(sin(x), cos(x)) for x in [w * t + p for w, p in self.terms]]
-            (ys, _), (ws, _), (_, dy) = (self.M @ np.array(sc)).tolist()
+        if self.sines is not None:
+            ys = dy = ws = 0.0
+            for w, p, a, aw, aww in self.sines:
+                x = w * t + p
+                s = sin(x)
+                ys += a * s
+                dy += aw * cos(x)
+                ws += aww * s
             d2y = -ws
         elif self.terms:
             (w, p), (a, aw, aww) = self.terms[0], self.factors[0]
