@@ -137,6 +137,11 @@ class TransferFunction(Core):
     exact zero-order-hold pair ``(Ad, Bd)`` comes from
     ``scipy.signal.cont2discrete(..., method="zoh")`` and is cached.  The output
     ``y = C x`` depends only on the state (strictly proper).
+
+    The state ``x`` is a list of plain floats and :meth:`step` forms ``x(k+1) = Ad x(k) +
+    Bd u(k)`` and ``y = C x(k+1)`` with sums in index order (issue 18: the four numpy calls of
+    a 4th-order step cost more than the arithmetic; a BLAS product fuses multiply-adds, so
+    its last bits depend on the CPU's kernel, these do not).
     """
 
     b = Param((5.0, 10.0, 10.0, 1.0, 0.0, 0.0, 0.0, 0.0), "1", "numerator coefficient of s^(i-1)")
@@ -158,10 +163,11 @@ class TransferFunction(Core):
         self.den = a[::-1].copy()
         A, B, C, D = tf2ss(self.num, self.den)
         self.A, self.B, self.C = A, B[:, 0].copy(), C[0].copy()
-        self.x = np.zeros(A.shape[0])
-        self.xn = np.empty_like(self.x)
-        self.bu = np.empty_like(self.x)
+        self.c = self.C.tolist()
+        self.x = [0.0] * A.shape[0]
         self._zoh: dict[float, tuple[np.ndarray, np.ndarray]] = {}
+        self._h = None                      # the step size of the plain-float pair below
+        self._rows: list = []               # (row i of Ad, Bd_i) as plain floats
         self.y = 0.0
 
     def discretise(self, h: float) -> tuple[np.ndarray, np.ndarray]:
@@ -179,13 +185,41 @@ class TransferFunction(Core):
     def dc_gain(self) -> float:
         return float(self.num[-1] / self.den[-1])
 
+    def _advance(self, x: list, u: float) -> tuple[list, float]:
+        """``x(k+1) = Ad x(k) + Bd u(k)`` and ``y = C x(k+1)`` for any order, sums in index order
+        (the step size of the last :meth:`step`)."""
+        xn = []
+        for row in self._rows:
+            s = 0.0
+            for a, xj in zip(row, x):
+                s += a * xj                     # sum_j Ad_ij x_j (zip stops before Bd_i)
+            xn.append(s + row[-1] * u)
+        y = 0.0
+        for c, xj in zip(self.c, xn):
+            y += c * xj                         # C x(k+1)
+        return xn, y
+
     def step(self, u: float, h: float) -> float:
-        Ad, Bd = self.discretise(h)
-        np.matmul(Ad, self.x, out=self.xn)
-        np.multiply(Bd, u, out=self.bu)
-        self.xn += self.bu
-        self.x, self.xn = self.xn, self.x
-        y = float(np.dot(self.C, self.x))
+        """``x(k+1) = Ad x(k) + Bd u(k)`` (exact ZOH of ``x' = A x + B u``), returns ``y = C x(k+1)``.
+
+        Each sum runs over its index in order from +0.0: ``x_i(k+1) = Ad_i1 x_1 + ... + Ad_in
+        x_n + Bd_i u``.  A 4th-order plant ([LNT] eq. 18) has the same sums written out (no
+        inner loop; the same numbers, ``tests/test_lnt_cores.py``).
+        """
+        if h != self._h:
+            Ad, Bd = self.discretise(h)
+            self._rows = [tuple(row) + (b,) for row, b in zip(Ad.tolist(), Bd.tolist())]   # (Ad_i., Bd_i)
+            self._h = h
+        x = self.x
+        if len(x) == 4:
+            x1, x2, x3, x4 = x
+            xn = [0.0 + a1 * x1 + a2 * x2 + a3 * x3 + a4 * x4 + b * u for a1, a2, a3, a4, b in self._rows]
+            c1, c2, c3, c4 = self.c
+            y1, y2, y3, y4 = xn
+            y = 0.0 + c1 * y1 + c2 * y2 + c3 * y3 + c4 * y4
+        else:
+            xn, y = self._advance(x, u)
+        self.x = xn
         if not abs(y) <= self.y_max:
             raise _diverged("y (transfer-function output)", y, self.y_max)
         self.y = y
