@@ -149,11 +149,14 @@ def _max_abs(values: list) -> float:
     """``max |v|`` of floats, exactly (|.|, min and max round nothing; +0.0 for zeros).
 
     A non-finite value takes numpy's path, which propagates NaN (Python's ``min``/``max``
-    would depend on where the NaN sits).
+    would depend on where the NaN sits).  The smallest and the largest value are the ends of
+    ``sorted(values)``, which compares floats without the rich comparison that ``min`` and
+    ``max`` call per element (half their time on 16 values).
     """
     if not math.isfinite(sum(values)):
         return float(np.max(np.abs(values)))
-    lo, hi = min(values), max(values)
+    v = sorted(values)
+    lo, hi = v[0], v[-1]
     return abs(hi) if hi >= -lo else -lo
 
 
@@ -395,7 +398,10 @@ class LNT(Core):
 
     def max_abs_weight(self) -> float:
         """Largest absolute weight of the two networks (the ``w_max`` output)."""
-        return _max_abs(self.nnc.weights() + self.nne.weights())
+        a, b = self.nnc, self.nne
+        if a.uniform and b.uniform:
+            return _max_abs(a.w2 + a.rows + b.w2 + b.rows)
+        return _max_abs(a.weights() + b.weights())
 
     def hidden_drift(self) -> float:
         """max_j |S_j(k) - S_j(-1)| over both hidden layers (the ``s_drift`` output)."""
