@@ -79,19 +79,34 @@ class GDNN(Core):
             theta[n_ * m_:n_ * m_ + n_] = [0.0] * n_
             theta[-1] = 0.0
         # the weights on plain Python floats (numpy's cost per call on a 4 x 4 network was most of
-        # the controller's time, issue 18): W1 row by row, b1, w2, b2
-        self.W1 = [theta[j * m_:(j + 1) * m_] for j in range(n_)]
-        self.b1 = theta[n_ * m_:n_ * m_ + n_]
-        self.w2 = theta[n_ * m_ + n_:n_ * m_ + 2 * n_]
+        # the controller's time, issue 18), neuron by neuron: (row j of W1, b1_j, w2_j); and b2
+        self.neurons = [(theta[j * m_:(j + 1) * m_], theta[n_ * m_ + j], theta[n_ * m_ + n_ + j])
+                        for j in range(n_)]
         self.b2 = theta[-1]
         # the gradient of u(k-i) for the last `delay` samples (zero before the first ones), as
-        # (g1, z, S): du/dW1_ji = g1_j z_i, du/db1_j = g1_j, du/dw2_j = S_j, du/db2 = 1 (see sample)
-        self.ring: list = [([0.0] * n_, (0.0,) * m_, [0.0] * n_)] * self.delay
+        # ([(g1_j, S_j) for each j], z): du/dW1_ji = g1_j z_i, du/db1_j = g1_j, du/dw2_j = S_j,
+        # du/db2 = 1 (see sample)
+        self.ring: list = [([(0.0, 0.0)] * n_, (0.0,) * m_)] * self.delay
         self.slot = 0
         self.n_r = m_ - m_ // 2 if self.inputs == 0 else 0
         self.z = [float(self.x)] * m_ if self.inputs == 1 else [0.0] * m_
         self.u = 0.0
         self.k = -1
+
+    @property
+    def W1(self) -> list[list[float]]:
+        """The input weights ``W1_ji``, row j for hidden neuron j (copies)."""
+        return [list(row) for row, _, _ in self.neurons]
+
+    @property
+    def b1(self) -> list[float]:
+        """The hidden biases ``b1_j`` (a copy)."""
+        return [b for _, b, _ in self.neurons]
+
+    @property
+    def w2(self) -> list[float]:
+        """The output weights ``w2_j`` (a copy)."""
+        return [w for _, _, w in self.neurons]
 
     @property
     def theta(self) -> np.ndarray:
@@ -104,19 +119,18 @@ class GDNN(Core):
         return [self._flat(g) for g in self.ring]
 
     def _flat(self, grad) -> np.ndarray:
-        g1, z, S = grad
+        gs, z = grad
+        g1, S = [g for g, _ in gs], [s for _, s in gs]
         bias = 1.0 if self.bias else 0.0
-        return np.array([g * zi for g in g1 for zi in z] + [g * bias for g in g1] + list(S) + [bias])
+        return np.array([g * zi for g in g1 for zi in z] + [g * bias for g in g1] + S + [bias])
 
-    def _shift_inputs(self, z: list, r: float, y: float) -> None:
+    def _shifted(self, z: list, r: float, y: float) -> list:
+        """The inputs of sample k from those of k-1 (a new list; inputs = 1: ``z`` itself, constant)."""
         if self.inputs == 1:
-            return
-        nr = self.n_r
+            return z
+        nr, scale = self.n_r, self.scale
         # z = [r(k), r(k-1), ..., y(k), y(k-1), ...] / scale
-        z[1:nr] = z[0:nr - 1]
-        z[0] = r / self.scale
-        z[nr + 1:] = z[nr:-1]
-        z[nr] = y / self.scale
+        return [r / scale] + z[0:nr - 1] + [y / scale] + z[nr:-1]
 
     def _forward(self, z: list) -> tuple[list, float]:
         """Hidden outputs ``S_j = tanh(alpha (sum_i W1_ji z_i + b1_j))`` and ``u = sum_j w2_j S_j + b2``
@@ -124,7 +138,7 @@ class GDNN(Core):
         alpha, tanh = self.alpha, math.tanh
         S = []
         u = 0.0
-        for row, b, w in zip(self.W1, self.b1, self.w2):
+        for row, b, w in self.neurons:
             a = 0.0
             for wi, zi in zip(row, z):
                 a += wi * zi
@@ -148,14 +162,16 @@ class GDNN(Core):
             raise ModelError(f"GDNN: tracking error became {e}; the loop diverged")
         self.k += 1
         slot = self.slot
-        g1, zg, Sg = self.ring[slot]                      # du(k-d)/dw, stored d samples ago
+        gs, zg = self.ring[slot]                          # du(k-d)/dw, stored d samples ago
         c = self.eta * self.sign * e if self.k >= self.delay else 0.0
         z = self.z
-        self._shift_inputs(z, r, y)                       # z(k); the update uses z(k-d) = zg
+        if self.n_r:                                      # taps (inputs = 0): z(k) as in _shifted
+            nr, scale = self.n_r, self.scale
+            self.z = z = [r / scale] + z[0:nr - 1] + [y / scale] + z[nr:-1]
         alpha, tanh, bias = self.alpha, math.tanh, self.bias
-        W1, b1, w2, S, G = [], [], [], [], []
+        neurons, grads = [], []
         u = 0.0
-        for row, b, w, g, sg in zip(self.W1, self.b1, self.w2, g1, Sg):
+        for (row, b, w), (g, sg) in zip(self.neurons, gs):
             gc = g * c
             new = []
             a = 0.0
@@ -168,11 +184,8 @@ class GDNN(Core):
             w += sg * c                                   # w2_j += c du/dw2_j
             s = tanh((a + b) * alpha)
             u += w * s
-            W1.append(new)
-            b1.append(b)
-            w2.append(w)
-            S.append(s)
-            G.append(((1.0 - s * s) * w) * alpha)
+            neurons.append((new, b, w))
+            grads.append((((1.0 - s * s) * w) * alpha, s))   # (g1_j, S_j) of u(k)
         if bias:
             self.b2 += c                                  # b2 += c du/db2
         u += self.b2
@@ -180,22 +193,21 @@ class GDNN(Core):
             raise ModelError(f"GDNN: output became {u}; the weights diverged")
         if not abs(u) <= self.output_max:
             self.model_diverged("u", u, "output_max", self.output_max, "GDNN output")
-        self.W1, self.b1, self.w2 = W1, b1, w2
-        self.ring[slot] = (G, tuple(z), S)
+        self.neurons = neurons
+        self.ring[slot] = (grads, z)                      # z is never changed in place
         self.slot = (slot + 1) % self.delay
         self.u = u
         return u
 
     def output_at(self, r: float, y: float) -> float:
         """The output the current weights give for inputs ``r``, ``y`` (no learning, state unchanged)."""
-        z = list(self.z)
-        self._shift_inputs(z, r, y)
-        return self._forward(z)[1]
+        return self._forward(self._shifted(self.z, r, y))[1]
 
     def max_abs_weight(self) -> float:
         """Largest absolute weight (exact; a non-finite weight propagates as NaN or inf)."""
-        w = self.b1 + self.w2
-        for row in self.W1:
+        w = [self.b2]
+        for row, b, v in self.neurons:
             w += row
-        w.append(self.b2)
+            w.append(b)
+            w.append(v)
         return _max_abs(w)
