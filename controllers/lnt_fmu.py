@@ -75,9 +75,11 @@ class LNTController(AicoSlave):
         self.e_E = model.e_E
 
     def step(self, t, h):
-        e = self.r - self.y
-        self.e_C = e
-        self._publish(self.model.sample(e))
+        model = self.model
+        self.e_C = e = self.r - self.y
+        self.u = self.u_C = model.sample(e)             # what _publish does, without its call
+        self.u_E = model.u_E
+        self.e_E = model.e_E
 
 
 class LinearAdaptiveFilterController(AicoSlave):
@@ -119,9 +121,11 @@ class LinearAdaptiveFilterController(AicoSlave):
         self.e_E = self.model.e_E
 
     def step(self, t, h):
-        e = self.r - self.y
-        self.e_C = e
-        self._publish(self.model.sample(e))
+        model = self.model
+        self.e_C = e = self.r - self.y
+        self.u = self.u_C = model.sample(e)             # what _publish does, without its call
+        self.u_E = model.u_E
+        self.e_E = model.e_E
 
 
 class GDNNController(AicoSlave):
@@ -161,5 +165,6 @@ class GDNNController(AicoSlave):
         self.u = self.model.output_at(self.r, self.y)
 
     def step(self, t, h):
-        self.e = self.r - self.y
-        self.u = self.model.sample(self.r, self.y)
+        r, y = self.r, self.y
+        self.e = r - y
+        self.u = self.model.sample(r, y)
