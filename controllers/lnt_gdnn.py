@@ -90,6 +90,7 @@ class GDNN(Core):
         self.slot = 0
         self.n_r = m_ - m_ // 2 if self.inputs == 0 else 0
         self.z = [float(self.x)] * m_ if self.inputs == 1 else [0.0] * m_
+        self.four = m_ == 4         # four inputs ([LNT] Sec. 5: m = n = 4): the sums over i written out
         self.u = 0.0
         self.k = -1
 
@@ -155,7 +156,9 @@ class GDNN(Core):
         stored gradients are zero and ``c = 0``), its output ``S_j = tanh(alpha (sum_i W1_ji
         z_i + b1_j))`` with the new weights and inputs, its term ``w2_j S_j`` of ``u`` and
         its gradient factor ``g1_j = alpha (1 - S_j^2) w2_j`` (``du/dW1_ji = g1_j z_i``,
-        ``du/db1_j = g1_j``, ``du/dw2_j = S_j``, ``du/db2 = 1``).
+        ``du/db1_j = g1_j``, ``du/dw2_j = S_j``, ``du/db2 = 1``).  With four inputs the loop
+        over i is written out (the same operations in the same order, so the same numbers:
+        ``tests/test_lnt_cores.py``); its row of ``W1`` is then a tuple.
         """
         e = r - y
         if not math.isfinite(e):
@@ -171,6 +174,24 @@ class GDNN(Core):
         alpha, tanh, bias = self.alpha, math.tanh, self.bias
         neurons, grads = [], []
         u = 0.0
+        if self.four:
+            z1, z2, z3, z4 = z
+            d1, d2, d3, d4 = zg
+            for ((q1, q2, q3, q4), b, w), (g, sg) in zip(self.neurons, gs):     # q: row j of W1
+                gc = g * c
+                q1 += gc * d1                             # W1_ji += c du/dW1_ji = c g1_j z_i(k-d)
+                q2 += gc * d2
+                q3 += gc * d3
+                q4 += gc * d4
+                a = 0.0 + q1 * z1 + q2 * z2 + q3 * z3 + q4 * z4     # sum_i W1_ji z_i
+                if bias:
+                    b += gc                               # b1_j += c du/db1_j
+                w += sg * c                               # w2_j += c du/dw2_j
+                s = tanh((a + b) * alpha)
+                u += w * s
+                neurons.append(((q1, q2, q3, q4), b, w))
+                grads.append((((1.0 - s * s) * w) * alpha, s))   # (g1_j, S_j) of u(k)
+            return self._finish(u, neurons, grads, slot, z, c)
         for (row, b, w), (g, sg) in zip(self.neurons, gs):
             gc = g * c
             new = []
@@ -186,7 +207,11 @@ class GDNN(Core):
             u += w * s
             neurons.append((new, b, w))
             grads.append((((1.0 - s * s) * w) * alpha, s))   # (g1_j, S_j) of u(k)
-        if bias:
+        return self._finish(u, neurons, grads, slot, z, c)
+
+    def _finish(self, u: float, neurons: list, grads: list, slot: int, z: list, c: float) -> float:
+        """The end of :meth:`sample`: the output bias, the checks, the new state."""
+        if self.bias:
             self.b2 += c                                  # b2 += c du/db2
         u += self.b2
         if not math.isfinite(u):
@@ -207,7 +232,7 @@ class GDNN(Core):
         """Largest absolute weight (exact; a non-finite weight propagates as NaN or inf)."""
         w = [self.b2]
         for row, b, v in self.neurons:
-            w += row
+            w.extend(row)
             w.append(b)
             w.append(v)
         return _max_abs(w)

@@ -165,6 +165,7 @@ class TransferFunction(Core):
         self.A, self.B, self.C = A, B[:, 0].copy(), C[0].copy()
         self.c = self.C.tolist()
         self.x = [0.0] * A.shape[0]
+        self.four = A.shape[0] == 4         # 4th order ([LNT] eq. 18): the sums written out in step
         self._zoh: dict[float, tuple[np.ndarray, np.ndarray]] = {}
         self._h = None                      # the step size of the plain-float pair below
         self._rows: list = []               # (row i of Ad, Bd_i) as plain floats
@@ -211,7 +212,7 @@ class TransferFunction(Core):
             self._rows = [tuple(row) + (b,) for row, b in zip(Ad.tolist(), Bd.tolist())]   # (Ad_i., Bd_i)
             self._h = h
         x = self.x
-        if len(x) == 4:
+        if self.four:
             x1, x2, x3, x4 = x
             xn = [0.0 + a1 * x1 + a2 * x2 + a3 * x3 + a4 * x4 + b * u for a1, a2, a3, a4, b in self._rows]
             c1, c2, c3, c4 = self.c

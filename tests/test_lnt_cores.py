@@ -16,6 +16,7 @@ from aicosim.controllers.lnt import ATANH_MAX, LNT, S_MIN, LinearAdaptiveFilter,
 from aicosim.controllers.lnt_gdnn import GDNN
 from aicosim.plants.lnt_plants import NoisyNonlinearMap, SingleLinkArm, TransferFunction
 from aicosim.experiments.lnt import _closed_form    # eqs. (9), (11) as an independent recursion
+from bits import same
 
 
 def _net(beta=0.5, x=0.5, alpha=1.0, m=4, n=4, seed=3, w_init=1.0):
@@ -282,6 +283,35 @@ def test_transfer_function_exact_zoh_against_scipy_and_solve_ivp():
     assert worst < 1e-11                                # measured 7.8e-18
 
 
+def test_transfer_function_plain_floats_equal_the_matrix_equations():
+    """x(k+1) = Ad x(k) + Bd u(k), y = C x(k+1) on plain floats (issue 18): to the bit the index-order
+    sums of the products, the 4th-order sums written out equal the loop over j, and numpy's matrix
+    products (BLAS, fused multiply-adds) agree to 1e-12 over 3000 steps."""
+    rng = np.random.default_rng(8)
+    u = rng.normal(size=3000).tolist()
+    for b, a in [([5, 10, 10, 1], [2, 5, 25, 15, 1]), ([1, 2], [3, 1, 4]), ([2, 1, 0.5, 3, 1], [1, 4, 6, 4, 3, 1])]:
+        tf = TransferFunction(b=b, a=a)
+        loop = TransferFunction(b=b, a=a)
+        loop.four = False                                          # the general path on every order
+        Ad, Bd = tf.discretise(1e-3)
+        C = tf.C
+        x = np.zeros(Ad.shape[0])
+        ys, yn = [], []
+        for k, v in enumerate(u):
+            xk = list(tf.x)
+            y = tf.step(v, 1e-3)
+            assert loop.step(v, 1e-3) == y and loop.x == tf.x
+            if k % 100 == 0:                                       # from the same state, term by term
+                xs = np.array(xk)
+                assert same(tf.x, [_index_order_sum(np.append(Ad[i] * xs, Bd[i] * v)) for i in range(xs.size)])
+                assert same(y, _index_order_sum(C * np.array(tf.x)))
+            x = Ad @ x + Bd * v
+            ys.append(y)
+            yn.append(float(C @ x))
+        scale = np.max(np.abs(yn))
+        np.testing.assert_allclose(ys, yn, rtol=0, atol=1e-12 * scale)
+
+
 def test_transfer_function_refuses_improper():
     with pytest.raises(ValueError, match="strictly proper"):
         TransferFunction(b=[1, 1], a=[1, 1])
@@ -370,6 +400,36 @@ def test_gdnn_on_floats_equals_vectorised_update():
         assert g.max_abs_weight() == np.max(np.abs(g.theta))
 
 
+def test_gdnn_four_inputs_written_out_equal_the_loop_over_inputs():
+    """GDNN with m = 4 (issue 18): the sums over i written out give the numbers of the loop over i, to the bit."""
+    import copy
+
+    for kw in [dict(), dict(n=6, delay=3, seed=5), dict(bias=False, inputs=1, x=0.5), dict(scale=2.0, jacobian_sign=-1)]:
+        g = GDNN(eta=0.05, **kw)
+        assert g.four
+        loop = copy.deepcopy(g)
+        loop.four = False
+        rng = np.random.default_rng(6)
+        for _ in range(500):
+            r, y = rng.normal(size=2).tolist()
+            assert g.sample(r, y) == loop.sample(r, y)
+        assert same(g.theta, loop.theta) and g.max_abs_weight() == loop.max_abs_weight()
+        assert all(same(a, b) for a, b in zip(g.rows, loop.rows))
+        assert g.output_at(0.3, -0.2) == loop.output_at(0.3, -0.2)
+
+
+def test_max_abs_of_floats_is_exact_with_zeros_and_infinities():
+    """``_max_abs`` (w_max, s_drift): the ends of the sorted values, +0.0 for zeros, inf and NaN kept."""
+    from aicosim.controllers.lnt import _max_abs
+
+    rng = np.random.default_rng(2)
+    for _ in range(200):
+        v = rng.normal(size=rng.integers(1, 30)).tolist()
+        assert _max_abs(v) == float(np.max(np.abs(v)))
+    assert math.copysign(1.0, _max_abs([-0.0, -0.0])) == 1.0 and _max_abs([0.0, -0.0]) == 0.0
+    assert _max_abs([1.0, -math.inf]) == math.inf and math.isnan(_max_abs([1.0, math.nan, 2.0]))
+
+
 def test_sine_source_equals_vectorised_formula():
     """SineSum on floats (zero amplitudes skipped, one BLAS product) against the numpy formula."""
     from aicosim.plants.signals import SineSum
@@ -384,3 +444,30 @@ def test_sine_source_equals_vectorised_formula():
             ref = (0.7 + (-0.2 if t >= 3.0 else 0.0) + a @ np.sin(arg), (a * w) @ np.cos(arg),
                    -(a * w * w) @ np.sin(arg))
             np.testing.assert_allclose(src.value(float(t)), ref, rtol=1e-13, atol=1e-13)
+
+
+def _index_order_sum(terms) -> float:
+    """A sum of floats in index order from +0.0, by numpy's running sum (sequential by definition)."""
+    return float(np.cumsum(np.concatenate([[0.0], np.asarray(terms, dtype=float)]))[-1])
+
+
+def test_sine_source_sums_are_index_order_plain_float_sums():
+    """SineSum's sums (issue 18): each product rounded, then added in index order from +0.0 (no fused
+    multiply-add, so the same on every CPU); one sine: ``a sin(x) + 0.0``, as before the change."""
+    from aicosim.plants.signals import SineSum
+
+    rng = np.random.default_rng(11)
+    for on in [(1, 0, 0, 0), (0, 1, 0, 0), (1, 1, 0, 0), (0, 1, 1, 1), (1, 1, 1, 1)]:
+        a, T, phi = np.array(on) * rng.normal(size=4), rng.uniform(0.5, 100.0, 4), rng.normal(size=4)
+        src = SineSum(a=a, T=T, phi=phi, offset=-0.3)
+        idx = np.flatnonzero(a)
+        w = 2.0 * np.pi / T[idx]
+        for t in rng.uniform(0.0, 200.0, 50).tolist():
+            x = w * t + phi[idx]                                     # w_i t + phi_i, elementwise
+            s = np.array([math.sin(v) for v in x])
+            c = np.array([math.cos(v) for v in x])
+            y, dy, d2y = src.value(t)
+            assert y == -0.3 + _index_order_sum(a[idx] * s)
+            assert dy == _index_order_sum((a[idx] * w) * c)
+            assert d2y == -_index_order_sum((a[idx] * w * w) * s)
+    assert SineSum(a=(0.0, 0.0, 0.0, 0.0)).value(1.0) == (0.0, 0.0, -0.0)
