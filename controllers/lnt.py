@@ -204,6 +204,7 @@ class LyapunovNetwork:
         self.amx = self.alpha * self.m * float(x)
         self.inv_amx = 1.0 / self.amx
         self.dmin = self.n * W2_MIN               # |delta| below it: some |w2_1j| < W2_MIN
+        self.four = self.n == 4                   # four hidden neurons ([LNT] Sec. 5): update written out
         self.S = self._forward()
         self.S0 = list(self.S)
         self.u = self._output()                   # output of the initial weights, u_N(-1)
@@ -242,12 +243,30 @@ class LyapunovNetwork:
         The fast path, one pass over the neurons, is taken when no guard can fire: every
         ``|S_j(k-1)|`` in ``[S_MIN, S_SAFE]`` (then the atanh argument, ``S_j(k-1)`` up
         to two roundings, stays below 1) and ``|delta| >= n W2_MIN`` (then no
-        ``|w2_1j| = |delta| / (n |S_j|)`` is below ``W2_MIN``).
+        ``|w2_1j| = |delta| / (n |S_j|)`` is below ``W2_MIN``).  With four hidden neurons
+        (the paper's networks) that pass is written out neuron by neuron: the same operations
+        in the same order, so the same numbers (``tests/test_lnt_cores.py``).
         """
         if not math.isfinite(delta):
             raise ModelError(f"{self.name}: learning signal delta became {delta}; the loop diverged")
         dn = delta / self.n
-        if abs(delta) >= self.dmin:
+        if abs(delta) >= self.dmin and self.four:
+            s1, s2, s3, s4 = self.S
+            if (S_MIN <= abs(s1) <= S_SAFE and S_MIN <= abs(s2) <= S_SAFE and S_MIN <= abs(s3) <= S_SAFE
+                    and S_MIN <= abs(s4) <= S_SAFE):
+                inv_amx, amx, atanh, tanh = self.inv_amx, self.amx, math.atanh, math.tanh
+                w1, w2, w3, w4 = dn / s1, dn / s2, dn / s3, dn / s4            # eq. (5)
+                a1 = atanh(dn / w1) * inv_amx                                 # eq. (6)
+                a2 = atanh(dn / w2) * inv_amx
+                a3 = atanh(dn / w3) * inv_amx
+                a4 = atanh(dn / w4) * inv_amx
+                s1, s2, s3, s4 = tanh(a1 * amx), tanh(a2 * amx), tanh(a3 * amx), tanh(a4 * amx)  # eq. (3)
+                self.w2, self.rows, self.S = [w1, w2, w3, w4], [a1, a2, a3, a4], [s1, s2, s3, s4]
+                self.uniform = True
+                self.delta = delta
+                self.u = u = 0.0 + w1 * s1 + w2 * s2 + w3 * s3 + w4 * s4        # eq. (2)
+                return u
+        elif abs(delta) >= self.dmin:
             inv_amx, amx, atanh, tanh = self.inv_amx, self.amx, math.atanh, math.tanh
             w2, rows, S = [], [], []
             u = 0.0

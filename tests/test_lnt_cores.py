@@ -372,6 +372,31 @@ def test_network_on_floats_equals_vectorised_equations():
             assert u == pytest.approx(float(w2 @ S), rel=1e-12, abs=1e-14)  # eq. (2)
 
 
+def test_network_four_neurons_written_out_equal_the_loop_over_neurons():
+    """n = 4 (issue 18): the update written out neuron by neuron gives the loop's numbers, to the bit,
+    in both couplings' use and when a guard sends it to the careful path."""
+    import copy
+
+    for ordering in (0, 1, 2):
+        c = LNT(ordering=ordering, beta_C=0.65)
+        assert c.nnc.four and c.nne.four
+        loop = copy.deepcopy(c)
+        loop.nnc.four = loop.nne.four = False
+        rng = np.random.default_rng(ordering)
+        for e in rng.normal(0.0, 0.05, 800).tolist():
+            assert c.sample(e) == loop.sample(e)
+        for a, b in [(c.nnc, loop.nnc), (c.nne, loop.nne)]:
+            assert a.w2 == b.w2 and a.rows == b.rows and a.S == b.S and a.u == b.u
+        assert c.max_abs_weight() == loop.max_abs_weight() and c.hidden_drift() == loop.hidden_drift()
+    for x in (0.5, 40.0):                                # 40: saturated neurons, the atanh guard fires
+        net, _ = _net(x=x)
+        loop = copy.deepcopy(net)
+        loop.four = False
+        for delta in [0.3, -1.2, 0.0, 2.5, 1e-300, -0.7]:            # 0.0: the held-row guard
+            assert net.update(delta) == loop.update(delta)
+            assert net.rows == loop.rows and net.w2 == loop.w2 and net.S == loop.S
+
+
 def test_gdnn_on_floats_equals_vectorised_update():
     """The plain-float GDNN (issue 18) against its rule written with numpy arrays, over 300 samples."""
     for kw in [dict(), dict(m=3, n=5, alpha=0.7, delay=2, seed=3), dict(bias=False, inputs=1, x=0.5)]:
