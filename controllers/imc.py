@@ -55,6 +55,7 @@ from __future__ import annotations
 
 import math
 from functools import partial
+from operator import mul
 
 import numpy as np
 
@@ -68,37 +69,74 @@ M_MAX = 4       # largest order m of B(q)
 P_MAX = 30      # largest order p of the FIR inverse Q(q)
 
 
+def _plain_sum_of_products(x, y) -> float:
+    """``sum_i x_i y_i`` in index order, each product rounded, then each sum: the C loop
+    ``dot += y[i] * x[i]`` of OpenBLAS's ``ddot`` below its SIMD kernel (for fewer than 16 elements,
+    what ``ndarray.dot`` of two float vectors computes)."""
+    s = 0.0
+    for a, b in zip(x, y):
+        s += a * b
+    return s
+
+
+def _plain_sum(x) -> float:
+    """``sum_i x_i`` in index order (numpy's sum of fewer than 8 numbers)."""
+    s = 0.0
+    for a in x:
+        s += a
+    return s
+
+
+if sum([1e16, 1.0, -1e16], 0.0) == 0.0:      # Python < 3.12: sum() of floats adds in order, in C
+    def _dot(x, y) -> float:
+        return sum(map(mul, x, y), 0.0)
+
+    def _sum(x) -> float:
+        return sum(x, 0.0)
+
+    _dot.__doc__, _sum.__doc__ = _plain_sum_of_products.__doc__, _plain_sum.__doc__
+else:                                         # 3.12 compensates sum(): the loops, slower, same numbers
+    _dot, _sum = _plain_sum_of_products, _plain_sum
+
+#: below this many elements ``ndarray.dot`` (OpenBLAS ``ddot``) is :func:`_dot` (a plain sum in order)
+SHORT_DOT = 16
+
+
 class DisturbanceFilter:
     """``F(q) x_f(k) = D(q) x(k)`` ([S05] eqs. A1-A2), direct form, one sample at a time.
 
     ``D = [d_0, ..., d_nd]``; ``F = [1, f_1, ..., f_nf]`` (monic; its roots, in
     ``z``, must lie inside the unit circle: the paper's "Hurwitz" for a
     discrete filter).  ``D = F = [1]`` is the identity.
+
+    Cost (issue 18): at most 3 and 2 coefficients, so the delay lines are lists and the sums
+    :func:`_dot` (numpy's ``ddot`` of so few elements, to the bit).
     """
 
     def __init__(self, D, F):
-        self.D = np.asarray(D, dtype=float)
-        self.F = np.asarray(F, dtype=float)
-        if self.F[0] != 1.0:
-            raise ModelError(f"disturbance filter F must be monic, got f_0 = {self.F[0]}")
-        self.identity = self.D.size == 1 and self.F.size == 1 and self.D[0] == 1.0
-        self.F1 = self.F[1:].copy()             # f_1, ..., f_nf
-        self.x = np.zeros(self.D.size)          # x(k), x(k-1), ...
-        self.xf = np.zeros(max(self.F.size - 1, 0))  # x_f(k-1), x_f(k-2), ...
+        D, F = np.asarray(D, dtype=float), np.asarray(F, dtype=float)
+        if F[0] != 1.0:
+            raise ModelError(f"disturbance filter F must be monic, got f_0 = {F[0]}")
+        if D.size >= SHORT_DOT or F.size > SHORT_DOT:
+            raise ModelError(f"disturbance filter too long ({D.size}, {F.size} coefficients; at most 15)")
+        self.identity = D.size == 1 and F.size == 1 and D[0] == 1.0
+        self.D = D.tolist()
+        self.F1 = F[1:].tolist()                # f_1, ..., f_nf
+        self.x = [0.0] * len(self.D)            # x(k), x(k-1), ...
+        self.xf = [0.0] * len(self.F1)          # x_f(k-1), x_f(k-2), ...
 
     def __call__(self, value: float) -> float:
         if self.identity:
             return value
         x = self.x
-        if x.size > 1:
-            x[1:] = x[:-1]
-        x[0] = value
-        out = float(self.D.dot(x))              # ndarray.dot: the BLAS dot of ``@``, with less overhead
+        x.insert(0, value)
+        x.pop()
+        out = _dot(self.D, x)
         xf = self.xf
-        if xf.size:
-            out -= float(self.F1.dot(xf))
-            xf[1:] = xf[:-1]
-            xf[0] = out
+        if xf:
+            out -= _dot(self.F1, xf)
+            xf.insert(0, out)
+            xf.pop()
         return out
 
 
@@ -115,6 +153,8 @@ class RobustRLS(Core):
 
     followed by the robustness guards: symmetrisation, ``trace(Gamma) <= cov_max``,
     and a reset to ``delta I`` every ``reset_every`` samples (0: never).
+
+    ``alpha`` is a list of floats (a new one at every update), ``Gamma`` a numpy matrix.
     """
 
     def __init__(self, n: int, m: int, d: int, lam: float = 1.0, mu: float = 1.0, delta: float = 100.0,
@@ -127,45 +167,52 @@ class RobustRLS(Core):
         self.lam, self.mu, self.delta = float(lam), float(mu), float(delta)
         self.cov_max, self.reset_every = float(cov_max), int(reset_every)
         npar = self.n + self.m + 1
-        self.alpha = np.zeros(npar) if alpha0 is None else np.array(alpha0, dtype=float)
-        if self.alpha.size != npar:
-            raise ModelError(f"alpha0 has {self.alpha.size} elements, expected n + m + 1 = {npar}")
+        if npar >= SHORT_DOT:
+            raise ModelError(f"RLS with n + m + 1 = {npar} parameters: at most 15")
+        self.alpha = [0.0] * npar if alpha0 is None else np.array(alpha0, dtype=float).tolist()
+        if len(self.alpha) != npar:
+            raise ModelError(f"alpha0 has {len(self.alpha)} elements, expected n + m + 1 = {npar}")
         self.Gamma = self.delta * np.eye(npar)
         self.fu = DisturbanceFilter(filter_D, filter_F)
         self.fy = DisturbanceFilter(filter_D, filter_F)
-        self.yf = [0.0] * self.n                      # y_f(k-1) .. y_f(k-n)
+        self.minus_yf = [0.0] * self.n                # -y_f(k-1) .. -y_f(k-n)
         self.uf = [0.0] * (self.d + self.m)           # u_f(k-1) .. u_f(k-d-m)
         self.k = 0
         self.error = 0.0                              # last a-priori error E_f(k)
 
-    def regressor(self) -> np.ndarray:
+    def regressor(self) -> list[float]:
         """``X_f(k) = [-y_f(k-1) .. -y_f(k-n), u_f(k-d) .. u_f(k-d-m)]`` ([S05] eq. A3)."""
-        return np.array([-v for v in self.yf] + self.uf[self.d - 1:])
+        return self.minus_yf + self.uf[self.d - 1:]
 
-    def update(self, y: float, u_prev: float) -> np.ndarray:
+    def update(self, y: float, u_prev: float) -> list[float]:
         """One sample: ``u_prev = u(k-1)`` (the control held over the last interval), ``y = y(k)``.
 
-        Cost (issue 18): the state is small (n + m + 1 <= 9 parameters), so everything but the
-        matrix products is plain float arithmetic; the products stay numpy's (``ndarray.dot``:
-        the BLAS kernels of ``@``, whose fused multiply-adds plain Python cannot reproduce), so
-        the results are bit-identical to the vectorised form.
+        Cost (issue 18): the state is small (n + m + 1 <= 9 parameters), so the vectors are lists
+        and their dot products :func:`_dot` (numpy's ``ddot`` of so few elements, to the bit); the
+        covariance stays a numpy matrix: ``Gamma X_f`` is OpenBLAS's ``dgemv``, whose fused
+        multiply-adds plain Python cannot reproduce, and the rank-one update is four array
+        operations, elementwise IEEE, the same numbers as the expression of eq. A4.
         """
         fu, fy = self.fu, self.fy
         uf = self.uf
         uf.insert(0, u_prev if fu.identity else fu(u_prev))     # u_f(k-1), eq. A1
         uf.pop()
         yf = y if fy.identity else fy(y)                         # y_f(k), eq. A2
-        X = self.regressor()                                      # eq. A3
+        X = self.minus_yf + uf[self.d - 1:]                       # eq. A3
         G = self.Gamma
-        GX = G.dot(X)
-        xgx = float(X.dot(GX))
+        GXa = G.dot(X)
+        GX = GXa.tolist()
+        xgx = _dot(X, GX)
         alpha = self.alpha
-        e = float(alpha.dot(X)) - yf                                      # E_f(k), eq. A4
+        e = _dot(alpha, X) - yf                                   # E_f(k), eq. A4
         step = self.mu / (1.0 + xgx)
-        new = [a - step * g * e for a, g in zip(alpha.tolist(), GX.tolist())]    # eq. A4
-        self.alpha = np.array(new)
-        # eq. A4, Psi(k); np.outer(GX, GX) is GX[:, None] * GX
-        G = (G - GX[:, None] * GX / (self.lam + xgx)) / self.lam
+        self.alpha = new = [a - step * g * e for a, g in zip(alpha, GX)]    # eq. A4
+        # eq. A4, Gamma(k) = (Gamma - GX GX^T / (lambda + xgx)) / lambda, in place on the outer product
+        G = np.multiply.outer(GXa, GXa)
+        G /= self.lam + xgx
+        np.subtract(self.Gamma, G, out=G)
+        if self.lam != 1.0:                                       # x / 1 is x
+            G /= self.lam
         # robust RLS: G is symmetrised.  G is symmetric to the bit (so is every update of a
         # symmetric G), so 0.5 (G + G^T) = G exactly unless 2 G_ij overflows: it is done only
         # when the sum of squares of G is not finite (one dot instead of three array passes)
@@ -183,27 +230,27 @@ class RobustRLS(Core):
             G = self.delta * np.eye(G.shape[0])
         self.Gamma = G
         if self.n:
-            self.yf.insert(0, yf)
-            self.yf.pop()
+            mf = self.minus_yf
+            mf.insert(0, -yf)
+            mf.pop()
         self.error = e
-        for a in new:
-            if not math.isfinite(a):
-                raise ModelError("RLS estimates became non-finite")
-        return self.alpha
+        if not all(map(math.isfinite, new)):
+            raise ModelError("RLS estimates became non-finite")
+        return new
 
     @property
-    def a(self) -> np.ndarray:
+    def a(self) -> list[float]:
         return self.alpha[:self.n]
 
     @property
-    def b(self) -> np.ndarray:
+    def b(self) -> list[float]:
         return self.alpha[self.n:]
 
 
 def _trace(G: np.ndarray) -> float:
     """``numpy.trace(G)``: numpy adds fewer than 8 numbers in order (its pairwise summation starts at
-    8), so below that a Python sum of the diagonal is the same number, at a fifth of the cost."""
-    return sum(G.diagonal().tolist()) if G.shape[0] < 8 else float(G.trace())
+    8), so below that a plain sum of the diagonal in order is the same number, at a fifth of the cost."""
+    return _sum(G.diagonal().tolist()) if G.shape[0] < 8 else float(G.trace())
 
 
 class NLMSInverse(Core):
@@ -320,8 +367,8 @@ class AdaptiveIMC(Core):
         self.rls = RobustRLS(n=n, m=m, d=d, lam=self.lam, mu=self.mu_rls, delta=self.delta, cov_max=self.cov_max,
                              reset_every=self.reset_every, filter_D=D, filter_F=F, alpha0=alpha0)
         self.inv = NLMSInverse(p=p, mu=self.mu, epsilon=self.epsilon, w0=w0)
-        self.uh = np.zeros(max(self.L, self.d + self.m))   # u(k-1), u(k-2), ...
-        self.yh = np.zeros(self.n)                          # yhat(k-1) .. yhat(k-n)
+        self.uh = [0.0] * max(self.L, self.d + self.m)     # u(k-1), u(k-2), ...
+        self.yh = [0.0] * self.n                            # yhat(k-1) .. yhat(k-n)
         self.v = np.zeros(self.p + 1)                       # v(k) .. v(k-p), v = r - y + yhat
         self.u = 0.0
         self.yhat = 0.0
@@ -337,19 +384,20 @@ class AdaptiveIMC(Core):
     def model_output(self) -> float:
         """``yhat(k) = -sum a_i yhat(k-i) + sum b_j u(k-d-j)`` ([S05] eq. 1, parallel model)."""
         alpha, n, d = self.rls.alpha, self.n, self.d
-        return -float(alpha[:n].dot(self.yh)) + float(alpha[n:].dot(self.uh[d - 1:d + self.m]))
+        return -_dot(alpha[:n], self.yh) + _dot(alpha[n:], self.uh[d - 1:d + self.m])
 
     def step(self, r: float, y: float) -> tuple[float, float]:
         """One sample (steps 1-4 of the class docstring).
 
-        Cost (issue 18): plain floats and in-place shifts of the delay lines, numpy only for the
-        dot products (``ndarray.dot``, the BLAS kernels of ``@``: bit-identical results).
+        Cost (issue 18): plain floats; the short delay lines (u, yhat, r) are lists and their sums
+        :func:`_dot`, the inverse's (p + 1 taps) numpy arrays and ``ndarray.dot`` (BLAS):
+        bit-identical results either way.
         """
         if not (math.isfinite(r) and math.isfinite(y)):
             raise ModelError(f"non-finite input r = {r}, y = {y}")
         uh = self.uh
         if self.adapt_model:
-            self.rls.update(y, float(uh[0]))
+            self.rls.update(y, uh[0])
         yhat = self.model_output()
         if not math.isfinite(yhat) or abs(yhat) > 1e12:
             raise ModelError(f"internal model output diverged (yhat = {yhat:g}): estimated A(q) unstable?")
@@ -357,7 +405,7 @@ class AdaptiveIMC(Core):
             self.model_diverged("yhat", yhat, "yhat_max", self.yhat_max, "internal model output")
         inv = self.inv
         if self.adapt_inverse:
-            inv.update(y if self.inverse_input == 0 else yhat, float(uh[self.L - 1]))
+            inv.update(y if self.inverse_input == 0 else yhat, uh[self.L - 1])
             if not inv.within(self.q_max):
                 self.model_diverged("q", inv.largest, "q_max", self.q_max, "largest |tap| of the inverse Q")
         v = self.v
@@ -371,10 +419,10 @@ class AdaptiveIMC(Core):
             raise ModelError("control became non-finite")
         if self.n:
             yh = self.yh
-            yh[1:] = yh[:-1]
-            yh[0] = yhat
-        uh[1:] = uh[:-1]
-        uh[0] = u
+            yh.insert(0, yhat)
+            yh.pop()
+        uh.insert(0, u)
+        uh.pop()
         self.u, self.yhat = u, yhat
         rh = self.rh
         rh.insert(0, float(r))
@@ -431,15 +479,15 @@ class AdaptiveIMC(Core):
         if self._diagnosis is not None:
             return self._diagnosis
         alpha, W = self._diagnosed
-        Ahat = np.concatenate(([1.0], alpha[:self.n]))
-        Bhat = alpha[self.n:]
+        Ahat = np.array([1.0] + alpha[:self.n])
+        Bhat = np.array(alpha[self.n:])
         rho_model = max_root_modulus(Ahat)
         if self.plant is None:
             # the model in the plant's place: Ahat B - A Bhat is zero to the bit, so D(z) is
             # A Ahat = Ahat^2 and the right side of eq. (7) is zero: what the general formulas give
             AA = np.convolve(Ahat, Ahat)
             rho = max_root_modulus(AA)
-            margin7 = float(np.abs(np.fft.rfft(AA, _N_FFT)).min())
+            margin7 = float(_unit_circle_moduli(AA).min())
         else:
             A, B, dp = self.plant
             AA = np.convolve(A, Ahat)
@@ -449,7 +497,8 @@ class AdaptiveIMC(Core):
             if dp == self.d:                                          # condition7_margin
                 QD = np.convolve(W, _add(np.convolve(Ahat, B), -np.convolve(A, Bhat)))
             # else eq. (7) compares z^-d B with z^-dhat Bhat: Q times the diff of D(z) itself
-            margin7 = float((np.abs(np.fft.rfft(AA, _N_FFT)) - np.abs(np.fft.rfft(QD, _N_FFT))).min())
+            lhs, rhs = _unit_circle_moduli(AA, QD)
+            margin7 = float((lhs - rhs).min())
         self._diagnosis = (rho, rho_model, margin7)
         return self._diagnosis
 
@@ -531,6 +580,39 @@ def max_root_modulus(coeffs_in_zinv) -> float:
 
 
 _N_FFT = 512                    # frequencies of condition7_margin: n_fft/2 + 1 in [0, pi]
+
+
+def _unit_circle_moduli(*polys: np.ndarray) -> np.ndarray:
+    """``|sum_i c_i e^{-j w i}|`` at the ``_N_FFT/2 + 1`` frequencies of :func:`condition7_margin`, a row
+    per polynomial: ``numpy.abs(numpy.fft.rfft(c, _N_FFT))`` of each.
+
+    Cost (issue 18): the transforms are one call of numpy's pocketfft ufunc (what ``rfft`` calls,
+    without its argument handling) on the polynomials zero-padded to one length (the same 512 inputs
+    as ``rfft``'s own padding, transformed row by row: the same numbers); the moduli are taken row
+    by row, each a contiguous array like ``rfft``'s result.
+    """
+    size = max(c.size for c in polys)
+    if _raw_rfft is None or size > _N_FFT:
+        return np.array([np.abs(np.fft.rfft(c, _N_FFT)) for c in polys]) if len(polys) > 1 else \
+            np.abs(np.fft.rfft(polys[0], _N_FFT))
+    if len(polys) == 1:
+        return np.abs(_raw_rfft(polys[0], 1.0, out=np.empty(_N_FFT // 2 + 1, complex)))
+    stack = np.zeros((len(polys), size))
+    for row, c in zip(stack, polys):
+        row[:c.size] = c
+    spectra = _raw_rfft(stack, 1.0, out=np.empty((len(polys), _N_FFT // 2 + 1), complex))
+    return [np.abs(z) for z in spectra]
+
+
+try:        # the ufunc behind numpy.fft.rfft of an even length (private: a numpy without it uses rfft)
+    from numpy.fft import _pocketfft_umath
+
+    _raw_rfft = _pocketfft_umath.rfft_n_even
+    if not np.array_equal(_raw_rfft(np.arange(3.0), 1.0, out=np.empty(_N_FFT // 2 + 1, complex)),
+                          np.fft.rfft(np.arange(3.0), _N_FFT)):
+        _raw_rfft = None
+except Exception:  # noqa: BLE001
+    _raw_rfft = None
 _SUBDIAGONAL: dict[int, np.ndarray] = {}
 
 

@@ -69,9 +69,9 @@ def _frozen_loop_matrix(c: AdaptiveIMC, plant: ARMAPlant) -> np.ndarray:
 
     def put(x):
         i = 0
-        for arr in (c.uh, c.yh, c.v, plant.y_hist, plant.u_hist):
-            arr[:] = x[i:i + arr.size]
-            i += arr.size
+        for arr in (c.uh, c.yh, c.v, plant.y_hist, plant.u_hist):     # lists and arrays
+            arr[:] = x[i:i + len(arr)].tolist()
+            i += len(arr)
 
     n = get().size
     M = np.zeros((n, n))
