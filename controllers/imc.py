@@ -378,6 +378,7 @@ class AdaptiveIMC(Core):
         # closed-loop diagnosis ([S05] Sec. 4, eq. 7): the true plant (A, B, d) if known
         self.plant = ((np.concatenate(([1.0], self.plant_a)), np.trim_zeros(self.plant_b, "b"), self.plant_d)
                       if self.plant_known else None)
+        self._plant_B_delayed = _delayed(*self.plant[1:]) if self.plant is not None else None   # z^-d B
         self._diagnosis: tuple[float, float, float] | None = None
         self._diagnosed = (self.rls.alpha, self.inv.W)      # diagnosed once at construction
 
@@ -485,17 +486,18 @@ class AdaptiveIMC(Core):
         if self.plant is None:
             # the model in the plant's place: Ahat B - A Bhat is zero to the bit, so D(z) is
             # A Ahat = Ahat^2 and the right side of eq. (7) is zero: what the general formulas give
-            AA = np.convolve(Ahat, Ahat)
+            AA = _convolve(Ahat, Ahat)
             rho = max_root_modulus(AA)
-            margin7 = float(_unit_circle_moduli(AA).min())
+            (lhs,) = _unit_circle_moduli(AA)
+            margin7 = float(lhs.min())
         else:
             A, B, dp = self.plant
-            AA = np.convolve(A, Ahat)
-            diff = _add(np.convolve(Ahat, _delayed(B, dp)), -np.convolve(A, _delayed(Bhat, self.d)))
-            QD = np.convolve(W, diff)
+            AA = _convolve(A, Ahat)
+            diff = _sub(_convolve(Ahat, self._plant_B_delayed), _convolve(A, _delayed(Bhat, self.d)))
+            QD = _convolve(W, diff)
             rho = max_root_modulus(_add(AA, QD))                     # closed_loop_polynomial
             if dp == self.d:                                          # condition7_margin
-                QD = np.convolve(W, _add(np.convolve(Ahat, B), -np.convolve(A, Bhat)))
+                QD = _convolve(W, _sub(_convolve(Ahat, B), _convolve(A, Bhat)))
             # else eq. (7) compares z^-d B with z^-dhat Bhat: Q times the diff of D(z) itself
             lhs, rhs = _unit_circle_moduli(AA, QD)
             margin7 = float((lhs - rhs).min())
@@ -524,6 +526,36 @@ def _add(x: np.ndarray, y: np.ndarray) -> np.ndarray:
     out = x.copy()
     out[:y.size] += y
     return out
+
+
+def _sub(x: np.ndarray, y: np.ndarray) -> np.ndarray:
+    """``_add(x, -y)``, without the array ``-y`` (``x - y`` is ``x + (-y)`` in IEEE arithmetic)."""
+    if x.size < y.size:
+        out = -y
+        out[:x.size] += x
+        return out
+    out = x.copy()
+    out[:y.size] -= y
+    return out
+
+
+def _convolve(a: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """``numpy.convolve(a, v)`` of two non-empty float arrays: what it calls (``correlate`` of the longer
+    with the reversed shorter), without its argument handling (issue 18)."""
+    if v.size > a.size:
+        a, v = v, a
+    return _correlate(a, v[::-1], "full")
+
+
+try:        # numpy.convolve's own kernel (private: a numpy without it uses numpy.convolve)
+    from numpy._core.multiarray import correlate as _correlate
+
+    if not np.array_equal(_convolve(np.array([1.0, 2.0, 3.0]), np.array([0.5, -1.5])),
+                          np.convolve([1.0, 2.0, 3.0], [0.5, -1.5])):
+        raise ImportError
+except Exception:  # noqa: BLE001
+    def _convolve(a: np.ndarray, v: np.ndarray) -> np.ndarray:   # noqa: F811
+        return np.convolve(a, v)
 
 
 def _delayed(c: np.ndarray, d: int) -> np.ndarray:
@@ -555,12 +587,12 @@ def max_root_modulus(coeffs_in_zinv) -> float:
     c = np.asarray(coeffs_in_zinv, dtype=float).tolist()
     while c and c[-1] == 0.0:                       # trailing zeros: lower degree
         c.pop()
-    if len(c) <= 1:
+    N = len(c) - 1
+    if N < 1:
         return 0.0
     c0 = c[0]
     if c0 == 0.0:
         raise ModelError("leading coefficient of the characteristic polynomial is zero")
-    N = len(c) - 1
     if N == 1:
         return abs(c[1] / c0)
     row = [-x / c0 for x in c[1:]]
@@ -572,9 +604,9 @@ def max_root_modulus(coeffs_in_zinv) -> float:
         # numpy.abs of complex roots (its hypot, not Python's).  The public function, which
         # raises numpy's errors, takes every matrix or result that is not finite
         w = _raw_eigvals(comp)
-        roots = w.tolist()
-        mods = [abs(z.real) for z in roots] if all(z.imag == 0.0 for z in roots) else np.abs(w).tolist()
-        if math.isfinite(sum(mods)):
+        mods = (list(map(abs, w.real.tolist())) if w.imag.tolist().count(0.0) == N   # every root real
+                else np.abs(w).tolist())
+        if math.isfinite(sum(mods)):                # not NaN: a dgeev that did not converge
             return max(mods)
     return float(np.max(np.abs(np.linalg.eigvals(comp))))
 
@@ -582,26 +614,22 @@ def max_root_modulus(coeffs_in_zinv) -> float:
 _N_FFT = 512                    # frequencies of condition7_margin: n_fft/2 + 1 in [0, pi]
 
 
-def _unit_circle_moduli(*polys: np.ndarray) -> np.ndarray:
-    """``|sum_i c_i e^{-j w i}|`` at the ``_N_FFT/2 + 1`` frequencies of :func:`condition7_margin`, a row
-    per polynomial: ``numpy.abs(numpy.fft.rfft(c, _N_FFT))`` of each.
+def _unit_circle_moduli(*polys: np.ndarray) -> list[np.ndarray]:
+    """``|sum_i c_i e^{-j w i}|`` at the ``_N_FFT/2 + 1`` frequencies of :func:`condition7_margin`, for
+    each polynomial ``c``: ``numpy.abs(numpy.fft.rfft(c, _N_FFT))``.
 
     Cost (issue 18): the transforms are one call of numpy's pocketfft ufunc (what ``rfft`` calls,
-    without its argument handling) on the polynomials zero-padded to one length (the same 512 inputs
-    as ``rfft``'s own padding, transformed row by row: the same numbers); the moduli are taken row
-    by row, each a contiguous array like ``rfft``'s result.
+    without its argument handling) on the polynomials zero-padded to one length: the same 512
+    inputs as ``rfft``'s own padding, transformed row by row, the same numbers.  The moduli are
+    taken row by row, each a contiguous array like ``rfft``'s result.
     """
     size = max(c.size for c in polys)
     if _raw_rfft is None or size > _N_FFT:
-        return np.array([np.abs(np.fft.rfft(c, _N_FFT)) for c in polys]) if len(polys) > 1 else \
-            np.abs(np.fft.rfft(polys[0], _N_FFT))
-    if len(polys) == 1:
-        return np.abs(_raw_rfft(polys[0], 1.0, out=np.empty(_N_FFT // 2 + 1, complex)))
+        return [np.abs(np.fft.rfft(c, _N_FFT)) for c in polys]
     stack = np.zeros((len(polys), size))
     for row, c in zip(stack, polys):
         row[:c.size] = c
-    spectra = _raw_rfft(stack, 1.0, out=np.empty((len(polys), _N_FFT // 2 + 1), complex))
-    return [np.abs(z) for z in spectra]
+    return [np.abs(z) for z in _raw_rfft(stack, 1.0, out=np.empty((len(polys), _N_FFT // 2 + 1), complex))]
 
 
 try:        # the ufunc behind numpy.fft.rfft of an even length (private: a numpy without it uses rfft)

@@ -62,11 +62,11 @@ class AdaptiveIMCController(AicoSlave):
         self.output_vector("q", P_MAX + 1, "1", "inverse tap q_(i-1) of Q(q) (0 beyond p)", depends=("y",))
         # the diagnosis is computed only when an importer reads it (AdaptiveIMC.diagnose)
         self.output("rho", "1", "largest |root| of the closed-loop polynomial D(z) (Sec. 4)", depends=("y",),
-                    compute=lambda: self.model.rho if self.model is not None else 0.0)
+                    compute=lambda: self.model.diagnose()[0] if self.model is not None else 0.0)
         self.output("rho_model", "1", "largest |pole| of the internal model Ahat(z)", depends=("y",),
-                    compute=lambda: self.model.rho_model if self.model is not None else 0.0)
+                    compute=lambda: self.model.diagnose()[1] if self.model is not None else 0.0)
         self.output("margin7", "1", "min over the unit circle of |A Ahat| - |Q (Ahat B - A Bhat)| (eq. 7)",
-                    depends=("y",), compute=lambda: self.model.margin7 if self.model is not None else 0.0)
+                    depends=("y",), compute=lambda: self.model.diagnose()[2] if self.model is not None else 0.0)
         self.output("e_model", "1", "RLS a-priori error E_f(k) (App. A)", depends=("y",))
         self.output("e_inv", "1", "NLMS error u(k-L) - y_1(k) (App. B)", depends=("y",))
 
