@@ -19,8 +19,10 @@ import pytest
 from scipy.integrate import solve_ivp
 from scipy.signal import butter, cont2discrete, lfilter
 
-from aicosim.controllers.imc import (AdaptiveIMC, DisturbanceFilter, RobustRLS, _trace, closed_loop_polynomial,
-                             condition7_margin, max_root_modulus, random_initial_estimates)
+from aicosim.controllers.imc import (SHORT_DOT, AdaptiveIMC, DisturbanceFilter, RobustRLS, _add, _convolve, _dot,
+                                     _plain_sum, _plain_sum_of_products, _sub, _sum, _trace, _unit_circle_moduli,
+                                     closed_loop_polynomial, condition7_margin, max_root_modulus,
+                                     random_initial_estimates)
 from aicosim.experiments.imc import ls_tracking_floor
 from aicosim.plants.imc_plants import (ARMAPlant, CrouzetDCMotor, DelayedHold, HeatingProcess, PumpFlow, Setpoints,
                                pt326_discrete)
@@ -313,20 +315,121 @@ def test_rls_nlms_and_diagnosis_equal_their_vectorised_equations_to_the_bit():
             G = rng.standard_normal((N, N)) * 10.0 ** rng.integers(-6, 6, (N, N))
             assert same(_trace(G), np.trace(G))
     # the diagnosis with the model in the plant's place is the general formula with A, B = Ahat, Bhat
-    for plant in ({}, dict(plant_known=True, plant_a=(0.5, 0.1, 0.0, 0.0), plant_b=(1.0, 1.2, 0, 0, 0), plant_d=2)):
+    # (with the true plant: its delay other than the model's, and equal to it, the case of the loops)
+    for plant in ({}, dict(plant_known=True, plant_a=(0.5, 0.1, 0.0, 0.0), plant_b=(1.0, 1.2, 0, 0, 0), plant_d=2),
+                  dict(plant_known=True, plant_a=(0.5, 0.1, 0.0, 0.0), plant_b=(1.0, 1.2, 0, 0, 0), plant_d=1)):
         c = AdaptiveIMC(n=2, m=1, d=1, p=8, L=4, seed=5, **plant)
         for k in range(60):
             c.step(1.0 if k % 10 < 5 else -1.0, float(rng.standard_normal()))
-            Ah, Bh, Q = np.r_[1.0, c.rls.a], c.rls.b, c.inv.W
+            Ah, Bh, Q = np.r_[1.0, c.rls.a], np.array(c.rls.b), c.inv.W
             # the core's A = [1, plant_a] keeps plant_a's trailing zeros (they set convolve's order)
-            A, B, dp = (np.r_[1.0, 0.5, 0.1, 0.0, 0.0], np.array([1.0, 1.2]), 2) if plant else (Ah, Bh, 1)
+            A, B, dp = (np.r_[1.0, 0.5, 0.1, 0.0, 0.0], np.array([1.0, 1.2]), plant["plant_d"]) if plant else (Ah, Bh, 1)
             Dz = np.trim_zeros(closed_loop_polynomial(A, B, dp, Ah, Bh, 1, Q), "b")
-            c7 = (condition7_margin(A, np.r_[0.0, 0.0, B], 0, Ah, np.r_[0.0, Bh], Q) if plant
+            c7 = (condition7_margin(A, np.r_[0.0, 0.0, B], 0, Ah, np.r_[0.0, Bh], Q) if dp == 2
                   else condition7_margin(A, B, 1, Ah, Bh, Q))
             comp = np.zeros((Dz.size - 1, Dz.size - 1))
             comp[0] = -Dz[1:] / Dz[0]
             comp[np.arange(1, Dz.size - 1), np.arange(Dz.size - 2)] = 1.0
             assert c.diagnose() == (np.max(np.abs(np.linalg.eigvals(comp))), max_root_modulus(Ah), c7)
+
+
+def test_short_dot_products_and_sums_in_order_are_numpys():
+    """The lists of the cores are summed by ``_dot`` and ``_sum`` (issue 18): numpy's ``ndarray.dot``
+    of fewer than 16 elements (OpenBLAS ``ddot`` below its SIMD kernel) and numpy's sum of fewer
+    than 8 (below its pairwise summation), to the bit; the loops of Python >= 3.12 (whose ``sum``
+    compensates) are the same numbers."""
+    rng = np.random.default_rng(21)
+    for k in range(3000):
+        n = k % SHORT_DOT
+        x = rng.standard_normal(n) * 10.0 ** rng.integers(-8, 8, n)
+        y = rng.standard_normal(n) * 10.0 ** rng.integers(-8, 8, n)
+        expected = float(x.dot(y))
+        assert same(_dot(x.tolist(), y.tolist()), expected)
+        assert _plain_sum_of_products(x.tolist(), y.tolist()) == _dot(x.tolist(), y.tolist())
+        if n < 8:
+            assert same(_sum(x.tolist()), np.sum(x)) and _plain_sum(x.tolist()) == _sum(x.tolist())
+    assert _dot([], []) == 0.0 and _sum([]) == 0.0
+
+
+def test_diagnosis_helpers_are_the_numpy_functions_they_replace():
+    """``_convolve``, ``_sub`` and ``_unit_circle_moduli`` (issue 18) give numpy.convolve, ``_add(x, -y)``
+    and ``abs(rfft(c, 512))`` of each polynomial, to the bit (the same numpy kernels)."""
+    rng = np.random.default_rng(22)
+    for k in range(500):
+        a = rng.standard_normal(1 + k % 19) * 10.0 ** rng.integers(-4, 4)
+        b = rng.standard_normal(1 + (7 * k) % 23)
+        assert np.array_equal(_convolve(a, b), np.convolve(a, b))
+        assert np.array_equal(_sub(a, b), _add(a, -b)) and np.array_equal(_sub(b, a), _add(b, -a))
+        lhs, rhs = _unit_circle_moduli(a, b)
+        (alone,) = _unit_circle_moduli(a)
+        assert np.array_equal(lhs, np.abs(np.fft.rfft(a, 512))) and np.array_equal(alone, lhs)
+        assert np.array_equal(rhs, np.abs(np.fft.rfft(b, 512)))
+
+
+def _imc_numpy(c: AdaptiveIMC, r_seq, y_seq):
+    """Steps 1-4 of :class:`AdaptiveIMC` (eqs. A1-A4, 1, B1 and the control law of Sec. 3) written with
+    numpy arrays, from the core's parameters and initial estimates: the (u, yhat) of every sample."""
+    n, m, d, p, L = c.n, c.m, c.d, c.p, c.L
+    D = np.trim_zeros(c.filter_D, "b")
+    F = np.trim_zeros(np.concatenate(([1.0], c.filter_F)), "b")
+    alpha, G = np.array(c.rls.alpha), c.delta * np.eye(n + m + 1)
+    W = c.inv.W.copy()
+    xu, xy = np.zeros(D.size), np.zeros(D.size)          # D(q) delay lines of u and y
+    fu, fy = np.zeros(F.size - 1), np.zeros(F.size - 1)  # F(q) delay lines of u_f and y_f
+    uf, yf = np.zeros(d + m), np.zeros(n)
+    uh, yh = np.zeros(max(L, d + m)), np.zeros(n)
+    phi, v = np.zeros(p + 1), np.zeros(p + 1)
+
+    def filtered(xs, fs, value):                       # F(q) x_f = D(q) x, eqs. A1-A2
+        xs[:] = np.r_[value, xs[:-1]]
+        out = D @ xs - (F[1:] @ fs if fs.size else 0.0)
+        fs[:] = np.r_[out, fs[:-1]][:fs.size]
+        return out
+
+    out = []
+    for r, y in zip(r_seq, y_seq):
+        uf = np.r_[filtered(xu, fu, uh[0]), uf[:-1]]
+        yfk = filtered(xy, fy, y)
+        X = np.concatenate((-yf, uf[d - 1:]))                                       # eq. A3
+        GX = G @ X
+        e = alpha @ X - yfk
+        alpha = alpha - (c.mu_rls / (1.0 + X @ GX)) * GX * e                        # eq. A4
+        G = (G - np.outer(GX, GX) / (c.lam + X @ GX)) / c.lam
+        G = 0.5 * (G + G.T)
+        if np.trace(G) > c.cov_max:
+            G *= c.cov_max / np.trace(G)
+        yf = np.r_[yfk, yf[:-1]][:n]
+        yhat = -alpha[:n] @ yh + alpha[n:] @ uh[d - 1:d + m]                        # eq. 1
+        phi = np.r_[y, phi[:-1]]
+        W = W + (c.mu / (c.epsilon + phi @ phi)) * (uh[L - 1] - W @ phi) * phi      # eq. B1
+        v = np.r_[r - y + yhat, v[:-1]]
+        u = min(c.u_max, max(c.u_min, W @ v))                                        # Sec. 3
+        yh = np.r_[yhat, yh[:-1]][:n]
+        uh = np.r_[u, uh[:-1]]
+        out.append((u, yhat))
+    return out
+
+
+@pytest.mark.parametrize("kw", [dict(n=2, m=2, d=1, p=10, L=5, lam=0.999, u_min=-3.0, u_max=3.0, init_gain=1.0),
+                                dict(n=2, m=1, d=3, p=9, L=5, lam=0.98, u_min=0.0, u_max=10.0, seed=4),
+                                dict(n=2, m=1, d=1, p=10, L=5, filter_D=(0.13, 0.26, 0.13),
+                                     filter_F=(-0.75, 0.27), seed=6),
+                                dict(n=1, m=0, d=2, p=3, L=2, lam=0.95, cov_max=50.0, delta=100.0)],
+                         ids=["robot_aic", "heating", "filtered", "small"])
+def test_imc_step_equals_its_numpy_equations_to_the_bit(kw):
+    """The plain-float controller (lists, ``_dot``; numpy for the covariance and the inverse) against
+    the same equations with numpy arrays throughout, sample by sample: the CSVs of the loops stay."""
+    c = AdaptiveIMC(**kw)
+    rng = np.random.default_rng(23)
+    r_seq = np.repeat(rng.uniform(0.5, 2.0, 30), 20).tolist()
+    y_seq, y = [], 0.0
+    got = []
+    for r in r_seq:                         # any output sequence: a noisy first-order response to u
+        y_seq.append(y)
+        got.append(c.step(r, y))
+        y = 0.9 * y + 0.1 * c.u + 0.01 * float(rng.standard_normal())
+    assert same(got, _imc_numpy(AdaptiveIMC(**kw), r_seq, y_seq))
+    assert c.counts.get("control limit", 0) > 0 or "u_min" not in kw      # the clipping was exercised
 
 
 def test_max_root_modulus_is_numpys_eigenvalues_of_the_companion_matrix_to_the_bit():
