@@ -614,22 +614,22 @@ def max_root_modulus(coeffs_in_zinv) -> float:
 _N_FFT = 512                    # frequencies of condition7_margin: n_fft/2 + 1 in [0, pi]
 
 
-def _unit_circle_moduli(*polys: np.ndarray) -> list[np.ndarray]:
-    """``|sum_i c_i e^{-j w i}|`` at the ``_N_FFT/2 + 1`` frequencies of :func:`condition7_margin`, for
-    each polynomial ``c``: ``numpy.abs(numpy.fft.rfft(c, _N_FFT))``.
+def _unit_circle_moduli(*polys: np.ndarray) -> np.ndarray:
+    """``|sum_i c_i e^{-j w i}|`` at the ``_N_FFT/2 + 1`` frequencies of :func:`condition7_margin`, a row
+    for each polynomial ``c``: ``numpy.abs(numpy.fft.rfft(c, _N_FFT))``.
 
     Cost (issue 18): the transforms are one call of numpy's pocketfft ufunc (what ``rfft`` calls,
     without its argument handling) on the polynomials zero-padded to one length: the same 512
-    inputs as ``rfft``'s own padding, transformed row by row, the same numbers.  The moduli are
-    taken row by row, each a contiguous array like ``rfft``'s result.
+    inputs as ``rfft``'s own padding, transformed row by row; the moduli one ``numpy.abs`` of the
+    rows (elementwise: the same numbers; ``tests/test_imc_core.py`` checks both).
     """
-    size = max(c.size for c in polys)
-    if _raw_rfft is None or size > _N_FFT:
-        return [np.abs(np.fft.rfft(c, _N_FFT)) for c in polys]
-    stack = np.zeros((len(polys), size))
-    for row, c in zip(stack, polys):
-        row[:c.size] = c
-    return [np.abs(z) for z in _raw_rfft(stack, 1.0, out=np.empty((len(polys), _N_FFT // 2 + 1), complex))]
+    sizes = [c.size for c in polys]
+    if _raw_rfft is None or max(sizes) > _N_FFT:
+        return np.array([np.abs(np.fft.rfft(c, _N_FFT)) for c in polys])
+    stack = np.zeros((len(polys), max(sizes)))
+    for i, c in enumerate(polys):
+        stack[i, :sizes[i]] = c
+    return np.abs(_raw_rfft(stack, 1.0, out=np.empty((len(polys), _N_FFT // 2 + 1), complex)))
 
 
 try:        # the ufunc behind numpy.fft.rfft of an even length (private: a numpy without it uses rfft)
