@@ -102,6 +102,17 @@ else:                                         # 3.12 compensates sum(): the loop
 SHORT_DOT = 16
 
 
+def _blas_dot(x, y) -> float:
+    """``ndarray.dot`` of ``x`` and ``y`` as float arrays (OpenBLAS ``ddot``, for 16 elements or more)."""
+    return float(np.dot(x, y))
+
+
+def dot_for(n: int):
+    """The dot product of two lists of ``n`` floats that is numpy's to the bit: :func:`_dot` below
+    :data:`SHORT_DOT` elements, else :func:`_blas_dot`."""
+    return _dot if n < SHORT_DOT else _blas_dot
+
+
 class DisturbanceFilter:
     """``F(q) x_f(k) = D(q) x(k)`` ([S05] eqs. A1-A2), direct form, one sample at a time.
 
@@ -109,21 +120,20 @@ class DisturbanceFilter:
     ``z``, must lie inside the unit circle: the paper's "Hurwitz" for a
     discrete filter).  ``D = F = [1]`` is the identity.
 
-    Cost (issue 18): at most 3 and 2 coefficients, so the delay lines are lists and the sums
-    :func:`_dot` (numpy's ``ddot`` of so few elements, to the bit).
+    Cost (issue 18): the FMU's filter has at most 3 and 2 coefficients, so the delay lines are
+    lists and the sums :func:`dot_for` theirs (numpy's ``ddot`` of so few elements, to the bit).
     """
 
     def __init__(self, D, F):
         D, F = np.asarray(D, dtype=float), np.asarray(F, dtype=float)
         if F[0] != 1.0:
             raise ModelError(f"disturbance filter F must be monic, got f_0 = {F[0]}")
-        if D.size >= SHORT_DOT or F.size > SHORT_DOT:
-            raise ModelError(f"disturbance filter too long ({D.size}, {F.size} coefficients; at most 15)")
         self.identity = D.size == 1 and F.size == 1 and D[0] == 1.0
         self.D = D.tolist()
         self.F1 = F[1:].tolist()                # f_1, ..., f_nf
         self.x = [0.0] * len(self.D)            # x(k), x(k-1), ...
         self.xf = [0.0] * len(self.F1)          # x_f(k-1), x_f(k-2), ...
+        self.dot_D, self.dot_F = dot_for(len(self.D)), dot_for(len(self.F1))
 
     def __call__(self, value: float) -> float:
         if self.identity:
@@ -131,10 +141,10 @@ class DisturbanceFilter:
         x = self.x
         x.insert(0, value)
         x.pop()
-        out = _dot(self.D, x)
+        out = self.dot_D(self.D, x)
         xf = self.xf
         if xf:
-            out -= _dot(self.F1, xf)
+            out -= self.dot_F(self.F1, xf)
             xf.insert(0, out)
             xf.pop()
         return out
@@ -167,12 +177,11 @@ class RobustRLS(Core):
         self.lam, self.mu, self.delta = float(lam), float(mu), float(delta)
         self.cov_max, self.reset_every = float(cov_max), int(reset_every)
         npar = self.n + self.m + 1
-        if npar >= SHORT_DOT:
-            raise ModelError(f"RLS with n + m + 1 = {npar} parameters: at most 15")
         self.alpha = [0.0] * npar if alpha0 is None else np.array(alpha0, dtype=float).tolist()
         if len(self.alpha) != npar:
             raise ModelError(f"alpha0 has {len(self.alpha)} elements, expected n + m + 1 = {npar}")
         self.Gamma = self.delta * np.eye(npar)
+        self.dot = dot_for(npar)
         self.fu = DisturbanceFilter(filter_D, filter_F)
         self.fy = DisturbanceFilter(filter_D, filter_F)
         self.minus_yf = [0.0] * self.n                # -y_f(k-1) .. -y_f(k-n)
@@ -187,11 +196,11 @@ class RobustRLS(Core):
     def update(self, y: float, u_prev: float) -> list[float]:
         """One sample: ``u_prev = u(k-1)`` (the control held over the last interval), ``y = y(k)``.
 
-        Cost (issue 18): the state is small (n + m + 1 <= 9 parameters), so the vectors are lists
-        and their dot products :func:`_dot` (numpy's ``ddot`` of so few elements, to the bit); the
-        covariance stays a numpy matrix: ``Gamma X_f`` is OpenBLAS's ``dgemv``, whose fused
-        multiply-adds plain Python cannot reproduce, and the rank-one update is four array
-        operations, elementwise IEEE, the same numbers as the expression of eq. A4.
+        Cost (issue 18): the state is small (n + m + 1 <= 9 parameters in the FMU), so the vectors
+        are lists and their dot products plain sums in order (:func:`dot_for`: numpy's ``ddot`` of
+        so few elements, to the bit); the covariance stays a numpy matrix: ``Gamma X_f`` is
+        OpenBLAS's ``dgemv``, whose fused multiply-adds plain Python cannot reproduce, and the
+        rank-one update of eq. A4 is elementwise (IEEE, the same numbers in any form).
         """
         fu, fy = self.fu, self.fy
         uf = self.uf
@@ -202,17 +211,13 @@ class RobustRLS(Core):
         G = self.Gamma
         GXa = G.dot(X)
         GX = GXa.tolist()
-        xgx = _dot(X, GX)
+        xgx = self.dot(X, GX)
         alpha = self.alpha
-        e = _dot(alpha, X) - yf                                   # E_f(k), eq. A4
+        e = self.dot(alpha, X) - yf                               # E_f(k), eq. A4
         step = self.mu / (1.0 + xgx)
         self.alpha = new = [a - step * g * e for a, g in zip(alpha, GX)]    # eq. A4
-        # eq. A4, Gamma(k) = (Gamma - GX GX^T / (lambda + xgx)) / lambda, in place on the outer product
-        G = np.multiply.outer(GXa, GXa)
-        G /= self.lam + xgx
-        np.subtract(self.Gamma, G, out=G)
-        if self.lam != 1.0:                                       # x / 1 is x
-            G /= self.lam
+        # eq. A4, Psi(k); np.outer(GX, GX) is GX[:, None] * GX
+        G = (G - GXa[:, None] * GXa / (self.lam + xgx)) / self.lam
         # robust RLS: G is symmetrised.  G is symmetric to the bit (so is every update of a
         # symmetric G), so 0.5 (G + G^T) = G exactly unless 2 G_ij overflows: it is done only
         # when the sum of squares of G is not finite (one dot instead of three array passes)

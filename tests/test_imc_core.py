@@ -21,7 +21,7 @@ from scipy.signal import butter, cont2discrete, lfilter
 
 from aicosim.controllers.imc import (SHORT_DOT, AdaptiveIMC, DisturbanceFilter, RobustRLS, _add, _convolve, _dot,
                                      _plain_sum, _plain_sum_of_products, _sub, _sum, _trace, _unit_circle_moduli,
-                                     closed_loop_polynomial, condition7_margin, max_root_modulus,
+                                     closed_loop_polynomial, condition7_margin, dot_for, max_root_modulus,
                                      random_initial_estimates)
 from aicosim.experiments.imc import ls_tracking_floor
 from aicosim.plants.imc_plants import (ARMAPlant, CrouzetDCMotor, DelayedHold, HeatingProcess, PumpFlow, Setpoints,
@@ -323,7 +323,8 @@ def test_rls_nlms_and_diagnosis_equal_their_vectorised_equations_to_the_bit():
             c.step(1.0 if k % 10 < 5 else -1.0, float(rng.standard_normal()))
             Ah, Bh, Q = np.r_[1.0, c.rls.a], np.array(c.rls.b), c.inv.W
             # the core's A = [1, plant_a] keeps plant_a's trailing zeros (they set convolve's order)
-            A, B, dp = (np.r_[1.0, 0.5, 0.1, 0.0, 0.0], np.array([1.0, 1.2]), plant["plant_d"]) if plant else (Ah, Bh, 1)
+            A, B, dp = ((np.r_[1.0, 0.5, 0.1, 0.0, 0.0], np.array([1.0, 1.2]), plant["plant_d"]) if plant
+                        else (Ah, Bh, 1))
             Dz = np.trim_zeros(closed_loop_polynomial(A, B, dp, Ah, Bh, 1, Q), "b")
             c7 = (condition7_margin(A, np.r_[0.0, 0.0, B], 0, Ah, np.r_[0.0, Bh], Q) if dp == 2
                   else condition7_margin(A, B, 1, Ah, Bh, Q))
@@ -349,6 +350,9 @@ def test_short_dot_products_and_sums_in_order_are_numpys():
         if n < 8:
             assert same(_sum(x.tolist()), np.sum(x)) and _plain_sum(x.tolist()) == _sum(x.tolist())
     assert _dot([], []) == 0.0 and _sum([]) == 0.0
+    for n in (1, 15, 16, 20, 31):                   # longer vectors take numpy's ddot itself
+        x, y = rng.standard_normal(n), rng.standard_normal(n)
+        assert same(dot_for(n)(x.tolist(), y.tolist()), float(x.dot(y)))
 
 
 def test_diagnosis_helpers_are_the_numpy_functions_they_replace():
