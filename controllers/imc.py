@@ -481,6 +481,16 @@ class AdaptiveIMC(Core):
         from the estimates and taps of the last diagnosed sample, and kept until the next one:
         the values are those an evaluation at that sample gives.  A loop that records them pays
         for them at every diagnosed sample (``docs/models.md#plant-models-inside-controllers``).
+
+        What that costs (issue 18, us on the 2-core machine): LAPACK ``dgeev`` of the D(z)
+        companion matrix (about 27 for 14 x 14 with the true plant; 3-8 for the 4 x 4 of
+        ``Ahat^2``, whose double roots converge slowly) and of ``Ahat`` (1.4), the 512-point FFTs
+        (about 2.7 for one, 3.7 for both in one call), the polynomial products (about 5 with the
+        true plant); numpy's own calls are made directly (:func:`_convolve`,
+        :func:`_unit_circle_moduli`, the eigenvalue ufunc), so what is left around them is
+        array construction.  Each of these is the computation of the formulas above: a cheaper
+        algorithm (closed-form roots, ``rho = rho_model`` for ``D = Ahat^2``) would change the
+        recorded values.
         """
         if self._diagnosis is not None:
             return self._diagnosis
