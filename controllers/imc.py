@@ -55,6 +55,7 @@ from __future__ import annotations
 
 import math
 from functools import partial
+from operator import mul
 
 import numpy as np
 
@@ -68,37 +69,84 @@ M_MAX = 4       # largest order m of B(q)
 P_MAX = 30      # largest order p of the FIR inverse Q(q)
 
 
+def _plain_sum_of_products(x, y) -> float:
+    """``sum_i x_i y_i`` in index order, each product rounded, then each sum: the C loop
+    ``dot += y[i] * x[i]`` of OpenBLAS's ``ddot`` below its SIMD kernel (for fewer than 16 elements,
+    what ``ndarray.dot`` of two float vectors computes)."""
+    s = 0.0
+    for a, b in zip(x, y):
+        s += a * b
+    return s
+
+
+def _plain_sum(x) -> float:
+    """``sum_i x_i`` in index order (numpy's sum of fewer than 8 numbers)."""
+    s = 0.0
+    for a in x:
+        s += a
+    return s
+
+
+if sum([1e16, 1.0, -1e16], 0.0) == 0.0:      # Python < 3.12: sum() of floats adds in order, in C
+    def _dot(x, y) -> float:
+        return sum(map(mul, x, y), 0.0)
+
+    def _sum(x) -> float:
+        return sum(x, 0.0)
+
+    _dot.__doc__, _sum.__doc__ = _plain_sum_of_products.__doc__, _plain_sum.__doc__
+else:                                         # 3.12 compensates sum(): the loops, slower, same numbers
+    _dot, _sum = _plain_sum_of_products, _plain_sum
+
+#: below this many elements ``ndarray.dot`` (OpenBLAS ``ddot``) is :func:`_dot` (a plain sum in order)
+SHORT_DOT = 16
+
+
+def _blas_dot(x, y) -> float:
+    """``ndarray.dot`` of ``x`` and ``y`` as float arrays (OpenBLAS ``ddot``, for 16 elements or more)."""
+    return float(np.dot(x, y))
+
+
+def dot_for(n: int):
+    """The dot product of two lists of ``n`` floats that is numpy's to the bit: :func:`_dot` below
+    :data:`SHORT_DOT` elements, else :func:`_blas_dot`."""
+    return _dot if n < SHORT_DOT else _blas_dot
+
+
 class DisturbanceFilter:
     """``F(q) x_f(k) = D(q) x(k)`` ([S05] eqs. A1-A2), direct form, one sample at a time.
 
     ``D = [d_0, ..., d_nd]``; ``F = [1, f_1, ..., f_nf]`` (monic; its roots, in
     ``z``, must lie inside the unit circle: the paper's "Hurwitz" for a
     discrete filter).  ``D = F = [1]`` is the identity.
+
+    Cost (issue 18): the FMU's filter has at most 3 and 2 coefficients, so the delay lines are
+    lists and the sums :func:`dot_for` theirs (numpy's ``ddot`` of so few elements, to the bit).
     """
 
     def __init__(self, D, F):
-        self.D = np.asarray(D, dtype=float)
-        self.F = np.asarray(F, dtype=float)
-        if self.F[0] != 1.0:
-            raise ModelError(f"disturbance filter F must be monic, got f_0 = {self.F[0]}")
-        self.identity = self.D.size == 1 and self.F.size == 1 and self.D[0] == 1.0
-        self.F1 = self.F[1:].copy()             # f_1, ..., f_nf
-        self.x = np.zeros(self.D.size)          # x(k), x(k-1), ...
-        self.xf = np.zeros(max(self.F.size - 1, 0))  # x_f(k-1), x_f(k-2), ...
+        D, F = np.asarray(D, dtype=float), np.asarray(F, dtype=float)
+        if F[0] != 1.0:
+            raise ModelError(f"disturbance filter F must be monic, got f_0 = {F[0]}")
+        self.identity = D.size == 1 and F.size == 1 and D[0] == 1.0
+        self.D = D.tolist()
+        self.F1 = F[1:].tolist()                # f_1, ..., f_nf
+        self.x = [0.0] * len(self.D)            # x(k), x(k-1), ...
+        self.xf = [0.0] * len(self.F1)          # x_f(k-1), x_f(k-2), ...
+        self.dot_D, self.dot_F = dot_for(len(self.D)), dot_for(len(self.F1))
 
     def __call__(self, value: float) -> float:
         if self.identity:
             return value
         x = self.x
-        if x.size > 1:
-            x[1:] = x[:-1]
-        x[0] = value
-        out = float(self.D.dot(x))              # ndarray.dot: the BLAS dot of ``@``, with less overhead
+        x.insert(0, value)
+        x.pop()
+        out = self.dot_D(self.D, x)
         xf = self.xf
-        if xf.size:
-            out -= float(self.F1.dot(xf))
-            xf[1:] = xf[:-1]
-            xf[0] = out
+        if xf:
+            out -= self.dot_F(self.F1, xf)
+            xf.insert(0, out)
+            xf.pop()
         return out
 
 
@@ -115,6 +163,8 @@ class RobustRLS(Core):
 
     followed by the robustness guards: symmetrisation, ``trace(Gamma) <= cov_max``,
     and a reset to ``delta I`` every ``reset_every`` samples (0: never).
+
+    ``alpha`` is a list of floats (a new one at every update), ``Gamma`` a numpy matrix.
     """
 
     def __init__(self, n: int, m: int, d: int, lam: float = 1.0, mu: float = 1.0, delta: float = 100.0,
@@ -127,45 +177,47 @@ class RobustRLS(Core):
         self.lam, self.mu, self.delta = float(lam), float(mu), float(delta)
         self.cov_max, self.reset_every = float(cov_max), int(reset_every)
         npar = self.n + self.m + 1
-        self.alpha = np.zeros(npar) if alpha0 is None else np.array(alpha0, dtype=float)
-        if self.alpha.size != npar:
-            raise ModelError(f"alpha0 has {self.alpha.size} elements, expected n + m + 1 = {npar}")
+        self.alpha = [0.0] * npar if alpha0 is None else np.array(alpha0, dtype=float).tolist()
+        if len(self.alpha) != npar:
+            raise ModelError(f"alpha0 has {len(self.alpha)} elements, expected n + m + 1 = {npar}")
         self.Gamma = self.delta * np.eye(npar)
+        self.dot = dot_for(npar)
         self.fu = DisturbanceFilter(filter_D, filter_F)
         self.fy = DisturbanceFilter(filter_D, filter_F)
-        self.yf = [0.0] * self.n                      # y_f(k-1) .. y_f(k-n)
+        self.minus_yf = [0.0] * self.n                # -y_f(k-1) .. -y_f(k-n)
         self.uf = [0.0] * (self.d + self.m)           # u_f(k-1) .. u_f(k-d-m)
         self.k = 0
         self.error = 0.0                              # last a-priori error E_f(k)
 
-    def regressor(self) -> np.ndarray:
+    def regressor(self) -> list[float]:
         """``X_f(k) = [-y_f(k-1) .. -y_f(k-n), u_f(k-d) .. u_f(k-d-m)]`` ([S05] eq. A3)."""
-        return np.array([-v for v in self.yf] + self.uf[self.d - 1:])
+        return self.minus_yf + self.uf[self.d - 1:]
 
-    def update(self, y: float, u_prev: float) -> np.ndarray:
+    def update(self, y: float, u_prev: float) -> list[float]:
         """One sample: ``u_prev = u(k-1)`` (the control held over the last interval), ``y = y(k)``.
 
-        Cost (issue 18): the state is small (n + m + 1 <= 9 parameters), so everything but the
-        matrix products is plain float arithmetic; the products stay numpy's (``ndarray.dot``:
-        the BLAS kernels of ``@``, whose fused multiply-adds plain Python cannot reproduce), so
-        the results are bit-identical to the vectorised form.
+        Cost (issue 18): the state is small (n + m + 1 <= 9 parameters in the FMU), so the vectors
+        are lists and their dot products plain sums in order (:func:`dot_for`: numpy's ``ddot`` of
+        so few elements, to the bit); the covariance stays a numpy matrix: ``Gamma X_f`` is
+        OpenBLAS's ``dgemv``, whose fused multiply-adds plain Python cannot reproduce, and the
+        rank-one update of eq. A4 is elementwise (IEEE, the same numbers in any form).
         """
         fu, fy = self.fu, self.fy
         uf = self.uf
         uf.insert(0, u_prev if fu.identity else fu(u_prev))     # u_f(k-1), eq. A1
         uf.pop()
         yf = y if fy.identity else fy(y)                         # y_f(k), eq. A2
-        X = self.regressor()                                      # eq. A3
+        X = self.minus_yf + uf[self.d - 1:]                       # eq. A3
         G = self.Gamma
-        GX = G.dot(X)
-        xgx = float(X.dot(GX))
+        GXa = G.dot(X)
+        GX = GXa.tolist()
+        xgx = self.dot(X, GX)
         alpha = self.alpha
-        e = float(alpha.dot(X)) - yf                                      # E_f(k), eq. A4
+        e = self.dot(alpha, X) - yf                               # E_f(k), eq. A4
         step = self.mu / (1.0 + xgx)
-        new = [a - step * g * e for a, g in zip(alpha.tolist(), GX.tolist())]    # eq. A4
-        self.alpha = np.array(new)
+        self.alpha = new = [a - step * g * e for a, g in zip(alpha, GX)]    # eq. A4
         # eq. A4, Psi(k); np.outer(GX, GX) is GX[:, None] * GX
-        G = (G - GX[:, None] * GX / (self.lam + xgx)) / self.lam
+        G = (G - GXa[:, None] * GXa / (self.lam + xgx)) / self.lam
         # robust RLS: G is symmetrised.  G is symmetric to the bit (so is every update of a
         # symmetric G), so 0.5 (G + G^T) = G exactly unless 2 G_ij overflows: it is done only
         # when the sum of squares of G is not finite (one dot instead of three array passes)
@@ -183,27 +235,27 @@ class RobustRLS(Core):
             G = self.delta * np.eye(G.shape[0])
         self.Gamma = G
         if self.n:
-            self.yf.insert(0, yf)
-            self.yf.pop()
+            mf = self.minus_yf
+            mf.insert(0, -yf)
+            mf.pop()
         self.error = e
-        for a in new:
-            if not math.isfinite(a):
-                raise ModelError("RLS estimates became non-finite")
-        return self.alpha
+        if not all(map(math.isfinite, new)):
+            raise ModelError("RLS estimates became non-finite")
+        return new
 
     @property
-    def a(self) -> np.ndarray:
+    def a(self) -> list[float]:
         return self.alpha[:self.n]
 
     @property
-    def b(self) -> np.ndarray:
+    def b(self) -> list[float]:
         return self.alpha[self.n:]
 
 
 def _trace(G: np.ndarray) -> float:
     """``numpy.trace(G)``: numpy adds fewer than 8 numbers in order (its pairwise summation starts at
-    8), so below that a Python sum of the diagonal is the same number, at a fifth of the cost."""
-    return sum(G.diagonal().tolist()) if G.shape[0] < 8 else float(G.trace())
+    8), so below that a plain sum of the diagonal in order is the same number, at a fifth of the cost."""
+    return _sum(G.diagonal().tolist()) if G.shape[0] < 8 else float(G.trace())
 
 
 class NLMSInverse(Core):
@@ -320,8 +372,8 @@ class AdaptiveIMC(Core):
         self.rls = RobustRLS(n=n, m=m, d=d, lam=self.lam, mu=self.mu_rls, delta=self.delta, cov_max=self.cov_max,
                              reset_every=self.reset_every, filter_D=D, filter_F=F, alpha0=alpha0)
         self.inv = NLMSInverse(p=p, mu=self.mu, epsilon=self.epsilon, w0=w0)
-        self.uh = np.zeros(max(self.L, self.d + self.m))   # u(k-1), u(k-2), ...
-        self.yh = np.zeros(self.n)                          # yhat(k-1) .. yhat(k-n)
+        self.uh = [0.0] * max(self.L, self.d + self.m)     # u(k-1), u(k-2), ...
+        self.yh = [0.0] * self.n                            # yhat(k-1) .. yhat(k-n)
         self.v = np.zeros(self.p + 1)                       # v(k) .. v(k-p), v = r - y + yhat
         self.u = 0.0
         self.yhat = 0.0
@@ -331,25 +383,27 @@ class AdaptiveIMC(Core):
         # closed-loop diagnosis ([S05] Sec. 4, eq. 7): the true plant (A, B, d) if known
         self.plant = ((np.concatenate(([1.0], self.plant_a)), np.trim_zeros(self.plant_b, "b"), self.plant_d)
                       if self.plant_known else None)
+        self._plant_B_delayed = _delayed(*self.plant[1:]) if self.plant is not None else None   # z^-d B
         self._diagnosis: tuple[float, float, float] | None = None
         self._diagnosed = (self.rls.alpha, self.inv.W)      # diagnosed once at construction
 
     def model_output(self) -> float:
         """``yhat(k) = -sum a_i yhat(k-i) + sum b_j u(k-d-j)`` ([S05] eq. 1, parallel model)."""
         alpha, n, d = self.rls.alpha, self.n, self.d
-        return -float(alpha[:n].dot(self.yh)) + float(alpha[n:].dot(self.uh[d - 1:d + self.m]))
+        return -_dot(alpha[:n], self.yh) + _dot(alpha[n:], self.uh[d - 1:d + self.m])
 
     def step(self, r: float, y: float) -> tuple[float, float]:
         """One sample (steps 1-4 of the class docstring).
 
-        Cost (issue 18): plain floats and in-place shifts of the delay lines, numpy only for the
-        dot products (``ndarray.dot``, the BLAS kernels of ``@``: bit-identical results).
+        Cost (issue 18): plain floats; the short delay lines (u, yhat, r) are lists and their sums
+        :func:`_dot`, the inverse's (p + 1 taps) numpy arrays and ``ndarray.dot`` (BLAS):
+        bit-identical results either way.
         """
         if not (math.isfinite(r) and math.isfinite(y)):
             raise ModelError(f"non-finite input r = {r}, y = {y}")
         uh = self.uh
         if self.adapt_model:
-            self.rls.update(y, float(uh[0]))
+            self.rls.update(y, uh[0])
         yhat = self.model_output()
         if not math.isfinite(yhat) or abs(yhat) > 1e12:
             raise ModelError(f"internal model output diverged (yhat = {yhat:g}): estimated A(q) unstable?")
@@ -357,7 +411,7 @@ class AdaptiveIMC(Core):
             self.model_diverged("yhat", yhat, "yhat_max", self.yhat_max, "internal model output")
         inv = self.inv
         if self.adapt_inverse:
-            inv.update(y if self.inverse_input == 0 else yhat, float(uh[self.L - 1]))
+            inv.update(y if self.inverse_input == 0 else yhat, uh[self.L - 1])
             if not inv.within(self.q_max):
                 self.model_diverged("q", inv.largest, "q_max", self.q_max, "largest |tap| of the inverse Q")
         v = self.v
@@ -371,10 +425,10 @@ class AdaptiveIMC(Core):
             raise ModelError("control became non-finite")
         if self.n:
             yh = self.yh
-            yh[1:] = yh[:-1]
-            yh[0] = yhat
-        uh[1:] = uh[:-1]
-        uh[0] = u
+            yh.insert(0, yhat)
+            yh.pop()
+        uh.insert(0, u)
+        uh.pop()
         self.u, self.yhat = u, yhat
         rh = self.rh
         rh.insert(0, float(r))
@@ -427,29 +481,41 @@ class AdaptiveIMC(Core):
         from the estimates and taps of the last diagnosed sample, and kept until the next one:
         the values are those an evaluation at that sample gives.  A loop that records them pays
         for them at every diagnosed sample (``docs/models.md#plant-models-inside-controllers``).
+
+        What that costs (issue 18, us on the 2-core machine): LAPACK ``dgeev`` of the D(z)
+        companion matrix (about 27 for 14 x 14 with the true plant; 3-8 for the 4 x 4 of
+        ``Ahat^2``, whose double roots converge slowly) and of ``Ahat`` (1.4), the 512-point FFTs
+        (about 2.7 for one, 3.7 for both in one call), the polynomial products (about 5 with the
+        true plant); numpy's own calls are made directly (:func:`_convolve`,
+        :func:`_unit_circle_moduli`, the eigenvalue ufunc), so what is left around them is
+        array construction.  Each of these is the computation of the formulas above: a cheaper
+        algorithm (closed-form roots, ``rho = rho_model`` for ``D = Ahat^2``) would change the
+        recorded values.
         """
         if self._diagnosis is not None:
             return self._diagnosis
         alpha, W = self._diagnosed
-        Ahat = np.concatenate(([1.0], alpha[:self.n]))
-        Bhat = alpha[self.n:]
+        Ahat = np.array([1.0] + alpha[:self.n])
+        Bhat = np.array(alpha[self.n:])
         rho_model = max_root_modulus(Ahat)
         if self.plant is None:
             # the model in the plant's place: Ahat B - A Bhat is zero to the bit, so D(z) is
             # A Ahat = Ahat^2 and the right side of eq. (7) is zero: what the general formulas give
-            AA = np.convolve(Ahat, Ahat)
+            AA = _convolve(Ahat, Ahat)
             rho = max_root_modulus(AA)
-            margin7 = float(np.abs(np.fft.rfft(AA, _N_FFT)).min())
+            (lhs,) = _unit_circle_moduli(AA)
+            margin7 = float(lhs.min())
         else:
             A, B, dp = self.plant
-            AA = np.convolve(A, Ahat)
-            diff = _add(np.convolve(Ahat, _delayed(B, dp)), -np.convolve(A, _delayed(Bhat, self.d)))
-            QD = np.convolve(W, diff)
+            AA = _convolve(A, Ahat)
+            diff = _sub(_convolve(Ahat, self._plant_B_delayed), _convolve(A, _delayed(Bhat, self.d)))
+            QD = _convolve(W, diff)
             rho = max_root_modulus(_add(AA, QD))                     # closed_loop_polynomial
             if dp == self.d:                                          # condition7_margin
-                QD = np.convolve(W, _add(np.convolve(Ahat, B), -np.convolve(A, Bhat)))
+                QD = _convolve(W, _sub(_convolve(Ahat, B), _convolve(A, Bhat)))
             # else eq. (7) compares z^-d B with z^-dhat Bhat: Q times the diff of D(z) itself
-            margin7 = float((np.abs(np.fft.rfft(AA, _N_FFT)) - np.abs(np.fft.rfft(QD, _N_FFT))).min())
+            lhs, rhs = _unit_circle_moduli(AA, QD)
+            margin7 = float((lhs - rhs).min())
         self._diagnosis = (rho, rho_model, margin7)
         return self._diagnosis
 
@@ -475,6 +541,36 @@ def _add(x: np.ndarray, y: np.ndarray) -> np.ndarray:
     out = x.copy()
     out[:y.size] += y
     return out
+
+
+def _sub(x: np.ndarray, y: np.ndarray) -> np.ndarray:
+    """``_add(x, -y)``, without the array ``-y`` (``x - y`` is ``x + (-y)`` in IEEE arithmetic)."""
+    if x.size < y.size:
+        out = -y
+        out[:x.size] += x
+        return out
+    out = x.copy()
+    out[:y.size] -= y
+    return out
+
+
+def _convolve(a: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """``numpy.convolve(a, v)`` of two non-empty float arrays: what it calls (``correlate`` of the longer
+    with the reversed shorter), without its argument handling (issue 18)."""
+    if v.size > a.size:
+        a, v = v, a
+    return _correlate(a, v[::-1], "full")
+
+
+try:        # numpy.convolve's own kernel (private: a numpy without it uses numpy.convolve)
+    from numpy._core.multiarray import correlate as _correlate
+
+    if not np.array_equal(_convolve(np.array([1.0, 2.0, 3.0]), np.array([0.5, -1.5])),
+                          np.convolve([1.0, 2.0, 3.0], [0.5, -1.5])):
+        raise ImportError
+except Exception:  # noqa: BLE001
+    def _convolve(a: np.ndarray, v: np.ndarray) -> np.ndarray:   # noqa: F811
+        return np.convolve(a, v)
 
 
 def _delayed(c: np.ndarray, d: int) -> np.ndarray:
@@ -506,12 +602,12 @@ def max_root_modulus(coeffs_in_zinv) -> float:
     c = np.asarray(coeffs_in_zinv, dtype=float).tolist()
     while c and c[-1] == 0.0:                       # trailing zeros: lower degree
         c.pop()
-    if len(c) <= 1:
+    N = len(c) - 1
+    if N < 1:
         return 0.0
     c0 = c[0]
     if c0 == 0.0:
         raise ModelError("leading coefficient of the characteristic polynomial is zero")
-    N = len(c) - 1
     if N == 1:
         return abs(c[1] / c0)
     row = [-x / c0 for x in c[1:]]
@@ -523,14 +619,43 @@ def max_root_modulus(coeffs_in_zinv) -> float:
         # numpy.abs of complex roots (its hypot, not Python's).  The public function, which
         # raises numpy's errors, takes every matrix or result that is not finite
         w = _raw_eigvals(comp)
-        roots = w.tolist()
-        mods = [abs(z.real) for z in roots] if all(z.imag == 0.0 for z in roots) else np.abs(w).tolist()
-        if math.isfinite(sum(mods)):
+        mods = (list(map(abs, w.real.tolist())) if w.imag.tolist().count(0.0) == N   # every root real
+                else np.abs(w).tolist())
+        if math.isfinite(sum(mods)):                # not NaN: a dgeev that did not converge
             return max(mods)
     return float(np.max(np.abs(np.linalg.eigvals(comp))))
 
 
 _N_FFT = 512                    # frequencies of condition7_margin: n_fft/2 + 1 in [0, pi]
+
+
+def _unit_circle_moduli(*polys: np.ndarray) -> np.ndarray:
+    """``|sum_i c_i e^{-j w i}|`` at the ``_N_FFT/2 + 1`` frequencies of :func:`condition7_margin`, a row
+    for each polynomial ``c``: ``numpy.abs(numpy.fft.rfft(c, _N_FFT))``.
+
+    Cost (issue 18): the transforms are one call of numpy's pocketfft ufunc (what ``rfft`` calls,
+    without its argument handling) on the polynomials zero-padded to one length: the same 512
+    inputs as ``rfft``'s own padding, transformed row by row; the moduli one ``numpy.abs`` of the
+    rows (elementwise: the same numbers; ``tests/test_imc_core.py`` checks both).
+    """
+    sizes = [c.size for c in polys]
+    if _raw_rfft is None or max(sizes) > _N_FFT:
+        return np.array([np.abs(np.fft.rfft(c, _N_FFT)) for c in polys])
+    stack = np.zeros((len(polys), max(sizes)))
+    for i, c in enumerate(polys):
+        stack[i, :sizes[i]] = c
+    return np.abs(_raw_rfft(stack, 1.0, out=np.empty((len(polys), _N_FFT // 2 + 1), complex)))
+
+
+try:        # the ufunc behind numpy.fft.rfft of an even length (private: a numpy without it uses rfft)
+    from numpy.fft import _pocketfft_umath
+
+    _raw_rfft = _pocketfft_umath.rfft_n_even
+    if not np.array_equal(_raw_rfft(np.arange(3.0), 1.0, out=np.empty(_N_FFT // 2 + 1, complex)),
+                          np.fft.rfft(np.arange(3.0), _N_FFT)):
+        _raw_rfft = None
+except Exception:  # noqa: BLE001
+    _raw_rfft = None
 _SUBDIAGONAL: dict[int, np.ndarray] = {}
 
 
