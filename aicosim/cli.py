@@ -545,6 +545,8 @@ def cmd_reproduce(args) -> int:
         print(f"aicosim: {p}", file=sys.stderr)
     for f in out.failures:
         print(f"aicosim: {f}", file=sys.stderr)
+    for p in out.varies:
+        print(f"varies with the CPU (not a failure): {p}")
     for c in out.changes:
         print(f"updated {c}")
     for paper, w in sorted(out.walls.items()):

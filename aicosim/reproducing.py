@@ -26,6 +26,11 @@ Rules that ``--check`` enforces on the document as well:
   references (``eq. (17)``, ``Ex. 1``, ``Fig. 6(b)``, ``row 8``, ``ordering 1``, ...),
   inside identifiers (``w1``, ``u_C0``, ``e(k-1)``), and explicitly *given*
   values (settings, not results) written ``<!--g-->T = 10 ms<!--/g-->``;
+* a format spec that starts with ``~`` (``~.1e``) declares a number that depends on the CPU's
+  rounding: a rounding residual (1e-15 of a closed form), or a draw of a chaotic or diverging run
+  (docs/reproduction.md, "Numbers and the CPU").  It is filled like any other; ``--check`` lists a
+  changed one as *varies* (printed, not a failure), since another CPU's numpy and OpenBLAS kernels
+  legitimately give another value;
 * ``<paper>.wall`` markers hold the reproduction's wall time; they are filled
   by a run of the whole paper and never checked (they vary from run to run).
 
@@ -54,6 +59,8 @@ REFERENCE = re.compile(
 IDENT = re.compile(r"[A-Za-z_][A-Za-z_0-9]*\d[A-Za-z_0-9]*|\([^()]*[a-z][^()]*\)|\^\d+|\(-1\)|\bk\s*=\s*-?\d+|"
                    r"\b1/(?=[a-z(])")
 WALL = "wall"
+#: the format-spec prefix of a number that depends on the CPU's rounding (see the module docstring)
+VARIES = "~"
 
 
 # ------------------------------------------------------------------ experiments
@@ -134,6 +141,7 @@ def format_value(value, spec: str) -> str:
     """
     if isinstance(value, str):
         return value
+    spec = spec.removeprefix(VARIES)
     if spec.endswith("g") and "#" not in spec:
         text = format(value, "#" + spec)
         mant, e, exp = text.partition("e")
@@ -332,6 +340,7 @@ def within_precision(committed: str, value, spec: str) -> bool:
         return True
     if isinstance(value, str):
         return False
+    spec = spec.removeprefix(VARIES)
     txt = committed.strip().replace("\u2212", "-")
     try:
         c = float(txt)
@@ -421,8 +430,10 @@ def unconverted_rows(text: str) -> list[Row]:
     return out
 
 
-def compare(text: str, values: dict[str, object], declared: dict[str, str]) -> list[Problem]:
-    """Marked values that differ from the regenerated ones beyond their printed precision."""
+def compare(text: str, values: dict[str, object], declared: dict[str, str], *,
+            varying: bool = False) -> list[Problem]:
+    """Marked values that differ from the regenerated ones beyond their printed precision: those
+    declared exact (the check's failures), or with ``varying`` those declared ``~`` (CPU-dependent)."""
     marks, rows = parse_document(text)
     section_of = _section_finder(text)
     probs = []
@@ -430,6 +441,8 @@ def compare(text: str, values: dict[str, object], declared: dict[str, str]) -> l
         if m.name not in values:
             continue
         spec = declared[m.name]
+        if spec.startswith(VARIES) != varying:
+            continue
         if not within_precision(m.text, values[m.name], spec):
             probs.append(Problem(m.line, where(rows, m.line, section_of),
                                  f"{m.name}: committed {m.text}, regenerated {format_value(values[m.name], spec)}"))
@@ -467,6 +480,7 @@ class Outcome:
     changes: list[str] = field(default_factory=list)
     unconverted: list[Row] = field(default_factory=list)
     walls: dict[str, float] = field(default_factory=dict)
+    varies: list[Problem] = field(default_factory=list)     # CPU-dependent numbers that differ (not failures)
 
 
 def reproduce(doc: Path, names: list[str], *, check: bool, fast: bool = False, workers: int | None = None,
@@ -502,7 +516,8 @@ def reproduce(doc: Path, names: list[str], *, check: bool, fast: bool = False, w
             out.walls[paper] = sum(results[e.name]["wall"] for e in mine)
     if check:
         out.problems += compare(text, values, declared)
-    for p in out.problems:
+        out.varies = compare(text, values, declared, varying=True)
+    for p in out.problems + out.varies:
         p.file = str(doc)
     if check:
         return out

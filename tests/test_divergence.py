@@ -77,8 +77,8 @@ def test_a_bound_that_is_not_positive_is_refused(make):
 def test_the_run_shows_the_fmu_warning_with_instance_variable_and_time(tmp_path, capsys, project_build):
     """honn_hammerstein under Jacobi: the HONN model output passes 1e6 (and reaches 1e30-1e41 later).
 
-    When it does depends on rounding (the loop is chaotic once its model diverges): at 1.39 s on an
-    Intel Xeon, at 5.03 s on an AMD EPYC, whose numpy kernels round differently.  So the warning is
+    When it does depends on rounding (the loop is chaotic once its model diverges): at 1.39 s on
+    the committed numbers' machine, at 5.03 s on an AMD EPYC, whose numpy kernels round differently.  So the warning is
     checked against the run's own CSV: one warning, naming the instance, the variable and the time
     at which the recorded y_M first leaves the bound."""
     import re

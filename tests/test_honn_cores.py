@@ -295,7 +295,7 @@ def test_imc_one_sample_slip_breaks_it_and_delay2_repairs_it():
     repaired = np.mean((y2[late][1:] - r2[late][:-1]) ** 2)  # now y(k+2) -> r(k)
     # broken: an rms error of a third of the reference's amplitude (0.3) or more, against 4.8e-8 with
     # the right delay; how badly depends on the trajectory, which rounding changes once it is
-    # broken (measured 0.42 on an Intel Xeon, 0.075 on an AMD EPYC, whose numpy kernels round
+    # broken (measured 0.42 on the machine the committed numbers come from, 0.075 on an AMD EPYC, whose numpy kernels round
     # differently; seeds 1-8 here: 4e-7, 0.44, 0.075, 0.14, 0.24, 0.078, 7e-8, 0.63)
     assert slipped > 0.01
     assert repaired < 1e-4                                    # measured 1.6e-5

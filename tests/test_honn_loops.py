@@ -196,7 +196,7 @@ def test_section5_backstepping_against_honn_imc(scalar_pair, project_build):
         limited = run["honn.limited"] > 0
         assert np.all(np.abs(run["honn.u"][limited]) == 0.5)              # a limited sample sits on a bound
     # sensitivity: a last-bit change of the time grid gives the HONN run another trajectory (its
-    # MSE changes too, by how much depends on the draw: 0.045 vs 0.25 on an Intel Xeon, 0.084 vs 0.067
+    # MSE changes too, by how much depends on the draw: 0.045 vs 0.25 on the machine the committed numbers come from, 0.084 vs 0.067
     # on an AMD EPYC, whose numpy kernels round differently), not backstepping's
     assert np.max(np.abs(hn["plant.y"] - hn_float["plant.y"])) > 0.1      # measured 0.5 and more
     assert np.max(np.abs(bs["plant.y"] - bs_float["plant.y"])) < 1e-6

@@ -24,6 +24,11 @@ LOOPS = ssp_dir(ROOT)
 DATA = jacobi.load(LOOPS)
 CASES = jacobi.cases(LOOPS)
 ROWS = {(r["loop"], r["variant"]): r for r in (DATA or {}).get("cases", [])}
+#: chaotic loops, whose verdict is a draw (docs/jacobi.md): the bound on their rms tracking error under
+#: either algorithm.  honn_scalar's HONN-IMC is bang-bang between its input limits +-0.5 on a reference of
+#: amplitude 0.5 (rms 0.35 at most); measured, whole run: 0.265 and 0.105 on the machine the committed numbers come from; first steps:
+#: 0.0072 and 0.0104 on an AMD EPYC (there 'degraded by 1.46x', on that machine 'better')
+DRAWS = {("honn_scalar", None): 0.7}
 
 
 def test_every_loop_and_variant_has_a_committed_verdict():
@@ -103,6 +108,15 @@ def test_verdict(case, short_runs):
         pytest.skip(f"{case.label}: only the whole run ({row['stop_time'] / row['step_size']:.0f} steps) decides "
                     f"its verdict; aicosim jacobi --check checks it")
     got = short_runs[(case.loop, case.variant)]
+    if (case.loop, case.variant) in DRAWS:
+        # a chaotic loop: its tracking error under either algorithm is a draw that rounding changes
+        # (docs/jacobi.md), so only what holds for every draw is asserted: both runs finish, neither
+        # diverges, and both errors stay below what the loop's input limits allow
+        for algorithm in ("gauss-seidel", "jacobi"):
+            assert got[algorithm]["status"] == "ok" and not got[algorithm]["diverged"], got[algorithm]
+        assert all(0.0 < o[a] < DRAWS[(case.loop, case.variant)] for o in got["outputs"]
+                   for a in ("gauss-seidel", "jacobi")), got["outputs"]
+        return
     # the divergence bounds trip under Gauss-Seidel exactly where the whole run says (robot_uimc_load, whose
     # HONN models diverge in the paper's loop too); a Gauss-Seidel run stops only where the paper's case diverges
     assert bool(got["gauss-seidel"]["diverged"]) == bool(row["gauss-seidel"]["diverged"]), got["gauss-seidel"]

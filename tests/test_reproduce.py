@@ -5,6 +5,7 @@ machine; the whole check is ``aicosim reproduce --check`` (benchmarks/reproduce_
 """
 from __future__ import annotations
 
+import re
 from pathlib import Path
 
 import pytest
@@ -53,6 +54,31 @@ def test_a_tampered_number_fails_naming_section_row_and_number():
 ])
 def test_precision_rule_is_half_a_unit_of_the_last_printed_digit(committed, value, spec, ok):
     assert R.within_precision(committed, value, spec) is ok
+
+
+def test_a_cpu_dependent_number_that_changed_is_listed_apart_and_does_not_fail():
+    """``~`` numbers (rounding residuals, draws of chaotic runs) vary with the CPU's kernels: --check lists
+    them apart; an exact number beside it still fails, and both are filled alike."""
+    text = (HEAD + "| 1 | step | 0.25 | <!--n:lnt.r1.y_sys-->0.2500<!--/n--> rad, residual "
+            "<!--n:lnt.r9.core1-->2.6e-13<!--/n--> | yes |\n")
+    declared = {"lnt.r1.y_sys": ".4f", "lnt.r9.core1": "~.1e"}
+    values = {"lnt.r1.y_sys": 0.2506, "lnt.r9.core1": 3.14e-13}
+    assert [p.message for p in R.compare(text, values, declared)] == [
+        "lnt.r1.y_sys: committed 0.2500, regenerated 0.2506"]
+    assert [p.message for p in R.compare(text, values, declared, varying=True)] == [
+        "lnt.r9.core1: committed 2.6e-13, regenerated 3.1e-13"]
+    assert R.compare(text, {"lnt.r1.y_sys": 0.25, "lnt.r9.core1": 2.6e-13}, declared, varying=True) == []
+    new, changes = R.fill(text, values, declared)
+    assert "<!--n:lnt.r9.core1-->3.1e-13<!--/n-->" in new and len(changes) == 2
+
+
+def test_every_number_below_1e_9_is_declared_cpu_dependent():
+    """A rounding residual depends on the CPU's kernels: each committed value below 1e-9 is a ``~`` number."""
+    declared = R.declared_numbers()
+    exact = [m.name for m in R.parse_document(DOC.read_text())[0]
+             if re.fullmatch(r"-?[0-9.]+(e-?[0-9]+)?", m.text) and 0 < abs(float(m.text)) < 1e-9
+             and not declared[m.name].startswith(R.VARIES)]
+    assert exact == []
 
 
 def test_an_unknown_marker_name_is_an_error():

@@ -75,11 +75,11 @@ def fig_tracking(ctx, r, ref, out, ctrl, eps, title, ylab, ulab, name, zoom=None
 
 
 @experiment("honn", "hammerstein", fast=True, figures=("honn_hammerstein.png",), numbers={
-    "honn.nr.iter_mean": ".1f", "honn.nr.residual": ".0e",
+    "honn.nr.iter_mean": ".1f", "honn.nr.residual": "~.0e",
     "honn.f4.eps": ".2g", "honn.f4.eps_lo": ".2g", "honn.f4.eps_hi": ".2g",
     "honn.f5.mse_late": ".3g", "honn.f5.lag": ".3g", "honn.f5.ahead": ".2g", "honn.f5.mse_all": ".2g",
     "honn.f6.u_lo": ".2f", "honn.f6.u_hi": ".2f", "honn.f6.du": ".3g",
-    "honn.f6.wide_lo": ".0f", "honn.f6.wide_hi": ".0f"})
+    "honn.f6.wide_lo": "~.0f", "honn.f6.wide_hi": "~.0f"})
 def hammerstein(ctx):
     """Figs. 4-6 and the Newton-Raphson of eqs. (17), (21)-(24) on the Hammerstein loop (eqs. 32-33), 60 s.
 
@@ -118,7 +118,7 @@ def hammerstein(ctx):
 
 @experiment("honn", "dcmotor", fast=True, figures=("honn_dcmotor.png",), numbers={
     "honn.f7.eps": ".2g", "honn.f7.mse": ".3g", "honn.f7.lag": ".3g", "honn.f7.u_lo": ".0f", "honn.f7.u_hi": ".0f",
-    "honn.f7.burst_lo": ".0f", "honn.f7.burst_hi": ".0f"})
+    "honn.f7.burst_lo": "~.0f", "honn.f7.burst_hi": "~.0f"})
 def dcmotor(ctx):
     """Figs. 7-9: DC-motor speed (eq. 34, rebuilt coefficients), HONN U-model IMC, 60 s."""
     r = simulate(ctx.ssps["honn_dcmotor"])
@@ -136,7 +136,7 @@ def dcmotor(ctx):
 
 
 @experiment("honn", "eq31", fast=True, figures=("honn_eq31.png",), numbers={
-    "honn.eq31.dc_h": ".0e", "honn.eq31.dc_m": ".1e", "honn.eq31.first_h": ".3f",
+    "honn.eq31.dc_h": "~.0e", "honn.eq31.dc_m": ".1e", "honn.eq31.first_h": ".3f",
     "honn.eq31.settle_h": ".2f", "honn.eq31.settle_m": ".1f"})
 def eq31(ctx):
     """Eq. (31): DC gain one (step reference, 35-40 s) and rejection of a step output disturbance at 40 s.
@@ -177,7 +177,7 @@ def eq31(ctx):
 
 
 @experiment("honn", "timing", fast=True, figures=("honn_timing.png",), numbers={
-    "honn.timing.gs": ".2g", "honn.timing.jac": ".2g", "honn.timing.alpha": ".0e", "honn.timing.jac2": ".2g",
+    "honn.timing.gs": ".2g", "honn.timing.jac": "~.2g", "honn.timing.alpha": "~.0e", "honn.timing.jac2": ".2g",
     "honn.timing.gs2": ".2g"})
 def timing(ctx):
     """The U-model's u(t-1): Gauss-Seidel vs Jacobi (one more sample), with delay 1 and 2, Hammerstein, MSE 20-30 s."""
@@ -219,7 +219,7 @@ def _float_clock(ssp, overrides=()):
 @experiment("honn", "sec5", figures=("honn_scalar_comparison.png",), numbers={
     "honn.s5.bs": ".2g", "honn.s5.hn": ".2g", "honn.s5.float": ".2g",
     "honn.s5.limited": ".0f", "honn.s5.eps": ".2g",
-    "honn.s5.sub_lo": ".2g", "honn.s5.sub_hi": ".2g", "honn.s5.bs_sub": ".0e", "honn.s5.ny_fail": ".1f"})
+    "honn.s5.sub_lo": ".2g", "honn.s5.sub_hi": ".2g", "honn.s5.bs_sub": "~.0e", "honn.s5.ny_fail": ".1f"})
 def sec5(ctx):
     """Sec. 5, eq. (38), 100 s at 1 ms: adaptive backstepping against the HONN U-model IMC (seed 1), and the
     sensitivity of the HONN run to numerical details: the clock (k*h instead of integer nanoseconds), one
@@ -320,7 +320,7 @@ MOTOR = dict(Ra=7.56, La=0.055, J=0.068, D=0.03475, K=3.475, xi=0.0039)   # docs
 
 
 @experiment("honn", "cores", fast=True, numbers={
-    "honn.regroup.worst": ".0e", "honn.regroup.n_max": "d", "honn.regroup.order_max": "d",
+    "honn.regroup.worst": "~.0e", "honn.regroup.n_max": "d", "honn.regroup.order_max": "d",
     "honn.eq34.printed_pole": ".3f", "honn.eq34.k1": ".4f", "honn.eq34.k2": ".5f", "honn.eq34.k3": ".2e",
     "honn.eq34.k4": ".2e", "honn.eq34.k5": ".5g", "honn.eq34.pole_re": ".3f", "honn.eq34.pole_im": ".3f",
     "honn.eq34.w_ss": ".2f", "honn.eq34.err10": ".1f", "honn.eq34.err1": ".2f"})

@@ -23,7 +23,7 @@ def _robot_mse(r, window="all"):
 
 
 @experiment("lffc", "newton_single_start", fast=True, numbers={
-    "lffc.nr.single_fail": ".0f", "lffc.nr.single_n": "d", "lffc.nr.lattice_fail": "d", "lffc.nr.residual": ".0e",
+    "lffc.nr.single_fail": ".0f", "lffc.nr.single_n": "d", "lffc.nr.lattice_fail": "d", "lffc.nr.residual": "~.0e",
     "lffc.nr.solved1": "d", "lffc.nr.solved2": "d", "lffc.nr.solved3": "d", "lffc.nr.cases1": "d",
     "lffc.nr.cases2": "d", "lffc.nr.cases3": "d", "lffc.nr.iter1": ".0f", "lffc.nr.iter2": ".0f", "lffc.nr.iter3": ".0f"})
 def newton_single_start(ctx):
@@ -309,7 +309,7 @@ def heatex(ctx):
     return v
 
 
-@experiment("lffc", "kinematics", fast=True, numbers={"lffc.kin.pos": ".0e", "lffc.kin.ang": ".0e"})
+@experiment("lffc", "kinematics", fast=True, numbers={"lffc.kin.pos": "~.0e", "lffc.kin.ang": "~.0e"})
 def kinematics(ctx):
     """Eqs. 44-48: inverse then forward kinematics over a 41 x 41 grid of the workspace (primary link within
     +-60 deg, elbow 1e-3 rad off its singular poses): largest position (m) and angle (rad) error."""

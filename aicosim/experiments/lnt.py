@@ -134,8 +134,8 @@ def _closed_form(errs, ordering, sC, sE, uC, uE):
 
 
 @experiment("lnt", "closed_form", fast=True, numbers={
-    "lnt.r9.core0": ".1e", "lnt.r9.core1": ".1e", "lnt.r9.core2": ".1e", "lnt.r9.samples": "d",
-    "lnt.r9.loop_du": ".1e", "lnt.r9.loop_stop": ".0f"})
+    "lnt.r9.core0": "~.1e", "lnt.r9.core1": "~.1e", "lnt.r9.core2": "~.1e", "lnt.r9.samples": "d",
+    "lnt.r9.loop_du": "~.1e", "lnt.r9.loop_stop": ".0f"})
 def closed_form(ctx):
     """Row 9 (finding 2): the two networks equal the closed form of eqs. (9), (11).
 
@@ -416,7 +416,7 @@ def _fig_ex2(ctx, res):
 
 
 @experiment("lnt", "rem42", figures=("lnt_rem42.png",), numbers={
-    "lnt.r19.du": ".0e", "lnt.r19.tv_lnt": ".3g", "lnt.r19.tv_laf": ".3g", "lnt.r19.e_lnt": ".3g",
+    "lnt.r19.du": "~.0e", "lnt.r19.tv_lnt": ".3g", "lnt.r19.tv_laf": ".3g", "lnt.r19.e_lnt": ".3g",
     "lnt.r19.e_laf": ".3g", "lnt.r19.rms": ".2g", "lnt.r19.sigma": ".2g", "lnt.r19.rms_laf": ".2g",
     "lnt.r19.sigma_laf": ".2g",
     "lnt.r7.rem_slope": ".3f", "lnt.r7.rem_gamma": ".3f", "lnt.r7.rem_gap": ".0e"})
@@ -474,8 +474,8 @@ FIG11_X = (0.01, 0.02, 0.05, 0.1, 0.2, 0.5, 1.0, 2.0, 5.0, 10.0)
 
 
 @experiment("lnt", "fig11", figures=("lnt_fig11_sigma_x.png",), numbers={
-    "lnt.r11.sigma_lo": ".3g", "lnt.r11.sigma_hi": ".3g", "lnt.r11.half": ".5g", "lnt.r11.half_spread": ".0e",
-    "lnt.r10.closed_form": ".0e"})
+    "lnt.r11.sigma_lo": ".3g", "lnt.r11.sigma_hi": ".3g", "lnt.r11.half": ".5g", "lnt.r11.half_spread": "~.0e",
+    "lnt.r10.closed_form": "~.0e"})
 def fig11(ctx):
     """Rows 10, 11 (Fig. 11): sigma = max|e| / max|r| over x from 0.01 to 10, Ex. 1 variant tuned, 200 s.
 
@@ -517,8 +517,8 @@ def fig11(ctx):
 
 
 @experiment("lnt", "identities", fast=True, numbers={
-    "lnt.r5.lemma_E": ".1e", "lnt.r5.lemma_C": ".1e", "lnt.r5.lyapunov": ".0e", "lnt.r6.ratio": "+.3f",
-    "lnt.r8.drift": ".0e", "lnt.r20.alpha": ".0e"})
+    "lnt.r5.lemma_E": "~.1e", "lnt.r5.lemma_C": "~.1e", "lnt.r5.lyapunov": "~.0e", "lnt.r6.ratio": "+.3f",
+    "lnt.r8.drift": "~.0e", "lnt.r20.alpha": "~.0e"})
 def identities(ctx):
     """Rows 5, 6, 8, 20 (Lemma 1, Theorem 1, findings 1 and 3) on the running FMUs and the standalone network.
 

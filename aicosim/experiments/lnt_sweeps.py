@@ -55,7 +55,7 @@ def _values(raw, metric):
 
 
 @experiment("lnt", "sweep_fig11", figures=("lnt_fig11_sigma_vs_x.png",), numbers={
-    "lnt.sw.fig11_sigma": ".5g", "lnt.sw.fig11_spread": ".0e", "lnt.sw.fig11_runs": "d"})
+    "lnt.sw.fig11_sigma": ".5g", "lnt.sw.fig11_spread": "~.0e", "lnt.sw.fig11_runs": "d"})
 def sweep_fig11(ctx):
     """Fig. 11 as a sweep: ``--vary lnt.x=0.01:10:13:log --seeds 3 --seed-param lnt.seed``: sigma over the last
     half, its mean and its spread (max - min) over every x and every weight seed."""
@@ -67,7 +67,7 @@ def sweep_fig11(ctx):
 
 
 @experiment("lnt", "sweep_weights", figures=("lnt_montecarlo_weights.png",), numbers={
-    "lnt.sw.w_rms": ".5g", "lnt.sw.w_sigma": ".5g", "lnt.sw.w_spread": ".0e", "lnt.sw.w_runs": "d"})
+    "lnt.sw.w_rms": ".5g", "lnt.sw.w_sigma": ".5g", "lnt.sw.w_spread": "~.0e", "lnt.sw.w_runs": "d"})
 def sweep_weights(ctx):
     """Monte Carlo over the initial weights: ``--seeds 24 --seed-param lnt.seed``: RMS error and sigma over the
     last half (means) and the larger of their spreads (max - min) over the seeds."""

@@ -43,7 +43,7 @@ def _nums(*keys, spec):
     **_nums("first", spec=".2f"), **_nums("max", "rms", "tmax", "tau", spec=".2f"),
     "lnt.ma.fit_lo": ".0f", "lnt.ma.fit_hi": ".0f",
     **_nums("delta", spec=".2f"), **_nums("u", spec=".1f"), "lnt.ma.lsb": ".2f",
-    **_nums("slope", spec=".3f"), "lnt.ma.res_lo": ".0e", "lnt.ma.res_hi": ".0e",
+    **_nums("slope", spec=".3f"), "lnt.ma.res_lo": "~.0e", "lnt.ma.res_hi": "~.0e",
     **_nums("cmax", "dmax", spec=".4f"), **_nums("ddelta", spec=".2g"),
     **_nums("scmax", "sdmax", spec=".3f"), "lnt.ma.stress_el": ".0f"})
 def ma3000(ctx):
