@@ -217,9 +217,9 @@ def _float_clock(ssp, overrides=()):
 
 
 @experiment("honn", "sec5", figures=("honn_scalar_comparison.png",), numbers={
-    "honn.s5.bs": ".2g", "honn.s5.hn": ".2g", "honn.s5.float": ".2g",
-    "honn.s5.limited": ".0f", "honn.s5.eps": ".2g",
-    "honn.s5.sub_lo": ".2g", "honn.s5.sub_hi": ".2g", "honn.s5.bs_sub": "~.0e", "honn.s5.ny_fail": ".1f"})
+    "honn.s5.bs": ".2g", "honn.s5.hn": "~.2g", "honn.s5.float": "~.2g",
+    "honn.s5.limited": "~.0f", "honn.s5.eps": "~.2g",
+    "honn.s5.sub_lo": "~.2g", "honn.s5.sub_hi": "~.2g", "honn.s5.bs_sub": "~.0e", "honn.s5.ny_fail": "~.1f"})
 def sec5(ctx):
     """Sec. 5, eq. (38), 100 s at 1 ms: adaptive backstepping against the HONN U-model IMC (seed 1), and the
     sensitivity of the HONN run to numerical details: the clock (k*h instead of integer nanoseconds), one
@@ -275,10 +275,10 @@ SEEDS = range(1, 9)
 
 
 @experiment("honn", "seeds", numbers={
-    "honn.seeds.all_lo": ".2g", "honn.seeds.all_hi": ".2g", "honn.seeds.best": "d", "honn.seeds.best_mid": ".2g",
-    "honn.seeds.bs_mid": ".2g", "honn.seeds.mid_lo": ".2g", "honn.seeds.mid_hi": ".2g",
-    "honn.seeds.end_lo": ".2g", "honn.seeds.end_hi": ".3g", "honn.seeds.bs_end": ".2g", "honn.seeds.n_better_end": "d",
-    "honn.seeds.wide_lo": ".2g", "honn.seeds.wide_hi": ".2g", "honn.seeds.wide_escape": "d"})
+    "honn.seeds.all_lo": "~.2g", "honn.seeds.all_hi": "~.2g", "honn.seeds.best": "~d", "honn.seeds.best_mid": "~.2g",
+    "honn.seeds.bs_mid": ".2g", "honn.seeds.mid_lo": "~.2g", "honn.seeds.mid_hi": "~.2g",
+    "honn.seeds.end_lo": "~.2g", "honn.seeds.end_hi": "~.3g", "honn.seeds.bs_end": ".2g", "honn.seeds.n_better_end": "d",
+    "honn.seeds.wide_lo": "~.2g", "honn.seeds.wide_hi": "~.2g", "honn.seeds.wide_escape": "d"})
 def seeds(ctx):
     """Sec. 5 over the HONN's weight seeds 1-8 (input range +-0.5, the loop's), and with the range +-1.
 

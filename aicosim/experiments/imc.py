@@ -284,13 +284,13 @@ def _dc_gains(r):
     "imc.lab.heating_err": ".3f", "imc.lab.heating_pct": ".1f", "imc.lab.heating_limit": ".1f",
     "imc.lab.motor_err": ".3f", "imc.lab.motor_pct": ".1f", "imc.lab.motor_u_lo": ".0f", "imc.lab.motor_u_hi": ".0f",
     "imc.lab.motor_amp": ".1f", "imc.lab.motor_current": ".1f",
-    "imc.lab.pump_err": ".3f", "imc.lab.pump_pct": ".1f", "imc.lab.pump_limit": ".2f", "imc.lab.pump_settle": ".1f",
-    "imc.lab.pump_pole": ".2f", "imc.lab.pump_pole_s": ".1f", "imc.lab.pump_pole_pct": ".0f",
+    "imc.lab.pump_err": "~.3f", "imc.lab.pump_pct": "~.1f", "imc.lab.pump_limit": ".2f", "imc.lab.pump_settle": "~.1f",
+    "imc.lab.pump_pole": ".2f", "imc.lab.pump_pole_s": "~.1f", "imc.lab.pump_pole_pct": "~.0f",
     "imc.lab.pump_nogain_y": ".1f", "imc.lab.pump_nogain_da": ".2f", "imc.lab.pump_L5_taps": ".0f",
     "imc.lab.pump_L10_taps": ".1f",
-    "imc.lab.dc_off": ".3f", "imc.lab.dc_off_spread": ".1e", "imc.lab.dc_6": ".3f", "imc.lab.dc_25": ".3f",
+    "imc.lab.dc_off": ".3f", "imc.lab.dc_off_spread": "~.1e", "imc.lab.dc_6": ".3f", "imc.lab.dc_25": "~.3f",
     "imc.lab.dc_follow": ".3f", "imc.lab.dc_low_pct": ".1f", "imc.lab.offset_25": ".3f",
-    "imc.lab.heating_sum_a": ".3f", "imc.lab.heating_sum_a_true": ".3f"})
+    "imc.lab.heating_sum_a": "~.3f", "imc.lab.heating_sum_a_true": ".3f"})
 def lab(ctx):
     """Figs. 9-17 (Sec. 6): heating process (drift off and on), DC motor, pump; the pump's init_gain and L.
 
@@ -393,9 +393,10 @@ SWEEP_P = (2, 3, 4, 6, 9, 12, 16, 20)
 
 @experiment("imc", "sweep", figures=("imc_sweep.png",), numbers={
     **{f"imc.sw.L{L}": ".3f" for L in (1, 5, 10, 12)},
-    **{f"imc.sw.var{p}": ".3f" for p in (2, 4, 9, 16, 20)},
-    **{f"imc.sw.rms{p}": ".3f" for p in (2, 4, 9, 16, 20)},
-    "imc.sw.p2_worse": ".0f", "imc.sw.p4_spread": ".0f", "imc.sw.a1_swing": ".2f", "imc.sw.a2_swing": ".2f"})
+    # the tap-count sweep's variances and tracking errors move in their third digit with the CPU's rounding
+    **{f"imc.sw.var{p}": "~.3f" for p in (2, 4, 9, 16, 20)},
+    **{f"imc.sw.rms{p}": "~.3f" for p in (2, 4, 9, 16, 20)},
+    "imc.sw.p2_worse": ".0f", "imc.sw.p4_spread": ".0f", "imc.sw.a1_swing": ".2f", "imc.sw.a2_swing": "~.2f"})
 def sweep(ctx):
     """Sec. 6 on the order p and the delay L (not in the paper).
 

@@ -76,9 +76,9 @@ HX_SEED_STOP = 120.0
 
 
 @experiment("lffc", "seeds", numbers={
-    "lffc.seeds.const_lo": ".1f", "lffc.seeds.const_hi": ".1f", "lffc.seeds.adapt_lo": ".1f",
-    "lffc.seeds.adapt_hi": ".1f", "lffc.seeds.pi": ".2f", "lffc.seeds.robot_lo": ".3f",
-    "lffc.seeds.robot_hi": ".3f", "lffc.seeds.robot_pid": ".4f"})
+    "lffc.seeds.const_lo": ".1f", "lffc.seeds.const_hi": ".1f", "lffc.seeds.adapt_lo": "~.1f",
+    "lffc.seeds.adapt_hi": ".1f", "lffc.seeds.pi": ".2f", "lffc.seeds.robot_lo": "~.3f",
+    "lffc.seeds.robot_hi": "~.3f", "lffc.seeds.robot_pid": ".4f"})
 def seeds(ctx):
     """The findings over the LFFC's initial-weight seeds ``lffc.seed`` = 1, 2, 3: heat-exchanger MSE of y1 over
     120 s (constant and adaptive rate; the PI alone for scale) and the robot's LFFC + PID under load (MSE of
@@ -99,7 +99,7 @@ def seeds(ctx):
 STIFF = ["arm.k[1]=0.33", "arm.k[2]=0.132", "arm.k3[1]=0.066", "arm.k3[2]=0.0264"]
 
 
-@experiment("lffc", "stiff_strings", numbers={"lffc.stiff.pid": ".3f", "lffc.stiff.lffc": ".3f"})
+@experiment("lffc", "stiff_strings", numbers={"lffc.stiff.pid": ".3f", "lffc.stiff.lffc": "~.3f"})
 def stiff_strings(ctx):
     """Strings three times stiffer (k and k3 of both joints x 3): joint-2 MSE over 20-60 s, PID and LFFC + PID."""
     out = {}
@@ -204,12 +204,12 @@ ROBOT = ("pid_noload", "pid_load", "lffc_noload", "lffc_load", "npid_load", "apd
 
 @experiment("lffc", "robot", figures=tuple(f"lffc_robot_{k}.png" for k in ROBOT) + (
         "lffc_robot_load.png", "lffc_fig13.png"), numbers={
-    "lffc.f9.j1": ".4f", "lffc.f9.j2": ".4f", "lffc.f10.j1": ".4f", "lffc.f10.j2": ".4f",
+    "lffc.f9.j1": ".4f", "lffc.f9.j2": ".4f", "lffc.f10.j1": "~.4f", "lffc.f10.j2": "~.4f",
     "lffc.f11.load1": ".4f", "lffc.f11.load2": ".4f", "lffc.f11.noload1": ".4f", "lffc.f11.noload2": ".4f",
     "lffc.f11.rise1": ".0f", "lffc.f11.rise2": ".0f",
-    "lffc.f12.load1": ".4f", "lffc.f12.load2": ".4f", "lffc.f12.noload1": ".4f", "lffc.f12.noload2": ".4f",
-    "lffc.f13.apd": ".2g", "lffc.f13.pid": ".2g", "lffc.f13.npid": ".2g", "lffc.f13.lffc": ".2g",
-    "lffc.f13.aic": ".2g", "lffc.f13.uimc": ".3g"})
+    "lffc.f12.load1": "~.4f", "lffc.f12.load2": "~.4f", "lffc.f12.noload1": "~.4f", "lffc.f12.noload2": "~.4f",
+    "lffc.f13.apd": ".2g", "lffc.f13.pid": ".2g", "lffc.f13.npid": ".2g", "lffc.f13.lffc": "~.2g",
+    "lffc.f13.aic": "~.2g", "lffc.f13.uimc": "~.3g"})
 def robot(ctx):
     """Figs. 9-13 (Sec. 5.2-5.4): the two-link robot, 60 s, every scheme: MSE of r - theta per joint (whole run
     at no load; 20-60 s with and without the strings, attached at 20 s) and Fig. 13's sum over both joints."""
