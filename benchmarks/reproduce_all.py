@@ -6,7 +6,8 @@ Usage::
 
 Runs every experiment of the chosen papers (default: all) on a local Dask cluster (one worker per
 core) and compares each marked number of docs/reproduction.md with the regenerated one; exits 1
-naming the row and the number on a difference, as ``aicosim reproduce --check`` does.  Prints the
+naming the row and the number on a difference, as ``aicosim reproduce --check`` does, and lists the
+numbers declared CPU-dependent (``~``) that differ, without failing.  Prints the
 elapsed wall time of the whole check and, per paper, the experiments' wall time summed (the figure
 ``aicosim reproduce`` writes into the document).  CI runs only the fast subset
 (``tests/test_reproduce.py``: ``aicosim reproduce --check --fast``).
@@ -36,9 +37,12 @@ def main() -> int:
         print(p)
     for f in out.failures:
         print(f)
+    for p in out.varies:
+        print(f"varies with the CPU (not a failure): {p}")
     for paper, w in sorted(out.walls.items()):
         print(f"{paper}: experiments {w:.1f} s (summed over its experiments)")
     print(f"whole check: {wall:.1f} s elapsed; {len(out.problems) + len(out.failures)} problems; "
+          f"{len(out.varies)} CPU-dependent numbers differ; "
           f"{len(out.unconverted)} table rows not converted yet")
     return 1 if out.problems or out.failures else 0
 

@@ -174,10 +174,11 @@ def test_many_instantiations_in_one_process(test_build, tmp_path):
     """pythonfmu 0.7 drops a reference at every instantiation; the entry module compensates."""
     shutil.copy(test_build.fmus["TestGain"], tmp_path / "TestGain.fmu")
     code = textwrap.dedent('''
+        import os
         from fmpy import extract, read_model_description
         from fmpy.fmi2 import FMU2Slave
         md = read_model_description("TestGain.fmu")
-        d = extract("TestGain.fmu")
+        d = extract("TestGain.fmu", unzipdir=os.path.abspath("TestGain"))   # in the test's folder
         for i in range(200):
             f = FMU2Slave(guid=md.guid, unzipDirectory=d, modelIdentifier="TestGain", instanceName=f"g{i}")
             f.instantiate(); f.setupExperiment(startTime=0.0); f.enterInitializationMode()

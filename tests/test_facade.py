@@ -171,11 +171,12 @@ def test_freeing_an_instance_after_a_fatal_parameter_error_is_safe(test_build, t
     shutil.copy(test_build.fmus["TestRanged"], tmp_path / "TestRanged.fmu")
     code = textwrap.dedent('''
         import gc
+        import os
         from fmpy import extract, read_model_description
         from fmpy.fmi1 import FMICallException
         from fmpy.fmi2 import FMU2Slave
         md = read_model_description("TestRanged.fmu")
-        d = extract("TestRanged.fmu")
+        d = extract("TestRanged.fmu", unzipdir=os.path.abspath("TestRanged"))   # in the test's folder
         vr = {v.name: v.valueReference for v in md.modelVariables}
         fatal = 0
         for i in range(150):

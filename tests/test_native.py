@@ -141,16 +141,18 @@ def venv_without_scipy(tmp_path_factory):
 
 
 _RUN_EACH = textwrap.dedent('''
-    import importlib.util, json, sys
+    import importlib.util, json, os, sys
     assert importlib.util.find_spec("scipy") is None
-    from fmpy import read_model_description, simulate_fmu
+    from fmpy import extract, read_model_description, simulate_fmu
     out = {}
     for path in sys.argv[1:]:
         md = read_model_description(path)
         h = float(md.defaultExperiment.stepSize)
         said = []
+        # unpacked here (the test's folder): fmpy leaves its own temporary copy behind when the run fails
+        unzipped = extract(path, unzipdir=os.path.abspath(md.modelName))
         try:
-            simulate_fmu(path, stop_time=10 * h, output_interval=h, debug_logging=False,
+            simulate_fmu(unzipped, stop_time=10 * h, output_interval=h, debug_logging=False,
                          logger=lambda *a: said.append(a[-1].decode(errors="replace")))
             out[md.modelName] = None
         except Exception as e:
